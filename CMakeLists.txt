@@ -1,0 +1,44 @@
+cmake_minimum_required(VERSION 3.18)
+project(moura VERSION 0.1.0 LANGUAGES C CXX
+        DESCRIPTION "MOURA magnetometer and gradiometer field-station service")
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+option(MOURA_WERROR "Treat warnings as errors (the CI build sets this)" OFF)
+option(MOURA_TESTS "Build the GoogleTest suite" ON)
+option(MOURA_BENCH "Build the benchmarks under bench/" ON)
+option(MOURA_FUZZ_TESTS "Register the libFuzzer runs (built with clang in a sub-build) as ctest tests" ON)
+option(MOURA_FUZZERS_ONLY "Build only the parser libraries and the libFuzzer targets (clang)" OFF)
+set(MOURA_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz target runs under ctest")
+
+add_compile_options(-Wall -Wextra)
+if(MOURA_WERROR)
+  add_compile_options(-Werror)
+endif()
+
+include(cmake/Dependencies.cmake)
+
+add_subdirectory(fusion)
+add_subdirectory(intermagnet)
+
+if(MOURA_FUZZERS_ONLY)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
+
+add_subdirectory(service)
+
+if(MOURA_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MOURA_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,39 @@
+# Every dependency comes from Debian's packages (deploy/install-deps.sh installs them all).
+# A missing one stops configure with the name of the package that provides it.
+
+macro(moura_require_package name debian_package)
+  find_package(${name} ${ARGN} QUIET)
+  if(NOT ${name}_FOUND)
+    message(FATAL_ERROR "moura: ${name} not found. Install the Debian package '${debian_package}' "
+                        "(or run: sudo bash deploy/install-deps.sh)")
+  endif()
+endmacro()
+
+find_package(PkgConfig QUIET)
+if(NOT PkgConfig_FOUND)
+  message(FATAL_ERROR "moura: pkg-config not found. Install the Debian package 'pkg-config'")
+endif()
+
+moura_require_package(fmt libfmt-dev)
+moura_require_package(ZLIB zlib1g-dev)
+moura_require_package(Eigen3 libeigen3-dev NO_MODULE)
+moura_require_package(tomlplusplus libtomlplusplus-dev)
+
+if(NOT MOURA_FUZZERS_ONLY)
+  moura_require_package(CLI11 libcli11-dev)
+  moura_require_package(nlohmann_json nlohmann-json3-dev)
+  moura_require_package(spdlog libspdlog-dev)
+  moura_require_package(CURL libcurl4-openssl-dev)
+  moura_require_package(SQLite3 libsqlite3-dev)
+  moura_require_package(CycloneDDS cyclonedds-dev)
+  find_program(MOURA_IDLC idlc)
+  if(NOT MOURA_IDLC)
+    message(FATAL_ERROR "moura: idlc not found. Install the Debian package 'cyclonedds-tools'")
+  endif()
+  if(MOURA_TESTS)
+    moura_require_package(GTest "googletest and libgtest-dev")
+  endif()
+  if(MOURA_BENCH)
+    moura_require_package(benchmark libbenchmark-dev)
+  endif()
+endif()

@@ -1,0 +1,876 @@
+#include "intermagnet/iaga2002.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cctype>
+#include <charconv>
+#include <cmath>
+#include <cstring>
+#include <limits>
+
+#include <fmt/format.h>
+
+namespace moura::iaga {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr std::size_t kBatch = 4096;
+
+constexpr std::array<double, 19> kPow10 = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,
+                                           1e7,  1e8,  1e9,  1e10, 1e11, 1e12, 1e13,
+                                           1e14, 1e15, 1e16, 1e17, 1e18};
+
+// The labels of IAGA-2002's header block (the twelve mandatory ones and Publication Date).
+constexpr std::array<std::string_view, 13> kKnownLabels = {
+    "Format",           "Source of Data",     "Station Name",      "IAGA Code",
+    "Geodetic Latitude", "Geodetic Longitude", "Elevation",         "Reported",
+    "Sensor Orientation", "Digital Sampling", "Data Interval Type", "Data Type",
+    "Publication Date"};
+
+bool is_blank(char c) { return c == ' ' || c == '\t'; }
+bool is_digit(char c) { return c >= '0' && c <= '9'; }
+
+std::string_view trim(std::string_view s) {
+  std::size_t b = 0, e = s.size();
+  while (b < e && (is_blank(s[b]) || s[b] == '\0')) ++b;
+  while (e > b && (is_blank(s[e - 1]) || s[e - 1] == '\0')) --e;
+  return s.substr(b, e - b);
+}
+
+std::string_view rtrim(std::string_view s) {
+  std::size_t e = s.size();
+  while (e > 0 && (is_blank(s[e - 1]) || s[e - 1] == '\0')) --e;
+  return s.substr(0, e);
+}
+
+char upper(char c) { return static_cast<char>(std::toupper(static_cast<unsigned char>(c))); }
+
+bool iequals(std::string_view a, std::string_view b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i)
+    if (upper(a[i]) != upper(b[i])) return false;
+  return true;
+}
+
+bool istarts_with(std::string_view s, std::string_view prefix) {
+  return s.size() >= prefix.size() && iequals(s.substr(0, prefix.size()), prefix);
+}
+
+std::string to_upper(std::string_view s) {
+  std::string out(s);
+  for (char& c : out) c = upper(c);
+  return out;
+}
+
+// Collapses runs of blanks so that "IAGA  CODE" and "iaga code" compare equal.
+std::string normalise_label(std::string_view s) {
+  std::string out;
+  bool blank = false;
+  for (char c : trim(s)) {
+    if (is_blank(c)) {
+      blank = true;
+      continue;
+    }
+    if (blank && !out.empty()) out += ' ';
+    blank = false;
+    out += upper(c);
+  }
+  return out;
+}
+
+std::string pad(std::string_view s, std::size_t width) {
+  std::string out(s);
+  if (out.size() < width) out.append(width - out.size(), ' ');
+  return out;
+}
+
+struct Number {
+  double value = 0;
+  int decimals = 0;
+  const char* end = nullptr;
+};
+
+// Parses a plain decimal number ([+-]digits[.digits]) starting at p. Returns nullptr in `end`
+// when there is none. Up to 15 significant digits the result is exact: an integer mantissa
+// divided by an exact power of ten is correctly rounded, as from_chars would give, and faster.
+Number parse_number(const char* p, const char* e) {
+  Number n;
+  const char* start = p;
+  bool neg = false;
+  if (p < e && (*p == '-' || *p == '+')) {
+    neg = *p == '-';
+    ++p;
+  }
+  std::uint64_t m = 0;
+  int digits = 0;
+  while (p < e && is_digit(*p)) {
+    m = m * 10 + static_cast<unsigned>(*p - '0');
+    ++digits;
+    ++p;
+  }
+  if (p < e && *p == '.') {
+    ++p;
+    while (p < e && is_digit(*p)) {
+      m = m * 10 + static_cast<unsigned>(*p - '0');
+      ++digits;
+      ++n.decimals;
+      ++p;
+    }
+  }
+  if (digits == 0 || digits > 18) {
+    if (digits == 0) return n;
+    // Long mantissas: leave the rounding to the standard library.
+    double v = 0;
+    auto r = std::from_chars(start + (*start == '+' ? 1 : 0), p, v);
+    if (r.ec != std::errc()) return n;
+    n.value = v;
+    n.end = p;
+    return n;
+  }
+  double v = static_cast<double>(m);
+  if (digits > 15) {
+    auto r = std::from_chars(start + (*start == '+' ? 1 : 0), p, v);
+    if (r.ec != std::errc()) return n;
+    n.value = v;
+    n.end = p;
+    return n;
+  }
+  v /= kPow10[static_cast<std::size_t>(n.decimals)];
+  n.value = neg ? -v : v;
+  n.end = p;
+  return n;
+}
+
+bool two_digits(const char* p, int& out) {
+  if (!is_digit(p[0]) || !is_digit(p[1])) return false;
+  out = (p[0] - '0') * 10 + (p[1] - '0');
+  return true;
+}
+
+// Parses the elements of a `Reported` value: single letters, with "NUL" taken whole.
+std::vector<std::string> split_reported(std::string_view reported) {
+  std::vector<std::string> out;
+  std::string r = to_upper(trim(reported));
+  for (std::size_t i = 0; i < r.size();) {
+    if (r.compare(i, 3, "NUL") == 0) {
+      out.emplace_back("NUL");
+      i += 3;
+    } else if (is_blank(r[i])) {
+      ++i;
+    } else {
+      out.emplace_back(1, r[i]);
+      ++i;
+    }
+  }
+  return out;
+}
+
+class Parser {
+ public:
+  Parser(const std::string& name, const Sink& sink, const ReadOptions& options)
+      : name_(name), sink_(sink), options_(options) {
+    batch_.reserve(kBatch);
+  }
+
+  // Returns false to stop (a fatal error).
+  bool line(std::string_view raw, std::size_t lineno) {
+    ++lines_;
+    bool had_cr = false;
+    if (!raw.empty() && raw.back() == '\r') {
+      raw.remove_suffix(1);
+      had_cr = true;
+    }
+    if (lines_ == 1) header_.line_ending = had_cr ? LineEnding::crlf : LineEnding::lf;
+    if (in_header_) return header_line(raw, lineno);
+    return data_line(raw, lineno);
+  }
+
+  bool data_line(std::string_view raw, std::size_t lineno) {
+    // Hot path: a data record starts with a digit.
+    if (!raw.empty() && is_digit(raw[0])) return record(raw, lineno);
+    const std::string_view t = trim(raw);
+    if (t.empty()) return true;  // blank lines (trailing ones, mostly)
+    if (is_digit(t[0])) return record(t, lineno, static_cast<std::size_t>(t.data() - raw.data()));
+    return fail(lineno, 1, "", "a header or comment line among the data records (two files joined?)");
+  }
+
+  ReadResult finish(bool had_final_newline) {
+    header_.final_newline = had_final_newline;
+    if (!result_.error) {
+      if (lines_ == 0) {
+        fail(0, 0, "", "empty file, not IAGA-2002");
+      } else if (in_header_) {
+        fail(lines_, 0, "", "no column header line (DATE TIME DOY ...) and no data records");
+      }
+    }
+    flush();
+    return std::move(result_);
+  }
+
+ private:
+  bool fail(std::size_t lineno, std::size_t column, std::string field, std::string reason) {
+    result_.error = Error{name_, lineno, column, std::move(field), std::move(reason)};
+    return false;
+  }
+
+  // A bad data line: fatal, or skipped and reported with --skip-bad.
+  bool bad_record(std::size_t lineno, std::size_t column, std::string field, std::string reason) {
+    if (!options_.skip_bad) return fail(lineno, column, std::move(field), std::move(reason));
+    result_.skipped.push_back(Error{name_, lineno, column, std::move(field), std::move(reason)});
+    return true;
+  }
+
+  bool header_line(std::string_view raw, std::size_t lineno) {
+    const std::string_view t = trim(raw);
+    if (t.empty()) return true;
+    if (t[0] == '#') {
+      std::string_view text = raw.substr(static_cast<std::size_t>(t.data() - raw.data()) + 1);
+      text = rtrim(text);
+      if (!text.empty() && text.back() == '|') text = rtrim(text.substr(0, text.size() - 1));
+      header_.lines.push_back({HeaderLine::Kind::comment, {}, std::string(text)});
+      return true;
+    }
+    if (istarts_with(t, "DATE") && (t.size() == 4 || is_blank(t[4]))) return column_line(raw, lineno);
+    if (is_digit(t[0])) {
+      // Data without a column line: unambiguous only when `Reported` names the elements.
+      const auto elements = split_reported(header_.field("Reported"));
+      if (elements.size() < 3 || elements.size() > 4)
+        return fail(lineno, 1, "", "data record before the column header line (DATE TIME DOY ...)");
+      for (std::size_t i = 0; i < elements.size(); ++i) {
+        header_.elements[i] = elements[i];
+        header_.columns[i] = header_.iaga_code() + elements[i];
+      }
+      element_count_ = static_cast<int>(elements.size());
+      if (!end_header(lineno)) return false;
+      return data_line(raw, lineno);
+    }
+    return header_field(raw, t, lineno);
+  }
+
+  bool header_field(std::string_view raw, std::string_view t, std::size_t lineno) {
+    HeaderLine h;
+    if (raw.size() >= 70 && raw[0] == ' ' && raw[69] == '|') {
+      h.label = std::string(trim(raw.substr(1, 23)));
+      h.text = std::string(trim(raw.substr(24, 45)));
+      if (raw.size() > 70 && !trim(raw.substr(70)).empty())
+        return fail(lineno, 71, h.label, "text after the closing '|' of a header line");
+    } else {
+      std::string_view body = t;
+      if (!body.empty() && body.back() == '|') body = rtrim(body.substr(0, body.size() - 1));
+      bool known = false;
+      for (std::string_view label : kKnownLabels) {
+        // A known label, written in any case, possibly with its blanks doubled.
+        std::size_t i = 0, j = 0;
+        while (i < body.size() && j < label.size()) {
+          if (is_blank(label[j])) {
+            if (!is_blank(body[i])) break;
+            while (i < body.size() && is_blank(body[i])) ++i;
+            ++j;
+          } else if (upper(body[i]) == upper(label[j])) {
+            ++i;
+            ++j;
+          } else {
+            break;
+          }
+        }
+        if (j == label.size() && (i == body.size() || is_blank(body[i]))) {
+          h.label = std::string(body.substr(0, i));
+          h.text = std::string(trim(body.substr(i)));
+          known = true;
+          break;
+        }
+      }
+      if (!known) {
+        if (raw[0] != ' ')
+          return fail(lineno, 1, "", fmt::format("not an IAGA-2002 header line: '{}'",
+                                                 std::string(t.substr(0, 40))));
+        const std::size_t gap = body.find("  ");
+        h.label = std::string(trim(body.substr(0, gap)));
+        h.text = gap == std::string_view::npos ? std::string() : std::string(trim(body.substr(gap)));
+      }
+    }
+    if (iequals(normalise_label(h.label), "FORMAT") && !h.text.empty() &&
+        !istarts_with(h.text, "IAGA-2002") && !istarts_with(h.text, "IAGA2002"))
+      return fail(lineno, 25, "Format", fmt::format("format is '{}', not IAGA-2002", h.text));
+    header_.lines.push_back(std::move(h));
+    return true;
+  }
+
+  bool column_line(std::string_view raw, std::size_t lineno) {
+    std::string_view body = rtrim(raw);
+    if (!body.empty() && body.back() == '|') body = rtrim(body.substr(0, body.size() - 1));
+    header_.column_line = std::string(rtrim(raw));
+    std::vector<std::string_view> tokens;
+    for (std::size_t i = 0; i < body.size();) {
+      while (i < body.size() && (is_blank(body[i]) || body[i] == '\0')) ++i;
+      const std::size_t b = i;
+      while (i < body.size() && !is_blank(body[i]) && body[i] != '\0') ++i;
+      if (i > b) tokens.push_back(body.substr(b, i - b));
+    }
+    if (tokens.size() < 3 || !iequals(tokens[1], "TIME") || !iequals(tokens[2], "DOY"))
+      return fail(lineno, 1, "column header", "expected 'DATE TIME DOY' and the element columns");
+    const std::size_t n = tokens.size() - 3;
+    if (n < 3 || n > 4)
+      return fail(lineno, 1, "column header",
+                  fmt::format("{} element columns; IAGA-2002 has four (three where NUL is omitted)", n));
+    const std::string code = to_upper(header_.iaga_code());
+    for (std::size_t i = 0; i < n; ++i) {
+      header_.columns[i] = std::string(tokens[3 + i]);
+      std::string name = to_upper(tokens[3 + i]);
+      if (!code.empty() && name.size() > code.size() && name.compare(0, code.size(), code) == 0)
+        name = name.substr(code.size());
+      header_.elements[i] = name;
+    }
+    element_count_ = static_cast<int>(n);
+    return end_header(lineno);
+  }
+
+  bool end_header(std::size_t /*lineno*/) {
+    in_header_ = false;
+    header_.layout.columns = static_cast<std::uint8_t>(element_count_);
+    return true;
+  }
+
+  void flush() {
+    if (!batch_.empty() && sink_.on_records) sink_.on_records(batch_);
+    batch_.clear();
+  }
+
+  bool record(std::string_view line, std::size_t lineno, std::size_t col0 = 0) {
+    const char* const b = line.data();
+    const char* p = b;
+    const char* const e = b + line.size();
+    auto col = [&](const char* q) { return col0 + static_cast<std::size_t>(q - b) + 1; };
+
+    // DATE: YYYY-MM-DD
+    if (e - p < 10 || p[4] != '-' || p[7] != '-')
+      return bad_record(lineno, col(p), "DATE", "expected a date YYYY-MM-DD");
+    if (std::memcmp(p, cached_date_, 10) != 0) {
+      int y = 0, mo = 0, d = 0;
+      for (int i = 0; i < 4; ++i) {
+        if (!is_digit(p[i])) return bad_record(lineno, col(p), "DATE", "expected a date YYYY-MM-DD");
+        y = y * 10 + (p[i] - '0');
+      }
+      if (!two_digits(p + 5, mo) || !two_digits(p + 8, d))
+        return bad_record(lineno, col(p), "DATE", "expected a date YYYY-MM-DD");
+      const auto days = days_from_civil({y, static_cast<unsigned>(mo), static_cast<unsigned>(d)});
+      if (!days)
+        return bad_record(lineno, col(p), "DATE",
+                          fmt::format("{} is not a calendar date", std::string_view(p, 10)));
+      std::memcpy(cached_date_, p, 10);
+      cached_days_ = *days;
+      cached_doy_ = static_cast<int>(day_of_year({y, static_cast<unsigned>(mo), static_cast<unsigned>(d)}));
+    }
+    p += 10;
+    if (p == e || !is_blank(*p)) return bad_record(lineno, col(p), "TIME", "expected a blank after the date");
+    while (p < e && is_blank(*p)) ++p;
+
+    // TIME: HH:MM:SS[.fff]
+    const char* tstart = p;
+    int hh = 0, mm = 0, ss = 0;
+    if (e - p < 8 || !two_digits(p, hh) || p[2] != ':' || !two_digits(p + 3, mm) || p[5] != ':' ||
+        !two_digits(p + 6, ss))
+      return bad_record(lineno, col(tstart), "TIME", "expected a time HH:MM:SS.sss");
+    p += 8;
+    TimeNs frac = 0;
+    if (p < e && *p == '.') {
+      ++p;
+      int n = 0;
+      while (p < e && is_digit(*p)) {
+        if (n < 9) {
+          frac = frac * 10 + (*p - '0');
+          ++n;
+        }
+        ++p;
+      }
+      for (; n < 9; ++n) frac *= 10;
+    }
+    if (hh > 24 || mm > 59 || ss > 59 || (hh == 24 && (mm != 0 || ss != 0 || frac != 0)))
+      return bad_record(lineno, col(tstart), "TIME",
+                        fmt::format("{} is not a time of day", std::string_view(tstart, static_cast<std::size_t>(p - tstart))));
+    if (p < e && !is_blank(*p)) return bad_record(lineno, col(p), "TIME", "expected a time HH:MM:SS.sss");
+    while (p < e && is_blank(*p)) ++p;
+
+    // DOY
+    const char* dstart = p;
+    int doy = 0;
+    while (p < e && is_digit(*p) && p - dstart < 4) doy = doy * 10 + (*p++ - '0');
+    if (p == dstart || (p < e && !is_blank(*p)))
+      return bad_record(lineno, col(dstart), "DOY", "expected the day of the year");
+    if (doy != cached_doy_)
+      return bad_record(lineno, col(dstart), "DOY",
+                        fmt::format("day of year {} does not match the date {} (day {})", doy,
+                                    std::string_view(cached_date_, 10), cached_doy_));
+    const char* prev_end = p;
+
+    Record r;
+    r.time = cached_days_ * kNsPerDay +
+             (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond + frac;
+    RecordLayout layout;
+    int n = 0;
+    for (; n < 4; ++n) {
+      while (p < e && (is_blank(*p) || *p == '\0')) ++p;
+      if (p == e) break;
+      const char* vstart = p;
+      const Number num = parse_number(p, e);
+      if (num.end == nullptr || (num.end < e && !is_blank(*num.end) && *num.end != '\0' && *num.end != '|')) {
+        const char* q = p;
+        while (q < e && !is_blank(*q)) ++q;
+        return bad_record(lineno, col(vstart), element_name(n),
+                          fmt::format("'{}' is not a number", std::string_view(vstart, static_cast<std::size_t>(q - vstart))));
+      }
+      if (!std::isfinite(num.value))
+        return bad_record(lineno, col(vstart), element_name(n), "value out of range");
+      p = num.end;
+      r.gap[n] = classify_sentinel(num.value);
+      r.value[n] = r.gap[n] == Gap::present ? num.value : kNaN;
+      layout.width[n] = static_cast<std::uint8_t>(std::min<std::ptrdiff_t>(p - prev_end, 255));
+      layout.decimals[n] = static_cast<std::uint8_t>(num.decimals);
+      prev_end = p;
+      if (p < e && *p == '|') break;
+    }
+    while (p < e && (is_blank(*p) || *p == '\0' || *p == '|')) ++p;
+    if (p != e) return bad_record(lineno, col(p), "", "more than four values in a data record");
+    if (n == 3 && element_count_ == 4 && header_.elements[3] == "NUL") {
+      r.value[3] = kNaN;  // an omitted NUL column: nothing was ever there
+      r.gap[3] = Gap::missing;
+      ++n;
+    } else if (n == 3 && element_count_ == 3) {
+      r.value[3] = kNaN;
+      r.gap[3] = Gap::not_recorded;
+    } else if (n != 4) {
+      return bad_record(lineno, col(p), element_name(n),
+                        fmt::format("{} values in a data record, expected {}", n, element_count_));
+    }
+    if (have_last_ && r.time <= last_time_)
+      return bad_record(lineno, col(tstart), "TIME",
+                        r.time == last_time_ ? "time repeats the previous record's"
+                                             : "time is before the previous record's");
+    if (!have_last_) {
+      layout.columns = static_cast<std::uint8_t>(element_count_);
+      header_.layout = layout;
+      if (sink_.on_header) sink_.on_header(header_);
+    }
+    have_last_ = true;
+    last_time_ = r.time;
+    batch_.push_back(r);
+    if (batch_.size() >= kBatch) flush();
+    return true;
+  }
+
+  std::string element_name(int i) const {
+    if (i < 4 && !header_.columns[static_cast<std::size_t>(i)].empty())
+      return header_.columns[static_cast<std::size_t>(i)];
+    return fmt::format("value {}", i + 1);
+  }
+
+ public:
+  // For files with a header and no records: tell the sink about the header at the end.
+  void announce_header_if_needed() {
+    if (!have_last_ && !in_header_ && !result_.error && sink_.on_header) sink_.on_header(header_);
+  }
+
+ private:
+  const std::string& name_;
+  const Sink& sink_;
+  const ReadOptions& options_;
+  ReadResult result_;
+  Header header_;
+  bool in_header_ = true;
+  int element_count_ = 4;
+  std::size_t lines_ = 0;
+  std::vector<Record> batch_;
+  bool have_last_ = false;
+  TimeNs last_time_ = 0;
+  char cached_date_[10] = {};
+  std::int64_t cached_days_ = 0;
+  int cached_doy_ = 0;
+};
+
+}  // namespace
+
+std::string_view to_string(DataType type) {
+  switch (type) {
+    case DataType::variation: return "variation";
+    case DataType::provisional: return "provisional";
+    case DataType::quasi_definitive: return "quasi-definitive";
+    case DataType::definitive: return "definitive";
+    case DataType::unknown: break;
+  }
+  return "unknown";
+}
+
+Gap classify_sentinel(double v) {
+  if (v < 88888.0) return Gap::present;  // the common case first
+  if (v == 99999.0) return Gap::missing;
+  if (v == 88888.0) return Gap::not_recorded;
+  if (v == 99999.9) return Gap::missing_tenths;
+  if (v == 88888.8) return Gap::not_recorded_tenths;
+  return Gap::present;
+}
+
+double sentinel_value(Gap gap) {
+  switch (gap) {
+    case Gap::missing: return 99999.0;
+    case Gap::not_recorded: return 88888.0;
+    case Gap::missing_tenths: return 99999.9;
+    case Gap::not_recorded_tenths: return 88888.8;
+    case Gap::present: break;
+  }
+  return 99999.0;
+}
+
+std::string Header::field(std::string_view label) const {
+  const std::string want = normalise_label(label);
+  for (const HeaderLine& h : lines)
+    if (h.kind == HeaderLine::Kind::field && normalise_label(h.label) == want) return h.text;
+  return {};
+}
+
+std::optional<double> Header::number_field(std::string_view label) const {
+  const std::string v = field(label);
+  const std::string_view t = trim(v);
+  if (t.empty()) return std::nullopt;
+  double out = 0;
+  const char* b = t.data() + (t[0] == '+' ? 1 : 0);
+  auto r = std::from_chars(b, t.data() + t.size(), out);
+  if (r.ec != std::errc() || !std::isfinite(out)) return std::nullopt;
+  return out;
+}
+
+namespace {
+
+// A comment `# Key   value ...` whose key matches (any case, '-' or blank alike, optional ':').
+std::optional<std::string_view> comment_value(const Header& h, std::string_view key) {
+  for (const HeaderLine& l : h.lines) {
+    if (l.kind != HeaderLine::Kind::comment) continue;
+    const std::string_view t = trim(l.text);
+    std::size_t i = 0, j = 0;
+    while (i < t.size() && j < key.size()) {
+      const char a = upper(t[i]), b = upper(key[j]);
+      if (a == b || ((a == '-' || a == ' ') && (b == '-' || b == ' '))) {
+        ++i;
+        ++j;
+      } else {
+        break;
+      }
+    }
+    if (j != key.size()) continue;
+    if (i < t.size() && t[i] == ':') ++i;
+    if (i < t.size() && !is_blank(t[i])) continue;
+    return trim(t.substr(i));
+  }
+  return std::nullopt;
+}
+
+std::optional<double> leading_number(std::string_view s) {
+  s = trim(s);
+  double v = 0;
+  const char* b = s.data() + (!s.empty() && s[0] == '+' ? 1 : 0);
+  auto r = std::from_chars(b, s.data() + s.size(), v);
+  if (r.ec != std::errc() || !std::isfinite(v)) return std::nullopt;
+  return v;
+}
+
+}  // namespace
+
+std::optional<double> Header::decbas_tenth_arcmin() const {
+  const auto v = comment_value(*this, "DECBAS");
+  if (!v) return std::nullopt;
+  return leading_number(*v);
+}
+
+std::optional<TimeNs> Header::start_time() const {
+  const auto v = comment_value(*this, "Start Time");
+  if (!v) return std::nullopt;
+  // "2020-01-06T00:00:00Z", or date and time as two words: "2020-01-06 00:00:00.000".
+  const std::string_view s = *v;
+  const std::size_t sp = s.find_first_of(" \t");
+  if (auto t = parse_iso8601(s.substr(0, sp))) return t;
+  if (sp == 10) {
+    const std::string_view rest = trim(s.substr(sp));
+    const std::string joined = std::string(s.substr(0, 10)) + "T" + std::string(rest.substr(0, rest.find_first_of(" \t")));
+    return parse_iso8601(joined);
+  }
+  return std::nullopt;
+}
+
+std::optional<double> Header::duration_s() const {
+  const auto v = comment_value(*this, "Duration-in-seconds");
+  if (!v) return std::nullopt;
+  return leading_number(*v);
+}
+
+DataType Header::data_type() const {
+  const std::string t = to_upper(trim(field("Data Type")));
+  if (t.empty()) return DataType::unknown;
+  if (istarts_with(t, "QUASI") || t == "Q") return DataType::quasi_definitive;
+  if (istarts_with(t, "DEF") || t == "D") return DataType::definitive;
+  if (istarts_with(t, "PROV") || istarts_with(t, "ADJ") || t == "P" || t == "A") return DataType::provisional;
+  if (istarts_with(t, "VAR") || istarts_with(t, "REP") || t == "V" || t == "R") return DataType::variation;
+  return DataType::unknown;
+}
+
+std::optional<double> Header::interval_s() const {
+  const std::string t = to_upper(field("Data Interval Type"));
+  if (!t.empty()) {
+    struct Unit {
+      const char* word;
+      double seconds;
+    };
+    static constexpr Unit units[] = {{"SEC", 1}, {"MIN", 60}, {"HOUR", 3600}, {"HOR", 3600}, {"DAY", 86400}};
+    for (const Unit& u : units) {
+      const std::size_t at = t.find(u.word);
+      if (at == std::string::npos) continue;
+      // "1-minute", "10-second"; a bare unit word means one.
+      std::size_t b = at;
+      if (b > 0 && (t[b - 1] == '-' || t[b - 1] == ' ')) --b;
+      std::size_t d = b;
+      while (d > 0 && is_digit(t[d - 1])) --d;
+      double count = 1;
+      if (d < b) count = std::stod(t.substr(d, b - d));
+      return count * u.seconds;
+    }
+    if (t.find("DAILY") != std::string::npos) return 86400.0;
+  }
+  if (auto d = duration_s()) return d;
+  return std::nullopt;
+}
+
+std::string Header::reported() const {
+  std::string s;
+  for (int i = 0; i < layout.columns && i < 4; ++i) s += elements[static_cast<std::size_t>(i)];
+  if (s.empty()) s = to_upper(trim(field("Reported")));
+  return s;
+}
+
+double File::interval_s() const {
+  TimeNs best = 0;
+  for (std::size_t i = 1; i < records.size(); ++i) {
+    const TimeNs d = records[i].time - records[i - 1].time;
+    if (d > 0 && (best == 0 || d < best)) best = d;
+  }
+  if (best > 0) return static_cast<double>(best) / 1e9;
+  return header.interval_s().value_or(0.0);
+}
+
+DataType File::data_type() const {
+  const DataType t = header.data_type();
+  if (t != DataType::unknown) return t;
+  // The file name's letter: esk20031029dmin.min -> d(efinitive).
+  std::string base = path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
+  base = to_upper(base.substr(0, base.find('.')));
+  for (std::string_view suffix : {"MIN", "SEC", "HOR", "DAY"}) {
+    if (base.size() > suffix.size() + 1 && base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      switch (base[base.size() - suffix.size() - 1]) {
+        case 'V': return DataType::variation;
+        case 'P': return DataType::provisional;
+        case 'Q': return DataType::quasi_definitive;
+        case 'D': return DataType::definitive;
+        default: return DataType::unknown;
+      }
+    }
+  }
+  return DataType::unknown;
+}
+
+ReadResult parse_text(std::string_view text, const std::string& name, const Sink& sink,
+                      const ReadOptions& options) {
+  Parser parser(name, sink, options);
+  std::size_t lineno = 0;
+  std::size_t pos = 0;
+  bool final_newline = true;
+  while (pos < text.size()) {
+    const void* nl = std::memchr(text.data() + pos, '\n', text.size() - pos);
+    const std::size_t end = nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - text.data()) : text.size();
+    if (!nl) final_newline = false;
+    if (!parser.line(text.substr(pos, end - pos), ++lineno)) break;
+    pos = end + 1;
+  }
+  parser.announce_header_if_needed();
+  return parser.finish(final_newline);
+}
+
+ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOptions& options) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    ReadResult r;
+    r.error = Error{path, 0, 0, "", std::strerror(errno)};
+    return r;
+  }
+  Parser parser(path, sink, options);
+  constexpr std::size_t kChunk = 1 << 20;
+  std::string buf;
+  buf.resize(kChunk + 4096);
+  std::size_t have = 0;  // bytes of an unfinished line carried over
+  std::size_t lineno = 0;
+  bool ok = true;
+  bool final_newline = true;
+  std::optional<Error> io_error;
+  for (;;) {
+    if (buf.size() - have < kChunk) buf.resize(have + kChunk);
+    const ssize_t got = ::read(fd, buf.data() + have, buf.size() - have);
+    if (got < 0) {
+      if (errno == EINTR) continue;
+      io_error = Error{path, lineno, 0, "", std::string("read failed: ") + std::strerror(errno)};
+      break;
+    }
+    const std::size_t total = have + static_cast<std::size_t>(got);
+    if (got == 0) {
+      if (total > 0) {
+        final_newline = false;
+        ok = parser.line(std::string_view(buf.data(), total), ++lineno);
+      }
+      break;
+    }
+    std::size_t pos = 0;
+    while (ok) {
+      const void* nl = std::memchr(buf.data() + pos, '\n', total - pos);
+      if (!nl) break;
+      const std::size_t end = static_cast<std::size_t>(static_cast<const char*>(nl) - buf.data());
+      ok = parser.line(std::string_view(buf.data() + pos, end - pos), ++lineno);
+      pos = end + 1;
+    }
+    if (!ok) break;
+    have = total - pos;
+    std::memmove(buf.data(), buf.data() + pos, have);
+  }
+  ::close(fd);
+  parser.announce_header_if_needed();
+  ReadResult r = parser.finish(final_newline);
+  if (io_error && !r.error) r.error = io_error;
+  return r;
+}
+
+ReadResult read_file(const std::string& path, File& out, const ReadOptions& options) {
+  out.path = path;
+  out.records.clear();
+  Sink sink;
+  sink.on_header = [&out](const Header& h) { out.header = h; };
+  sink.on_records = [&out](std::span<const Record> batch) {
+    out.records.insert(out.records.end(), batch.begin(), batch.end());
+  };
+  ReadResult r = read_stream(path, sink, options);
+  return r;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writer
+
+std::string standard_column_line(std::string_view iaga_code, const std::array<std::string, 4>& elements,
+                                 int element_count) {
+  std::string s = "DATE       TIME         DOY     ";
+  for (int i = 0; i < element_count; ++i) {
+    const std::string name = std::string(iaga_code) + elements[static_cast<std::size_t>(i)];
+    s += i + 1 < element_count ? pad(name, 10) : pad(name, 7);
+  }
+  s += '|';
+  return s;
+}
+
+void append_records(std::string& out, const Header& header, std::span<const Record> records,
+                    std::string_view line_end) {
+  std::int64_t cached_day = std::numeric_limits<std::int64_t>::min();
+  char date[16] = {};
+  int doy = 0;
+  const int n = header.layout.columns;
+  for (const Record& r : records) {
+    std::int64_t day = floor_div(r.time, kNsPerDay);
+    TimeNs in_day = r.time - day * kNsPerDay;
+    // 24:00:00.000 is written as the next day's 00:00:00.000: both name the same instant.
+    if (day != cached_day) {
+      const CivilDate c = civil_from_days(day);
+      fmt::format_to_n(date, sizeof date, "{:04d}-{:02d}-{:02d}", c.year, c.month, c.day);
+      doy = static_cast<int>(day_of_year(c));
+      cached_day = day;
+    }
+    const TimeNs secs = in_day / kNsPerSecond;
+    const int ms = static_cast<int>((in_day % kNsPerSecond) / 1'000'000);
+    fmt::format_to(std::back_inserter(out), "{} {:02d}:{:02d}:{:02d}.{:03d} {:03d}", std::string_view(date, 10),
+                   secs / 3600, secs / 60 % 60, secs % 60, ms, doy);
+    for (int i = 0; i < n; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      double v = r.value[k];
+      if (r.gap[k] != Gap::present) v = sentinel_value(r.gap[k]);
+      else if (!std::isfinite(v)) v = 99999.0;
+      fmt::format_to(std::back_inserter(out), "{:>{}.{}f}", v, header.layout.width[k], header.layout.decimals[k]);
+    }
+    out += line_end;
+  }
+}
+
+std::string write_text(const Header& header, std::span<const Record> records, const WriteOptions& options) {
+  const LineEnding le = options.line_ending.value_or(header.line_ending);
+  const std::string_view eol = le == LineEnding::crlf ? "\r\n" : "\n";
+  std::string out;
+  out.reserve(2048 + records.size() * 72);
+  for (const HeaderLine& h : header.lines) {
+    if (h.kind == HeaderLine::Kind::comment) {
+      out += " #";
+      out += pad(h.text, 67);
+    } else {
+      out += ' ';
+      out += pad(h.label, 23);
+      out += pad(h.text, 45);
+    }
+    out += '|';
+    out += eol;
+  }
+  out += header.column_line.empty()
+             ? standard_column_line(header.iaga_code(), header.elements, header.layout.columns)
+             : header.column_line;
+  out += eol;
+  append_records(out, header, records, eol);
+  if (!options.final_newline.value_or(header.final_newline) && out.size() >= eol.size())
+    out.resize(out.size() - eol.size());
+  return out;
+}
+
+}  // namespace moura::iaga
+
+namespace moura::iaga {
+
+std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& out) {
+  std::vector<const File*> order;
+  for (const File& f : files) order.push_back(&f);
+  std::stable_sort(order.begin(), order.end(), [](const File* a, const File* b) {
+    const TimeNs ta = a->records.empty() ? std::numeric_limits<TimeNs>::max() : a->records.front().time;
+    const TimeNs tb = b->records.empty() ? std::numeric_limits<TimeNs>::max() : b->records.front().time;
+    return ta < tb;
+  });
+  out = Joined{};
+  if (order.empty()) return std::nullopt;
+  out.first = order.front();
+  const Header& h0 = out.first->header;
+  std::size_t total = 0;
+  for (const File* f : order) total += f->records.size();
+  out.records.reserve(total);
+  for (const File* f : order) {
+    const Header& h = f->header;
+    if (h.layout.columns != h0.layout.columns || h.elements != h0.elements)
+      return Error{f->path, 0, 0, "Reported",
+                   fmt::format("elements {} differ from {}'s {}; files can only be joined when they match",
+                               h.reported(), out.first->path, h0.reported())};
+    if (to_upper(h.iaga_code()) != to_upper(h0.iaga_code()))
+      return Error{f->path, 0, 0, "IAGA Code",
+                   fmt::format("observatory {} differs from {}'s {}", h.iaga_code(), out.first->path,
+                               h0.iaga_code())};
+    std::size_t dropped = 0;
+    for (const Record& r : f->records) {
+      if (!out.records.empty() && r.time <= out.records.back().time) {
+        ++dropped;
+        continue;
+      }
+      out.records.push_back(r);
+    }
+    if (dropped > 0)
+      out.notes.push_back(fmt::format("{}: {} records overlap the files before it and were passed over",
+                                      f->path, dropped));
+  }
+  return std::nullopt;
+}
+
+}  // namespace moura::iaga

@@ -1,0 +1,149 @@
+// IAGA-2002: the exchange format of INTERMAGNET minute and second data (INTERMAGNET technical
+// manual, IAGA-2002 appendix). A streaming reader that tolerates what real files do when it is
+// unambiguous, and rejects, with file:line:column, what is not; and a writer whose records are
+// 70 characters with the `|` bars, so that a conformant file read and written again is identical.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "fusion/error.hpp"
+#include "fusion/time.hpp"
+
+namespace moura::iaga {
+
+enum class DataType { unknown, variation, provisional, quasi_definitive, definitive };
+std::string_view to_string(DataType type);
+
+enum class LineEnding { lf, crlf };
+
+// Why a value is absent. IAGA-2002 writes 99999.00 for a missing value and 88888.00 for an
+// element that was not recorded; files written "to the corresponding accuracy" carry 99999.90 and
+// 88888.80. The exact sentinel is kept so that a file is written back as it was read.
+enum class Gap : std::uint8_t {
+  present = 0,
+  missing,             // 99999.00
+  not_recorded,        // 88888.00
+  missing_tenths,      // 99999.90
+  not_recorded_tenths  // 88888.80
+};
+
+// One line of the header block, in file order: a `Label  value |` field or a ` # ...` comment.
+struct HeaderLine {
+  enum class Kind { field, comment } kind = Kind::field;
+  std::string label;  // fields: the label as written (trimmed); comments: empty
+  std::string text;   // fields: the value (trimmed); comments: the text after '#' (right-trimmed)
+};
+
+// How the data records of a file are laid out, learnt from its first record (so that files with
+// other column widths, such as Kyoto's ASY/SYM indices, are also written back as they were read).
+struct RecordLayout {
+  std::array<std::uint8_t, 4> width{13, 10, 10, 10};  // characters of each value after the DOY
+  std::array<std::uint8_t, 4> decimals{2, 2, 2, 2};
+  std::uint8_t columns = 4;
+};
+
+struct Header {
+  std::vector<HeaderLine> lines;
+  std::string column_line;               // the `DATE  TIME  DOY ...` line as read (no line end)
+  std::array<std::string, 4> columns{};  // column names as written, e.g. "ESKX"
+  std::array<std::string, 4> elements{}; // element names, upper case: "X", "D", "NUL", "SYM-H"
+  RecordLayout layout;
+  LineEnding line_ending = LineEnding::lf;
+  bool final_newline = true;
+
+  // Values of the standard fields (empty when absent or blank); labels match in any case.
+  std::string field(std::string_view label) const;
+  std::string iaga_code() const { return field("IAGA Code"); }
+  std::optional<double> number_field(std::string_view label) const;
+  // DECBAS comment: baseline declination in tenths of arc minutes (D of variation data is relative to it).
+  std::optional<double> decbas_tenth_arcmin() const;
+  // `#Start Time` and `#Duration-in-seconds` comments, when present.
+  std::optional<TimeNs> start_time() const;
+  std::optional<double> duration_s() const;
+  DataType data_type() const;          // from `Data Type` (variation, provisional, ...)
+  std::optional<double> interval_s() const;  // from `Data Interval Type` (or the duration comment)
+  std::string reported() const;        // the four elements joined, e.g. "XYZF", "UVWNUL"
+};
+
+struct Record {
+  TimeNs time = 0;
+  std::array<double, 4> value{};       // NaN where absent
+  std::array<Gap, 4> gap{};
+};
+
+struct File {
+  std::string path;
+  Header header;
+  std::vector<Record> records;
+  // Interval from the records (smallest step), else from the header; 0 when unknown.
+  double interval_s() const;
+  DataType data_type() const;          // the header's, else the file name's letter (v, p, q, d)
+};
+
+struct ReadOptions {
+  bool skip_bad = false;  // read past bad data lines; each one is reported in `skipped`
+};
+
+struct ReadResult {
+  std::optional<Error> error;   // set when the file could not be read as IAGA-2002
+  std::vector<Error> skipped;   // bad lines passed over (only with skip_bad)
+  explicit operator bool() const { return !error.has_value(); }
+};
+
+// Streaming reader: constant memory in the file's length. `on_header` is called once the column
+// line is reached; `on_records` with consecutive batches of records in file order.
+struct Sink {
+  std::function<void(const Header&)> on_header;
+  std::function<void(std::span<const Record>)> on_records;
+};
+ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOptions& options = {});
+
+// Parses text already in memory (`name` is used in messages).
+ReadResult parse_text(std::string_view text, const std::string& name, const Sink& sink,
+                      const ReadOptions& options = {});
+
+// Whole-file convenience.
+ReadResult read_file(const std::string& path, File& out, const ReadOptions& options = {});
+
+// True when the value is one of the IAGA-2002 gap sentinels; `gap` tells which.
+Gap classify_sentinel(double value);
+double sentinel_value(Gap gap);
+
+struct WriteOptions {
+  std::optional<LineEnding> line_ending;   // default: the header's
+  std::optional<bool> final_newline;       // default: the header's
+};
+
+// Writes a whole file. Header fields are ` Label(23) Value(45)|`, comments ` #Text(67)|`.
+std::string write_text(const Header& header, std::span<const Record> records,
+                       const WriteOptions& options = {});
+// Appends records only (no header) to `out`, as `write_text` lays them out.
+void append_records(std::string& out, const Header& header, std::span<const Record> records,
+                    std::string_view line_end);
+
+// The standard column line for a header's IAGA code and elements.
+std::string standard_column_line(std::string_view iaga_code, const std::array<std::string, 4>& elements,
+                                 int element_count);
+
+}  // namespace moura::iaga
+
+namespace moura::iaga {
+
+// Several files of one observatory (days, say) as one series in time order. The files are ordered
+// by their first record; a record at or before the last one taken (an overlap) is passed over and
+// counted in `notes`. Files whose elements differ cannot be joined: an Error names the file.
+struct Joined {
+  const File* first = nullptr;   // the file whose header describes the series
+  std::vector<Record> records;
+  std::vector<std::string> notes;
+};
+std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& out);
+
+}  // namespace moura::iaga

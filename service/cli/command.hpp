@@ -1,0 +1,13 @@
+// Subcommands of the one `moura` executable. Each group adds its subcommands to the app; the
+// subcommand that runs stores its exit code: 0 ok, 1 runtime failure, 2 bad input or usage.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace moura::cli {
+
+enum Exit : int { kOk = 0, kFailure = 1, kBadInput = 2 };
+
+void add_iaga_commands(CLI::App& app, int& exit_code);
+
+}  // namespace moura::cli

@@ -1,0 +1,328 @@
+// `moura iaga info | dump | convert`: the IAGA-2002 tools.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "intermagnet/frame.hpp"
+#include "intermagnet/iaga2002.hpp"
+#include "service/cli/command.hpp"
+
+namespace moura::cli {
+
+namespace {
+
+using iaga::File;
+
+struct Loaded {
+  std::vector<File> files;
+  bool ok = true;
+};
+
+// Reads every file; a bad one prints its located error. With --skip-bad, every skipped line is named.
+Loaded load(const std::vector<std::string>& paths, bool skip_bad) {
+  Loaded l;
+  l.files.resize(paths.size());
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    const iaga::ReadResult r = iaga::read_file(paths[i], l.files[i], {.skip_bad = skip_bad});
+    for (const Error& e : r.skipped) fmt::print(stderr, "skipped {}\n", e.to_string());
+    if (!r) {
+      fmt::print(stderr, "{}\n", r.error->to_string());
+      l.ok = false;
+    }
+  }
+  return l;
+}
+
+void put_value(std::string& out, double v, int decimals, bool json) {
+  if (!std::isfinite(v)) {
+    if (json) out += "null";
+    return;  // CSV: an empty field
+  }
+  fmt::format_to(std::back_inserter(out), "{:.{}f}", v, decimals);
+}
+
+int max_decimals(const iaga::Header& h) {
+  int d = 0;
+  for (int i = 0; i < h.layout.columns; ++i) d = std::max<int>(d, h.layout.decimals[static_cast<std::size_t>(i)]);
+  return d;
+}
+
+bool flush(std::string& buf, bool force) {
+  if (buf.size() < (1u << 20) && !force) return true;
+  const bool ok = std::fwrite(buf.data(), 1, buf.size(), stdout) == buf.size();
+  buf.clear();
+  return ok;
+}
+
+int run_dump(const std::vector<std::string>& paths, const std::string& frame, const std::string& format,
+             bool skip_bad) {
+  Loaded l = load(paths, skip_bad);
+  if (!l.ok) return kBadInput;
+  iaga::Joined joined;
+  if (auto e = iaga::join_in_time_order(l.files, joined)) {
+    fmt::print(stderr, "{}\n", e->to_string());
+    return kBadInput;
+  }
+  for (const std::string& n : joined.notes) fmt::print(stderr, "note: {}\n", n);
+  if (!joined.first) return kOk;
+  const iaga::Header& h = joined.first->header;
+  const bool json = format == "json";
+  const int decimals = max_decimals(h);
+  std::string buf;
+  buf.reserve(1u << 21);
+  if (frame == "xyz") {
+    iaga::XyzConverter conv;
+    if (auto e = iaga::XyzConverter::make(h, joined.first->data_type(), joined.first->path, conv)) {
+      fmt::print(stderr, "{}\n", e->to_string());
+      return kBadInput;
+    }
+    const std::string s_name = conv.scalar() == iaga::Scalar::g ? "G" : "F";
+    if (!json) buf += fmt::format("time,X,Y,Z,{}\n", s_name);
+    for (const iaga::Record& r : joined.records) {
+      const iaga::XyzSample x = conv.convert(r);
+      if (json) {
+        buf += "{\"time\":\"";
+        append_iso8601(buf, x.time);
+        buf += "\",\"X\":";
+        put_value(buf, x.x, decimals, true);
+        buf += ",\"Y\":";
+        put_value(buf, x.y, decimals, true);
+        buf += ",\"Z\":";
+        put_value(buf, x.z, decimals, true);
+        buf += ",\"" + s_name + "\":";
+        put_value(buf, x.s, decimals, true);
+        buf += "}\n";
+      } else {
+        append_iso8601(buf, x.time);
+        for (double v : {x.x, x.y, x.z, x.s}) {
+          buf += ',';
+          put_value(buf, v, decimals, false);
+        }
+        buf += '\n';
+      }
+      if (!flush(buf, false)) return kFailure;
+    }
+  } else {
+    const int n = h.layout.columns;
+    if (!json) {
+      buf += "time";
+      for (int i = 0; i < n; ++i) buf += "," + h.elements[static_cast<std::size_t>(i)];
+      buf += '\n';
+    }
+    for (const iaga::Record& r : joined.records) {
+      if (json) {
+        buf += "{\"time\":\"";
+        append_iso8601(buf, r.time);
+        buf += '"';
+      } else {
+        append_iso8601(buf, r.time);
+      }
+      for (int i = 0; i < n; ++i) {
+        const auto k = static_cast<std::size_t>(i);
+        if (json) buf += ",\"" + h.elements[k] + "\":";
+        else buf += ',';
+        put_value(buf, r.value[k], h.layout.decimals[k], json);
+      }
+      buf += json ? "}\n" : "\n";
+      if (!flush(buf, false)) return kFailure;
+    }
+  }
+  return flush(buf, true) && std::fflush(stdout) == 0 ? kOk : kFailure;
+}
+
+nlohmann::json number_or_null(const std::optional<double>& v) {
+  return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
+}
+
+int run_info(const std::vector<std::string>& paths, bool skip_bad) {
+  int rc = kOk;
+  for (const std::string& path : paths) {
+    File f;
+    const iaga::ReadResult r = iaga::read_file(path, f, {.skip_bad = skip_bad});
+    for (const Error& e : r.skipped) fmt::print(stderr, "skipped {}\n", e.to_string());
+    if (!r) {
+      fmt::print(stderr, "{}\n", r.error->to_string());
+      rc = kBadInput;
+      continue;
+    }
+    const iaga::Header& h = f.header;
+    nlohmann::json j;
+    j["file"] = path;
+    j["iaga_code"] = h.iaga_code();
+    j["station"] = h.field("Station Name");
+    j["source"] = h.field("Source of Data");
+    j["latitude"] = number_or_null(h.number_field("Geodetic Latitude"));
+    j["longitude"] = number_or_null(h.number_field("Geodetic Longitude"));
+    j["elevation"] = number_or_null(h.number_field("Elevation"));
+    j["reported"] = h.reported();
+    j["sensor_orientation"] = h.field("Sensor Orientation");
+    j["data_type"] = std::string(iaga::to_string(f.data_type()));
+    const double interval = f.interval_s();
+    j["interval_s"] = interval > 0 ? nlohmann::json(interval) : nlohmann::json(nullptr);
+    j["first"] = f.records.empty() ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(f.records.front().time));
+    j["last"] = f.records.empty() ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(f.records.back().time));
+    j["records"] = f.records.size();
+    nlohmann::json missing = nlohmann::json::object(), not_recorded = nlohmann::json::object();
+    for (int i = 0; i < h.layout.columns; ++i) {
+      const auto k = static_cast<std::size_t>(i);
+      std::size_t m = 0, nr = 0;
+      for (const iaga::Record& rec : f.records) {
+        if (rec.gap[k] == iaga::Gap::present) continue;
+        ++m;
+        if (rec.gap[k] == iaga::Gap::not_recorded || rec.gap[k] == iaga::Gap::not_recorded_tenths) ++nr;
+      }
+      missing[h.elements[k]] = m;
+      not_recorded[h.elements[k]] = nr;
+    }
+    j["missing"] = missing;
+    j["not_recorded"] = not_recorded;
+    j["decbas_tenth_arcmin"] = number_or_null(h.decbas_tenth_arcmin());
+    j["publication_date"] = h.field("Publication Date");
+    j["line_ending"] = h.line_ending == iaga::LineEnding::crlf ? "crlf" : "lf";
+    if (auto st = h.start_time()) j["start_time"] = format_iso8601(*st);
+    if (auto d = h.duration_s()) j["duration_s"] = *d;
+    if (!r.skipped.empty()) j["skipped_lines"] = r.skipped.size();
+    fmt::print("{}\n", j.dump());
+  }
+  return rc;
+}
+
+// The header of a converted series: elements X Y Z and the scalar, the standard layout.
+iaga::Header xyz_header(const iaga::Header& in, const iaga::XyzConverter& conv) {
+  iaga::Header h = in;
+  const std::string scalar = conv.scalar() == iaga::Scalar::none ? "NUL" : std::string(iaga::to_string(conv.scalar()));
+  h.elements = {"X", "Y", "Z", scalar};
+  for (iaga::HeaderLine& l : h.lines)
+    if (l.kind == iaga::HeaderLine::Kind::field && (l.label == "Reported" || l.label == "REPORTED" ||
+                                                     l.label == "reported"))
+      l.text = "XYZ" + scalar;
+  // D was relative to DECBAS; once in X Y Z that baseline no longer applies.
+  std::erase_if(h.lines, [&](const iaga::HeaderLine& l) {
+    return conv.baseline_declination_rad() != 0 && l.kind == iaga::HeaderLine::Kind::comment &&
+           l.text.find("DECBAS") != std::string::npos;
+  });
+  if (conv.native() != "XYZ")
+    h.lines.push_back({iaga::HeaderLine::Kind::comment, {},
+                       fmt::format(" X Y Z computed by moura from {}{}", conv.native(),
+                                   conv.baseline_declination_rad() != 0 ? " and DECBAS" : "")});
+  h.column_line.clear();
+  const int d = max_decimals(in);
+  h.layout = iaga::RecordLayout{};
+  h.layout.decimals = {static_cast<std::uint8_t>(d), static_cast<std::uint8_t>(d), static_cast<std::uint8_t>(d),
+                       static_cast<std::uint8_t>(d)};
+  h.layout.width = {static_cast<std::uint8_t>(10 + 3), 10, 10, 10};
+  return h;
+}
+
+int run_convert(const std::vector<std::string>& paths, const std::string& out_path, const std::string& frame,
+                const std::string& line_ending, bool skip_bad) {
+  Loaded l = load(paths, skip_bad);
+  if (!l.ok) return kBadInput;
+  iaga::Joined joined;
+  if (auto e = iaga::join_in_time_order(l.files, joined)) {
+    fmt::print(stderr, "{}\n", e->to_string());
+    return kBadInput;
+  }
+  for (const std::string& n : joined.notes) fmt::print(stderr, "note: {}\n", n);
+  if (!joined.first) return kBadInput;
+  iaga::WriteOptions wo;
+  if (line_ending == "lf") wo.line_ending = iaga::LineEnding::lf;
+  if (line_ending == "crlf") wo.line_ending = iaga::LineEnding::crlf;
+  std::string text;
+  if (frame == "xyz") {
+    iaga::XyzConverter conv;
+    if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path, conv)) {
+      fmt::print(stderr, "{}\n", e->to_string());
+      return kBadInput;
+    }
+    const iaga::Header h = xyz_header(joined.first->header, conv);
+    std::vector<iaga::Record> recs;
+    recs.reserve(joined.records.size());
+    for (const iaga::Record& r : joined.records) {
+      const iaga::XyzSample x = conv.convert(r);
+      iaga::Record o;
+      o.time = x.time;
+      o.value = {x.x, x.y, x.z, x.s};
+      for (std::size_t k = 0; k < 4; ++k)
+        o.gap[k] = std::isfinite(o.value[k]) ? iaga::Gap::present : iaga::Gap::missing;
+      if (conv.scalar() == iaga::Scalar::none) o.gap[3] = iaga::Gap::not_recorded;
+      recs.push_back(o);
+    }
+    text = iaga::write_text(h, recs, wo);
+  } else {
+    text = iaga::write_text(joined.first->header, joined.records, wo);
+  }
+  // Write beside the target and rename: a failed write never leaves a half file in its place.
+  const std::string tmp = out_path + ".part";
+  {
+    std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
+    os.write(text.data(), static_cast<std::streamsize>(text.size()));
+    os.close();
+    if (!os) {
+      fmt::print(stderr, "{}: cannot write\n", out_path);
+      std::error_code ec;
+      std::filesystem::remove(tmp, ec);
+      return kFailure;
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, out_path, ec);
+  if (ec) {
+    fmt::print(stderr, "{}: {}\n", out_path, ec.message());
+    return kFailure;
+  }
+  return kOk;
+}
+
+}  // namespace
+
+void add_iaga_commands(CLI::App& app, int& exit_code) {
+  CLI::App* iaga = app.add_subcommand("iaga", "IAGA-2002 tools: info, dump, convert");
+  iaga->require_subcommand(1);
+
+  struct Options {
+    std::vector<std::string> files;
+    std::string frame = "native";
+    std::string format = "csv";
+    std::string out;
+    std::string line_ending = "keep";
+    bool skip_bad = false;
+  };
+  auto opt = std::make_shared<Options>();
+
+  CLI::App* info = iaga->add_subcommand("info", "JSON metadata of each file, one object a line");
+  info->add_option("files", opt->files, "IAGA-2002 files")->required()->check(CLI::ExistingFile);
+  info->add_flag("--skip-bad", opt->skip_bad, "read past bad data lines, naming each one on stderr");
+  info->callback([opt, &exit_code] { exit_code = run_info(opt->files, opt->skip_bad); });
+
+  CLI::App* dump = iaga->add_subcommand(
+      "dump", "one record a line: ISO 8601 time, then the native elements or X,Y,Z,F (G where the file has G); "
+              "several files are joined in time order; missing values are empty (CSV) or null (JSON)");
+  dump->add_option("files", opt->files, "IAGA-2002 files")->required()->check(CLI::ExistingFile);
+  dump->add_option("--frame", opt->frame, "native elements, or X Y Z (north, east, down)")
+      ->check(CLI::IsMember({"native", "xyz"}));
+  dump->add_option("--format", opt->format, "csv or json (one object a line)")->check(CLI::IsMember({"csv", "json"}));
+  dump->add_flag("--skip-bad", opt->skip_bad, "read past bad data lines, naming each one on stderr");
+  dump->callback([opt, &exit_code] { exit_code = run_dump(opt->files, opt->frame, opt->format, opt->skip_bad); });
+
+  CLI::App* convert = iaga->add_subcommand("convert", "write IAGA-2002 (files joined in time order)");
+  convert->add_option("files", opt->files, "IAGA-2002 files")->required()->check(CLI::ExistingFile);
+  convert->add_option("--out", opt->out, "output file")->required();
+  convert->add_option("--frame", opt->frame, "keep the native elements, or convert to XYZ")
+      ->check(CLI::IsMember({"native", "xyz"}));
+  convert->add_option("--line-ending", opt->line_ending, "keep (the first file's), lf or crlf")
+      ->check(CLI::IsMember({"keep", "lf", "crlf"}));
+  convert->add_flag("--skip-bad", opt->skip_bad, "read past bad data lines, naming each one on stderr");
+  convert->callback([opt, &exit_code] {
+    exit_code = run_convert(opt->files, opt->out, opt->frame, opt->line_ending, opt->skip_bad);
+  });
+}
+
+}  // namespace moura::cli

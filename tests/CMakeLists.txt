@@ -1,0 +1,35 @@
+# Tests mirror the source tree: tests/<layer>/<name>_test.cpp, one executable each, found by glob,
+# linked to the layer they test. Real observatory data come from ../shared/data (MOURA_SHARED_DIR);
+# a test that needs them says that it skipped when they are absent.
+include(GoogleTest)
+
+set(MOURA_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The shared folder with data/ and reference/")
+
+# moura_add_test_dir(<dir> <label> <libraries...>)
+function(moura_add_test_dir dir label)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cpp)
+  foreach(src ${sources})
+    get_filename_component(name ${src} NAME_WE)
+    set(target ${dir}_${name})
+    add_executable(${target} ${src})
+    target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main moura_test_support)
+    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60
+                         PROPERTIES LABELS "${label}" ENVIRONMENT "MOURA_BINARY=$<TARGET_FILE:moura>")
+  endforeach()
+endfunction()
+
+add_library(moura_test_support INTERFACE)
+target_include_directories(moura_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+target_compile_definitions(moura_test_support INTERFACE
+  MOURA_SHARED_DIR="${MOURA_SHARED_DIR}"
+  MOURA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
+  MOURA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  MOURA_BINARY_DIR="${PROJECT_BINARY_DIR}")
+
+moura_add_test_dir(intermagnet unit moura_intermagnet)
+moura_add_test_dir(fusion unit moura_fusion moura_intermagnet)
+moura_add_test_dir(service integration moura_service)
+
+if(MOURA_FUZZ_TESTS)
+  add_subdirectory(fuzz)
+endif()
