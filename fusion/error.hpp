@@ -9,10 +9,10 @@
 namespace moura {
 
 struct Error {
-  std::string file;       // path, or "<stdin>", or empty when not from a file
-  std::size_t line = 0;   // 1-based; 0 when not applicable
-  std::size_t column = 0; // 1-based; 0 when not applicable
-  std::string field;      // the field, header or key concerned; may be empty
+  std::string file;        // path, or "<stdin>", or empty when not from a file
+  std::size_t line = 0;    // 1-based; 0 when not applicable
+  std::size_t column = 0;  // 1-based; 0 when not applicable
+  std::string field;       // the field, header or key concerned; may be empty
   std::string reason;
 
   std::string to_string() const {

@@ -14,8 +14,7 @@ std::optional<std::int64_t> days_from_civil(CivilDate date) {
 
 CivilDate civil_from_days(std::int64_t days) {
   const chr::year_month_day ymd{chr::sys_days{chr::days{days}}};
-  return {static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()),
-          static_cast<unsigned>(ymd.day())};
+  return {static_cast<int>(ymd.year()), static_cast<unsigned>(ymd.month()), static_cast<unsigned>(ymd.day())};
 }
 
 unsigned day_of_year(CivilDate date) {
@@ -43,8 +42,8 @@ bool digits(std::string_view s, std::size_t pos, std::size_t n, int& out) {
 std::optional<TimeNs> parse_iso8601(std::string_view s) {
   int y, mo, d, h, mi, se;
   if (!digits(s, 0, 4, y) || s.size() < 19 || s[4] != '-' || !digits(s, 5, 2, mo) || s[7] != '-' ||
-      !digits(s, 8, 2, d) || (s[10] != 'T' && s[10] != ' ') || !digits(s, 11, 2, h) ||
-      s[13] != ':' || !digits(s, 14, 2, mi) || s[16] != ':' || !digits(s, 17, 2, se))
+      !digits(s, 8, 2, d) || (s[10] != 'T' && s[10] != ' ') || !digits(s, 11, 2, h) || s[13] != ':' ||
+      !digits(s, 14, 2, mi) || s[16] != ':' || !digits(s, 17, 2, se))
     return std::nullopt;
   if (h > 24 || mi > 59 || se > 59 || (h == 24 && (mi != 0 || se != 0))) return std::nullopt;
   std::size_t pos = 19;
@@ -60,7 +59,8 @@ std::optional<TimeNs> parse_iso8601(std::string_view s) {
       ++pos;
     }
     if (n == 0) return std::nullopt;
-    for (; n < 9; ++n) frac *= 10;
+    for (; n < 9; ++n)
+      frac *= 10;
   }
   if (pos < s.size() && s[pos] == 'Z') ++pos;
   if (pos != s.size()) return std::nullopt;

@@ -21,9 +21,12 @@ int index_of(const Header& h, std::string_view element) {
 
 std::string_view to_string(Scalar s) {
   switch (s) {
-    case Scalar::f: return "F";
-    case Scalar::g: return "G";
-    case Scalar::none: break;
+    case Scalar::f:
+      return "F";
+    case Scalar::g:
+      return "G";
+    case Scalar::none:
+      break;
   }
   return "";
 }
@@ -47,10 +50,14 @@ std::optional<Error> XyzConverter::make(const Header& h, DataType data_type, con
                              h.reported())};
   }
   const int f = index_of(h, "F"), s = index_of(h, "S"), g = index_of(h, "G");
-  if (f >= 0) c.s_ = f, c.scalar_ = Scalar::f;
-  else if (s >= 0) c.s_ = s, c.scalar_ = Scalar::f;  // S: an independent scalar measurement of F
-  else if (g >= 0) c.s_ = g, c.scalar_ = Scalar::g;
-  else c.s_ = -1, c.scalar_ = Scalar::none;
+  if (f >= 0)
+    c.s_ = f, c.scalar_ = Scalar::f;
+  else if (s >= 0)
+    c.s_ = s, c.scalar_ = Scalar::f;  // S: an independent scalar measurement of F
+  else if (g >= 0)
+    c.s_ = g, c.scalar_ = Scalar::g;
+  else
+    c.s_ = -1, c.scalar_ = Scalar::none;
   if (data_type == DataType::variation)
     if (auto decbas = h.decbas_tenth_arcmin()) c.d0_ = *decbas / 10.0 * kArcMinute;
   out = c;
@@ -89,7 +96,8 @@ XyzSample XyzConverter::convert(const Record& r) const {
 
 void XyzConverter::convert(std::span<const Record> in, std::vector<XyzSample>& out) const {
   out.reserve(out.size() + in.size());
-  for (const Record& r : in) out.push_back(convert(r));
+  for (const Record& r : in)
+    out.push_back(convert(r));
 }
 
 Provenance provenance_of(const File& file) {

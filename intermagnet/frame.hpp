@@ -28,7 +28,7 @@ struct Provenance {
   std::string observatory;  // IAGA code
   DataType data_type = DataType::unknown;
   double interval_s = 0;
-  std::string source;       // `Source of Data`, and the file it was read from
+  std::string source;  // `Source of Data`, and the file it was read from
 };
 
 // The conversion of one file's native elements, chosen from its header.
@@ -55,7 +55,7 @@ class XyzConverter {
   enum class Kind { xyz, hdz, hez, dhi } kind_ = Kind::xyz;
   int a_ = 0, b_ = 1, c_ = 2, s_ = 3;  // indices of (X|H|D), (Y|D|E|H), (Z|I), scalar
   Scalar scalar_ = Scalar::none;
-  double d0_ = 0;                       // baseline declination, rad
+  double d0_ = 0;  // baseline declination, rad
   std::string native_;
 };
 

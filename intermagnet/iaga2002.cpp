@@ -19,34 +19,43 @@ namespace {
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr std::size_t kBatch = 4096;
 
-constexpr std::array<double, 19> kPow10 = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,
-                                           1e7,  1e8,  1e9,  1e10, 1e11, 1e12, 1e13,
-                                           1e14, 1e15, 1e16, 1e17, 1e18};
+constexpr std::array<double, 19> kPow10 = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8, 1e9,
+                                           1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18};
 
 // The labels of IAGA-2002's header block (the twelve mandatory ones and Publication Date).
 constexpr std::array<std::string_view, 13> kKnownLabels = {
-    "Format",           "Source of Data",     "Station Name",      "IAGA Code",
-    "Geodetic Latitude", "Geodetic Longitude", "Elevation",         "Reported",
-    "Sensor Orientation", "Digital Sampling", "Data Interval Type", "Data Type",
+    "Format",           "Source of Data",     "Station Name",
+    "IAGA Code",        "Geodetic Latitude",  "Geodetic Longitude",
+    "Elevation",        "Reported",           "Sensor Orientation",
+    "Digital Sampling", "Data Interval Type", "Data Type",
     "Publication Date"};
 
-bool is_blank(char c) { return c == ' ' || c == '\t'; }
-bool is_digit(char c) { return c >= '0' && c <= '9'; }
+bool is_blank(char c) {
+  return c == ' ' || c == '\t';
+}
+bool is_digit(char c) {
+  return c >= '0' && c <= '9';
+}
 
 std::string_view trim(std::string_view s) {
   std::size_t b = 0, e = s.size();
-  while (b < e && (is_blank(s[b]) || s[b] == '\0')) ++b;
-  while (e > b && (is_blank(s[e - 1]) || s[e - 1] == '\0')) --e;
+  while (b < e && (is_blank(s[b]) || s[b] == '\0'))
+    ++b;
+  while (e > b && (is_blank(s[e - 1]) || s[e - 1] == '\0'))
+    --e;
   return s.substr(b, e - b);
 }
 
 std::string_view rtrim(std::string_view s) {
   std::size_t e = s.size();
-  while (e > 0 && (is_blank(s[e - 1]) || s[e - 1] == '\0')) --e;
+  while (e > 0 && (is_blank(s[e - 1]) || s[e - 1] == '\0'))
+    --e;
   return s.substr(0, e);
 }
 
-char upper(char c) { return static_cast<char>(std::toupper(static_cast<unsigned char>(c))); }
+char upper(char c) {
+  return static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+}
 
 bool iequals(std::string_view a, std::string_view b) {
   if (a.size() != b.size()) return false;
@@ -61,7 +70,8 @@ bool istarts_with(std::string_view s, std::string_view prefix) {
 
 std::string to_upper(std::string_view s) {
   std::string out(s);
-  for (char& c : out) c = upper(c);
+  for (char& c : out)
+    c = upper(c);
   return out;
 }
 
@@ -267,7 +277,8 @@ class Parser {
         while (i < body.size() && j < label.size()) {
           if (is_blank(label[j])) {
             if (!is_blank(body[i])) break;
-            while (i < body.size() && is_blank(body[i])) ++i;
+            while (i < body.size() && is_blank(body[i]))
+              ++i;
             ++j;
           } else if (upper(body[i]) == upper(label[j])) {
             ++i;
@@ -285,8 +296,8 @@ class Parser {
       }
       if (!known) {
         if (raw[0] != ' ')
-          return fail(lineno, 1, "", fmt::format("not an IAGA-2002 header line: '{}'",
-                                                 std::string(t.substr(0, 40))));
+          return fail(lineno, 1, "",
+                      fmt::format("not an IAGA-2002 header line: '{}'", std::string(t.substr(0, 40))));
         const std::size_t gap = body.find("  ");
         h.label = std::string(trim(body.substr(0, gap)));
         h.text = gap == std::string_view::npos ? std::string() : std::string(trim(body.substr(gap)));
@@ -305,9 +316,11 @@ class Parser {
     header_.column_line = std::string(rtrim(raw));
     std::vector<std::string_view> tokens;
     for (std::size_t i = 0; i < body.size();) {
-      while (i < body.size() && (is_blank(body[i]) || body[i] == '\0')) ++i;
+      while (i < body.size() && (is_blank(body[i]) || body[i] == '\0'))
+        ++i;
       const std::size_t b = i;
-      while (i < body.size() && !is_blank(body[i]) && body[i] != '\0') ++i;
+      while (i < body.size() && !is_blank(body[i]) && body[i] != '\0')
+        ++i;
       if (i > b) tokens.push_back(body.substr(b, i - b));
     }
     if (tokens.size() < 3 || !iequals(tokens[1], "TIME") || !iequals(tokens[2], "DOY"))
@@ -366,7 +379,8 @@ class Parser {
     }
     p += 10;
     if (p == e || !is_blank(*p)) return bad_record(lineno, col(p), "TIME", "expected a blank after the date");
-    while (p < e && is_blank(*p)) ++p;
+    while (p < e && is_blank(*p))
+      ++p;
 
     // TIME: HH:MM:SS[.fff]
     const char* tstart = p;
@@ -386,18 +400,22 @@ class Parser {
         }
         ++p;
       }
-      for (; n < 9; ++n) frac *= 10;
+      for (; n < 9; ++n)
+        frac *= 10;
     }
     if (hh > 24 || mm > 59 || ss > 59 || (hh == 24 && (mm != 0 || ss != 0 || frac != 0)))
       return bad_record(lineno, col(tstart), "TIME",
-                        fmt::format("{} is not a time of day", std::string_view(tstart, static_cast<std::size_t>(p - tstart))));
+                        fmt::format("{} is not a time of day",
+                                    std::string_view(tstart, static_cast<std::size_t>(p - tstart))));
     if (p < e && !is_blank(*p)) return bad_record(lineno, col(p), "TIME", "expected a time HH:MM:SS.sss");
-    while (p < e && is_blank(*p)) ++p;
+    while (p < e && is_blank(*p))
+      ++p;
 
     // DOY
     const char* dstart = p;
     int doy = 0;
-    while (p < e && is_digit(*p) && p - dstart < 4) doy = doy * 10 + (*p++ - '0');
+    while (p < e && is_digit(*p) && p - dstart < 4)
+      doy = doy * 10 + (*p++ - '0');
     if (p == dstart || (p < e && !is_blank(*p)))
       return bad_record(lineno, col(dstart), "DOY", "expected the day of the year");
     if (doy != cached_doy_)
@@ -407,20 +425,22 @@ class Parser {
     const char* prev_end = p;
 
     Record r;
-    r.time = cached_days_ * kNsPerDay +
-             (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond + frac;
+    r.time = cached_days_ * kNsPerDay + (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond + frac;
     RecordLayout layout;
     int n = 0;
     for (; n < 4; ++n) {
-      while (p < e && (is_blank(*p) || *p == '\0')) ++p;
+      while (p < e && (is_blank(*p) || *p == '\0'))
+        ++p;
       if (p == e) break;
       const char* vstart = p;
       const Number num = parse_number(p, e);
       if (num.end == nullptr || (num.end < e && !is_blank(*num.end) && *num.end != '\0' && *num.end != '|')) {
         const char* q = p;
-        while (q < e && !is_blank(*q)) ++q;
+        while (q < e && !is_blank(*q))
+          ++q;
         return bad_record(lineno, col(vstart), element_name(n),
-                          fmt::format("'{}' is not a number", std::string_view(vstart, static_cast<std::size_t>(q - vstart))));
+                          fmt::format("'{}' is not a number",
+                                      std::string_view(vstart, static_cast<std::size_t>(q - vstart))));
       }
       if (!std::isfinite(num.value))
         return bad_record(lineno, col(vstart), element_name(n), "value out of range");
@@ -432,7 +452,8 @@ class Parser {
       prev_end = p;
       if (p < e && *p == '|') break;
     }
-    while (p < e && (is_blank(*p) || *p == '\0' || *p == '|')) ++p;
+    while (p < e && (is_blank(*p) || *p == '\0' || *p == '|'))
+      ++p;
     if (p != e) return bad_record(lineno, col(p), "", "more than four values in a data record");
     if (n == 3 && element_count_ == 4 && header_.elements[3] == "NUL") {
       r.value[3] = kNaN;  // an omitted NUL column: nothing was ever there
@@ -494,11 +515,16 @@ class Parser {
 
 std::string_view to_string(DataType type) {
   switch (type) {
-    case DataType::variation: return "variation";
-    case DataType::provisional: return "provisional";
-    case DataType::quasi_definitive: return "quasi-definitive";
-    case DataType::definitive: return "definitive";
-    case DataType::unknown: break;
+    case DataType::variation:
+      return "variation";
+    case DataType::provisional:
+      return "provisional";
+    case DataType::quasi_definitive:
+      return "quasi-definitive";
+    case DataType::definitive:
+      return "definitive";
+    case DataType::unknown:
+      break;
   }
   return "unknown";
 }
@@ -514,11 +540,16 @@ Gap classify_sentinel(double v) {
 
 double sentinel_value(Gap gap) {
   switch (gap) {
-    case Gap::missing: return 99999.0;
-    case Gap::not_recorded: return 88888.0;
-    case Gap::missing_tenths: return 99999.9;
-    case Gap::not_recorded_tenths: return 88888.8;
-    case Gap::present: break;
+    case Gap::missing:
+      return 99999.0;
+    case Gap::not_recorded:
+      return 88888.0;
+    case Gap::missing_tenths:
+      return 99999.9;
+    case Gap::not_recorded_tenths:
+      return 88888.8;
+    case Gap::present:
+      break;
   }
   return 99999.0;
 }
@@ -592,7 +623,8 @@ std::optional<TimeNs> Header::start_time() const {
   if (auto t = parse_iso8601(s.substr(0, sp))) return t;
   if (sp == 10) {
     const std::string_view rest = trim(s.substr(sp));
-    const std::string joined = std::string(s.substr(0, 10)) + "T" + std::string(rest.substr(0, rest.find_first_of(" \t")));
+    const std::string joined =
+        std::string(s.substr(0, 10)) + "T" + std::string(rest.substr(0, rest.find_first_of(" \t")));
     return parse_iso8601(joined);
   }
   return std::nullopt;
@@ -629,7 +661,8 @@ std::optional<double> Header::interval_s() const {
       std::size_t b = at;
       if (b > 0 && (t[b - 1] == '-' || t[b - 1] == ' ')) --b;
       std::size_t d = b;
-      while (d > 0 && is_digit(t[d - 1])) --d;
+      while (d > 0 && is_digit(t[d - 1]))
+        --d;
       double count = 1;
       if (d < b) count = std::stod(t.substr(d, b - d));
       return count * u.seconds;
@@ -642,7 +675,8 @@ std::optional<double> Header::interval_s() const {
 
 std::string Header::reported() const {
   std::string s;
-  for (int i = 0; i < layout.columns && i < 4; ++i) s += elements[static_cast<std::size_t>(i)];
+  for (int i = 0; i < layout.columns && i < 4; ++i)
+    s += elements[static_cast<std::size_t>(i)];
   if (s.empty()) s = to_upper(trim(field("Reported")));
   return s;
 }
@@ -661,16 +695,23 @@ DataType File::data_type() const {
   const DataType t = header.data_type();
   if (t != DataType::unknown) return t;
   // The file name's letter: esk20031029dmin.min -> d(efinitive).
-  std::string base = path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
+  std::string base =
+      path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
   base = to_upper(base.substr(0, base.find('.')));
   for (std::string_view suffix : {"MIN", "SEC", "HOR", "DAY"}) {
-    if (base.size() > suffix.size() + 1 && base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0) {
+    if (base.size() > suffix.size() + 1 &&
+        base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0) {
       switch (base[base.size() - suffix.size() - 1]) {
-        case 'V': return DataType::variation;
-        case 'P': return DataType::provisional;
-        case 'Q': return DataType::quasi_definitive;
-        case 'D': return DataType::definitive;
-        default: return DataType::unknown;
+        case 'V':
+          return DataType::variation;
+        case 'P':
+          return DataType::provisional;
+        case 'Q':
+          return DataType::quasi_definitive;
+        case 'D':
+          return DataType::definitive;
+        default:
+          return DataType::unknown;
       }
     }
   }
@@ -685,7 +726,8 @@ ReadResult parse_text(std::string_view text, const std::string& name, const Sink
   bool final_newline = true;
   while (pos < text.size()) {
     const void* nl = std::memchr(text.data() + pos, '\n', text.size() - pos);
-    const std::size_t end = nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - text.data()) : text.size();
+    const std::size_t end =
+        nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - text.data()) : text.size();
     if (!nl) final_newline = false;
     if (!parser.line(text.substr(pos, end - pos), ++lineno)) break;
     pos = end + 1;
@@ -789,14 +831,17 @@ void append_records(std::string& out, const Header& header, std::span<const Reco
     }
     const TimeNs secs = in_day / kNsPerSecond;
     const int ms = static_cast<int>((in_day % kNsPerSecond) / 1'000'000);
-    fmt::format_to(std::back_inserter(out), "{} {:02d}:{:02d}:{:02d}.{:03d} {:03d}", std::string_view(date, 10),
-                   secs / 3600, secs / 60 % 60, secs % 60, ms, doy);
+    fmt::format_to(std::back_inserter(out), "{} {:02d}:{:02d}:{:02d}.{:03d} {:03d}",
+                   std::string_view(date, 10), secs / 3600, secs / 60 % 60, secs % 60, ms, doy);
     for (int i = 0; i < n; ++i) {
       const auto k = static_cast<std::size_t>(i);
       double v = r.value[k];
-      if (r.gap[k] != Gap::present) v = sentinel_value(r.gap[k]);
-      else if (!std::isfinite(v)) v = 99999.0;
-      fmt::format_to(std::back_inserter(out), "{:>{}.{}f}", v, header.layout.width[k], header.layout.decimals[k]);
+      if (r.gap[k] != Gap::present)
+        v = sentinel_value(r.gap[k]);
+      else if (!std::isfinite(v))
+        v = 99999.0;
+      fmt::format_to(std::back_inserter(out), "{:>{}.{}f}", v, header.layout.width[k],
+                     header.layout.decimals[k]);
     }
     out += line_end;
   }
@@ -835,7 +880,8 @@ namespace moura::iaga {
 
 std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& out) {
   std::vector<const File*> order;
-  for (const File& f : files) order.push_back(&f);
+  for (const File& f : files)
+    order.push_back(&f);
   std::stable_sort(order.begin(), order.end(), [](const File* a, const File* b) {
     const TimeNs ta = a->records.empty() ? std::numeric_limits<TimeNs>::max() : a->records.front().time;
     const TimeNs tb = b->records.empty() ? std::numeric_limits<TimeNs>::max() : b->records.front().time;
@@ -846,7 +892,8 @@ std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& 
   out.first = order.front();
   const Header& h0 = out.first->header;
   std::size_t total = 0;
-  for (const File* f : order) total += f->records.size();
+  for (const File* f : order)
+    total += f->records.size();
   out.records.reserve(total);
   for (const File* f : order) {
     const Header& h = f->header;
@@ -855,9 +902,9 @@ std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& 
                    fmt::format("elements {} differ from {}'s {}; files can only be joined when they match",
                                h.reported(), out.first->path, h0.reported())};
     if (to_upper(h.iaga_code()) != to_upper(h0.iaga_code()))
-      return Error{f->path, 0, 0, "IAGA Code",
-                   fmt::format("observatory {} differs from {}'s {}", h.iaga_code(), out.first->path,
-                               h0.iaga_code())};
+      return Error{
+          f->path, 0, 0, "IAGA Code",
+          fmt::format("observatory {} differs from {}'s {}", h.iaga_code(), out.first->path, h0.iaga_code())};
     std::size_t dropped = 0;
     for (const Record& r : f->records) {
       if (!out.records.empty() && r.time <= out.records.back().time) {
@@ -867,8 +914,8 @@ std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& 
       out.records.push_back(r);
     }
     if (dropped > 0)
-      out.notes.push_back(fmt::format("{}: {} records overlap the files before it and were passed over",
-                                      f->path, dropped));
+      out.notes.push_back(
+          fmt::format("{}: {} records overlap the files before it and were passed over", f->path, dropped));
   }
   return std::nullopt;
 }

@@ -51,9 +51,9 @@ struct RecordLayout {
 
 struct Header {
   std::vector<HeaderLine> lines;
-  std::string column_line;               // the `DATE  TIME  DOY ...` line as read (no line end)
-  std::array<std::string, 4> columns{};  // column names as written, e.g. "ESKX"
-  std::array<std::string, 4> elements{}; // element names, upper case: "X", "D", "NUL", "SYM-H"
+  std::string column_line;                // the `DATE  TIME  DOY ...` line as read (no line end)
+  std::array<std::string, 4> columns{};   // column names as written, e.g. "ESKX"
+  std::array<std::string, 4> elements{};  // element names, upper case: "X", "D", "NUL", "SYM-H"
   RecordLayout layout;
   LineEnding line_ending = LineEnding::lf;
   bool final_newline = true;
@@ -67,14 +67,14 @@ struct Header {
   // `#Start Time` and `#Duration-in-seconds` comments, when present.
   std::optional<TimeNs> start_time() const;
   std::optional<double> duration_s() const;
-  DataType data_type() const;          // from `Data Type` (variation, provisional, ...)
+  DataType data_type() const;                // from `Data Type` (variation, provisional, ...)
   std::optional<double> interval_s() const;  // from `Data Interval Type` (or the duration comment)
-  std::string reported() const;        // the four elements joined, e.g. "XYZF", "UVWNUL"
+  std::string reported() const;              // the four elements joined, e.g. "XYZF", "UVWNUL"
 };
 
 struct Record {
   TimeNs time = 0;
-  std::array<double, 4> value{};       // NaN where absent
+  std::array<double, 4> value{};  // NaN where absent
   std::array<Gap, 4> gap{};
 };
 
@@ -84,7 +84,7 @@ struct File {
   std::vector<Record> records;
   // Interval from the records (smallest step), else from the header; 0 when unknown.
   double interval_s() const;
-  DataType data_type() const;          // the header's, else the file name's letter (v, p, q, d)
+  DataType data_type() const;  // the header's, else the file name's letter (v, p, q, d)
 };
 
 struct ReadOptions {
@@ -92,8 +92,8 @@ struct ReadOptions {
 };
 
 struct ReadResult {
-  std::optional<Error> error;   // set when the file could not be read as IAGA-2002
-  std::vector<Error> skipped;   // bad lines passed over (only with skip_bad)
+  std::optional<Error> error;  // set when the file could not be read as IAGA-2002
+  std::vector<Error> skipped;  // bad lines passed over (only with skip_bad)
   explicit operator bool() const { return !error.has_value(); }
 };
 
@@ -117,8 +117,8 @@ Gap classify_sentinel(double value);
 double sentinel_value(Gap gap);
 
 struct WriteOptions {
-  std::optional<LineEnding> line_ending;   // default: the header's
-  std::optional<bool> final_newline;       // default: the header's
+  std::optional<LineEnding> line_ending;  // default: the header's
+  std::optional<bool> final_newline;      // default: the header's
 };
 
 // Writes a whole file. Header fields are ` Label(23) Value(45)|`, comments ` #Text(67)|`.
@@ -140,7 +140,7 @@ namespace moura::iaga {
 // by their first record; a record at or before the last one taken (an overlap) is passed over and
 // counted in `notes`. Files whose elements differ cannot be joined: an Error names the file.
 struct Joined {
-  const File* first = nullptr;   // the file whose header describes the series
+  const File* first = nullptr;  // the file whose header describes the series
   std::vector<Record> records;
   std::vector<std::string> notes;
 };

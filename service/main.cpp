@@ -1,8 +1,8 @@
 // moura: one executable, git-style subcommands (DESIGN.md §2).
 #include <cstdio>
 
-#include <CLI/CLI.hpp>
 #include <fmt/format.h>
+#include <CLI/CLI.hpp>
 
 #include "service/cli/command.hpp"
 #include "service/version.hpp"

@@ -11,15 +11,23 @@
 
 namespace moura::test {
 
-inline std::filesystem::path shared_dir() { return MOURA_SHARED_DIR; }
-inline std::filesystem::path iaga_data(const std::string& name) { return shared_dir() / "data" / "iaga2002" / name; }
-inline std::filesystem::path fixture(const std::string& name) { return std::filesystem::path(MOURA_TEST_DATA) / name; }
-inline bool have_shared() { return std::filesystem::exists(shared_dir() / "data" / "iaga2002"); }
+inline std::filesystem::path shared_dir() {
+  return MOURA_SHARED_DIR;
+}
+inline std::filesystem::path iaga_data(const std::string& name) {
+  return shared_dir() / "data" / "iaga2002" / name;
+}
+inline std::filesystem::path fixture(const std::string& name) {
+  return std::filesystem::path(MOURA_TEST_DATA) / name;
+}
+inline bool have_shared() {
+  return std::filesystem::exists(shared_dir() / "data" / "iaga2002");
+}
 
 // Skips the test, saying so, when ../shared is absent (CI has it).
-#define MOURA_REQUIRE_SHARED()                                                               \
-  do {                                                                                       \
-    if (!::moura::test::have_shared())                                                       \
+#define MOURA_REQUIRE_SHARED()                                                                \
+  do {                                                                                        \
+    if (!::moura::test::have_shared())                                                        \
       GTEST_SKIP() << "skipped: " << ::moura::test::shared_dir() << " is absent (CI has it)"; \
   } while (0)
 

@@ -31,7 +31,8 @@ Loaded load(const std::vector<std::string>& paths, bool skip_bad) {
   l.files.resize(paths.size());
   for (std::size_t i = 0; i < paths.size(); ++i) {
     const iaga::ReadResult r = iaga::read_file(paths[i], l.files[i], {.skip_bad = skip_bad});
-    for (const Error& e : r.skipped) fmt::print(stderr, "skipped {}\n", e.to_string());
+    for (const Error& e : r.skipped)
+      fmt::print(stderr, "skipped {}\n", e.to_string());
     if (!r) {
       fmt::print(stderr, "{}\n", r.error->to_string());
       l.ok = false;
@@ -50,7 +51,8 @@ void put_value(std::string& out, double v, int decimals, bool json) {
 
 int max_decimals(const iaga::Header& h) {
   int d = 0;
-  for (int i = 0; i < h.layout.columns; ++i) d = std::max<int>(d, h.layout.decimals[static_cast<std::size_t>(i)]);
+  for (int i = 0; i < h.layout.columns; ++i)
+    d = std::max<int>(d, h.layout.decimals[static_cast<std::size_t>(i)]);
   return d;
 }
 
@@ -70,7 +72,8 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
     fmt::print(stderr, "{}\n", e->to_string());
     return kBadInput;
   }
-  for (const std::string& n : joined.notes) fmt::print(stderr, "note: {}\n", n);
+  for (const std::string& n : joined.notes)
+    fmt::print(stderr, "note: {}\n", n);
   if (!joined.first) return kOk;
   const iaga::Header& h = joined.first->header;
   const bool json = format == "json";
@@ -113,7 +116,8 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
     const int n = h.layout.columns;
     if (!json) {
       buf += "time";
-      for (int i = 0; i < n; ++i) buf += "," + h.elements[static_cast<std::size_t>(i)];
+      for (int i = 0; i < n; ++i)
+        buf += "," + h.elements[static_cast<std::size_t>(i)];
       buf += '\n';
     }
     for (const iaga::Record& r : joined.records) {
@@ -126,8 +130,10 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
       }
       for (int i = 0; i < n; ++i) {
         const auto k = static_cast<std::size_t>(i);
-        if (json) buf += ",\"" + h.elements[k] + "\":";
-        else buf += ',';
+        if (json)
+          buf += ",\"" + h.elements[k] + "\":";
+        else
+          buf += ',';
         put_value(buf, r.value[k], h.layout.decimals[k], json);
       }
       buf += json ? "}\n" : "\n";
@@ -146,7 +152,8 @@ int run_info(const std::vector<std::string>& paths, bool skip_bad) {
   for (const std::string& path : paths) {
     File f;
     const iaga::ReadResult r = iaga::read_file(path, f, {.skip_bad = skip_bad});
-    for (const Error& e : r.skipped) fmt::print(stderr, "skipped {}\n", e.to_string());
+    for (const Error& e : r.skipped)
+      fmt::print(stderr, "skipped {}\n", e.to_string());
     if (!r) {
       fmt::print(stderr, "{}\n", r.error->to_string());
       rc = kBadInput;
@@ -166,8 +173,10 @@ int run_info(const std::vector<std::string>& paths, bool skip_bad) {
     j["data_type"] = std::string(iaga::to_string(f.data_type()));
     const double interval = f.interval_s();
     j["interval_s"] = interval > 0 ? nlohmann::json(interval) : nlohmann::json(nullptr);
-    j["first"] = f.records.empty() ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(f.records.front().time));
-    j["last"] = f.records.empty() ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(f.records.back().time));
+    j["first"] =
+        f.records.empty() ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(f.records.front().time));
+    j["last"] =
+        f.records.empty() ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(f.records.back().time));
     j["records"] = f.records.size();
     nlohmann::json missing = nlohmann::json::object(), not_recorded = nlohmann::json::object();
     for (int i = 0; i < h.layout.columns; ++i) {
@@ -197,11 +206,12 @@ int run_info(const std::vector<std::string>& paths, bool skip_bad) {
 // The header of a converted series: elements X Y Z and the scalar, the standard layout.
 iaga::Header xyz_header(const iaga::Header& in, const iaga::XyzConverter& conv) {
   iaga::Header h = in;
-  const std::string scalar = conv.scalar() == iaga::Scalar::none ? "NUL" : std::string(iaga::to_string(conv.scalar()));
+  const std::string scalar =
+      conv.scalar() == iaga::Scalar::none ? "NUL" : std::string(iaga::to_string(conv.scalar()));
   h.elements = {"X", "Y", "Z", scalar};
   for (iaga::HeaderLine& l : h.lines)
-    if (l.kind == iaga::HeaderLine::Kind::field && (l.label == "Reported" || l.label == "REPORTED" ||
-                                                     l.label == "reported"))
+    if (l.kind == iaga::HeaderLine::Kind::field &&
+        (l.label == "Reported" || l.label == "REPORTED" || l.label == "reported"))
       l.text = "XYZ" + scalar;
   // D was relative to DECBAS; once in X Y Z that baseline no longer applies.
   std::erase_if(h.lines, [&](const iaga::HeaderLine& l) {
@@ -209,14 +219,15 @@ iaga::Header xyz_header(const iaga::Header& in, const iaga::XyzConverter& conv) 
            l.text.find("DECBAS") != std::string::npos;
   });
   if (conv.native() != "XYZ")
-    h.lines.push_back({iaga::HeaderLine::Kind::comment, {},
+    h.lines.push_back({iaga::HeaderLine::Kind::comment,
+                       {},
                        fmt::format(" X Y Z computed by moura from {}{}", conv.native(),
                                    conv.baseline_declination_rad() != 0 ? " and DECBAS" : "")});
   h.column_line.clear();
   const int d = max_decimals(in);
   h.layout = iaga::RecordLayout{};
-  h.layout.decimals = {static_cast<std::uint8_t>(d), static_cast<std::uint8_t>(d), static_cast<std::uint8_t>(d),
-                       static_cast<std::uint8_t>(d)};
+  h.layout.decimals = {static_cast<std::uint8_t>(d), static_cast<std::uint8_t>(d),
+                       static_cast<std::uint8_t>(d), static_cast<std::uint8_t>(d)};
   h.layout.width = {static_cast<std::uint8_t>(10 + 3), 10, 10, 10};
   return h;
 }
@@ -230,7 +241,8 @@ int run_convert(const std::vector<std::string>& paths, const std::string& out_pa
     fmt::print(stderr, "{}\n", e->to_string());
     return kBadInput;
   }
-  for (const std::string& n : joined.notes) fmt::print(stderr, "note: {}\n", n);
+  for (const std::string& n : joined.notes)
+    fmt::print(stderr, "note: {}\n", n);
   if (!joined.first) return kBadInput;
   iaga::WriteOptions wo;
   if (line_ending == "lf") wo.line_ending = iaga::LineEnding::lf;
@@ -238,7 +250,8 @@ int run_convert(const std::vector<std::string>& paths, const std::string& out_pa
   std::string text;
   if (frame == "xyz") {
     iaga::XyzConverter conv;
-    if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path, conv)) {
+    if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path,
+                                          conv)) {
       fmt::print(stderr, "{}\n", e->to_string());
       return kBadInput;
     }
@@ -303,14 +316,17 @@ void add_iaga_commands(CLI::App& app, int& exit_code) {
   info->callback([opt, &exit_code] { exit_code = run_info(opt->files, opt->skip_bad); });
 
   CLI::App* dump = iaga->add_subcommand(
-      "dump", "one record a line: ISO 8601 time, then the native elements or X,Y,Z,F (G where the file has G); "
-              "several files are joined in time order; missing values are empty (CSV) or null (JSON)");
+      "dump",
+      "one record a line: ISO 8601 time, then the native elements or X,Y,Z,F (G where the file has G); "
+      "several files are joined in time order; missing values are empty (CSV) or null (JSON)");
   dump->add_option("files", opt->files, "IAGA-2002 files")->required()->check(CLI::ExistingFile);
   dump->add_option("--frame", opt->frame, "native elements, or X Y Z (north, east, down)")
       ->check(CLI::IsMember({"native", "xyz"}));
-  dump->add_option("--format", opt->format, "csv or json (one object a line)")->check(CLI::IsMember({"csv", "json"}));
+  dump->add_option("--format", opt->format, "csv or json (one object a line)")
+      ->check(CLI::IsMember({"csv", "json"}));
   dump->add_flag("--skip-bad", opt->skip_bad, "read past bad data lines, naming each one on stderr");
-  dump->callback([opt, &exit_code] { exit_code = run_dump(opt->files, opt->frame, opt->format, opt->skip_bad); });
+  dump->callback(
+      [opt, &exit_code] { exit_code = run_dump(opt->files, opt->frame, opt->format, opt->skip_bad); });
 
   CLI::App* convert = iaga->add_subcommand("convert", "write IAGA-2002 (files joined in time order)");
   convert->add_option("files", opt->files, "IAGA-2002 files")->required()->check(CLI::ExistingFile);
