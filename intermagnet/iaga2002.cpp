@@ -217,6 +217,7 @@ class Parser {
       }
     }
     flush();
+    result_.final_newline = had_final_newline;
     return std::move(result_);
   }
 
@@ -796,6 +797,7 @@ ReadResult read_file(const std::string& path, File& out, const ReadOptions& opti
     out.records.insert(out.records.end(), batch.begin(), batch.end());
   };
   ReadResult r = read_stream(path, sink, options);
+  out.header.final_newline = r.final_newline;
   return r;
 }
 

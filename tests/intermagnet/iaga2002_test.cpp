@@ -1,0 +1,480 @@
+// The IAGA-2002 layer: reading every case of the format and of real files, frames, writing back.
+#include "intermagnet/iaga2002.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "intermagnet/frame.hpp"
+#include "test_support.hpp"
+
+namespace moura::iaga {
+namespace {
+
+std::string hline(const std::string& label, const std::string& value) {
+  return fmt::format(" {:<23}{:<45}|\n", label, value);
+}
+
+std::string standard_header(const std::string& code, const std::string& reported, const std::string& type,
+                            const std::string& interval = "Filtered 1-minute (00:15-01:45)") {
+  return hline("Format", "IAGA-2002") + hline("Source of Data", "Test Institute") +
+         hline("Station Name", "Testville") + hline("IAGA CODE", code) + hline("Geodetic Latitude", "39.547") +
+         hline("Geodetic Longitude", "355.651") + hline("Elevation", "922") + hline("Reported", reported) +
+         hline("Sensor Orientation", "HDZF") + hline("Digital Sampling", "0.1 second") +
+         hline("Data Interval Type", interval) + hline("Data Type", type);
+}
+
+std::string column_line(const std::string& code, const std::string& e) {
+  // e: four element names
+  std::array<std::string, 4> el{std::string(1, e[0]), std::string(1, e[1]), std::string(1, e[2]),
+                                std::string(1, e[3])};
+  return standard_column_line(code, el, 4) + "\n";
+}
+
+std::string rec(const std::string& date, const std::string& time, int doy, double a, double b, double c,
+                double d) {
+  return fmt::format("{} {} {:03d}   {:>10.2f}{:>10.2f}{:>10.2f}{:>10.2f}\n", date, time, doy, a, b, c, d);
+}
+
+struct Parsed {
+  ReadResult result;
+  File file;
+};
+
+Parsed parse(const std::string& text, ReadOptions options = {}) {
+  Parsed p;
+  p.file.path = "test.min";
+  Sink sink;
+  sink.on_header = [&](const Header& h) { p.file.header = h; };
+  sink.on_records = [&](std::span<const Record> b) { p.file.records.insert(p.file.records.end(), b.begin(), b.end()); };
+  p.result = parse_text(text, "test.min", sink, options);
+  p.file.header.final_newline = p.result.final_newline;
+  return p;
+}
+
+TimeNs at(const char* iso) { return *parse_iso8601(iso); }
+
+TEST(Iaga2002Reader, ReadsHeadersCommentsColumnsAndRecords) {
+  const std::string text = standard_header("SPT", "XYZF", "Definitive") + hline("Publication Date", "2014-01-01") +
+                           " # This is a comment about the data                                  |\n" +
+                           column_line("SPT", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 26123.4, -1089.5, 34981.2, 43672.1) +
+                           rec("2013-02-21", "00:01:00.000", 52, 26123.5, -1089.6, 34981.3, 43672.2);
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result) << p.result.error->to_string();
+  const Header& h = p.file.header;
+  EXPECT_EQ(h.iaga_code(), "SPT");
+  EXPECT_EQ(h.field("station name"), "Testville");
+  EXPECT_EQ(h.field("Publication Date"), "2014-01-01");
+  EXPECT_DOUBLE_EQ(*h.number_field("Geodetic Latitude"), 39.547);
+  EXPECT_DOUBLE_EQ(*h.number_field("Elevation"), 922);
+  EXPECT_EQ(h.reported(), "XYZF");
+  EXPECT_EQ(h.data_type(), DataType::definitive);
+  EXPECT_DOUBLE_EQ(*h.interval_s(), 60.0);
+  ASSERT_EQ(p.file.records.size(), 2u);
+  EXPECT_EQ(p.file.records[0].time, at("2013-02-21T00:00:00Z"));
+  EXPECT_DOUBLE_EQ(p.file.records[1].value[0], 26123.5);
+  EXPECT_DOUBLE_EQ(p.file.records[1].value[1], -1089.6);
+  EXPECT_DOUBLE_EQ(p.file.interval_s(), 60.0);
+  int comments = 0;
+  for (const auto& l : h.lines) comments += l.kind == HeaderLine::Kind::comment;
+  EXPECT_EQ(comments, 1);
+}
+
+TEST(Iaga2002Reader, MissingAndNotRecordedSentinelsInBothAccuracies) {
+  const std::string text = standard_header("SPT", "XYZF", "Variation") + column_line("SPT", "XYZF") +
+                           rec("2013-02-21", "00:00:00.000", 52, 99999.00, 88888.00, 99999.90, 88888.80) +
+                           rec("2013-02-21", "00:01:00.000", 52, 1.0, 2.0, 3.0, 88888.00);
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result);
+  const Record& r = p.file.records[0];
+  EXPECT_EQ(r.gap[0], Gap::missing);
+  EXPECT_EQ(r.gap[1], Gap::not_recorded);
+  EXPECT_EQ(r.gap[2], Gap::missing_tenths);
+  EXPECT_EQ(r.gap[3], Gap::not_recorded_tenths);
+  for (double v : r.value) EXPECT_TRUE(std::isnan(v));
+  EXPECT_EQ(p.file.records[1].gap[0], Gap::present);
+  // Written back as read.
+  EXPECT_EQ(write_text(p.file.header, p.file.records), text);
+}
+
+TEST(Iaga2002Reader, CrlfNoFinalNewlineTrailingBlankLinesAnyCaseLabels) {
+  std::string text = standard_header("SPT", "XYZF", "variation") + column_line("SPT", "XYZF") +
+                     rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) + rec("2013-02-21", "00:01:00.000", 52, 1, 2, 3, 4);
+  // CRLF line ends.
+  std::string crlf;
+  for (char c : text) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
+  Parsed p = parse(crlf);
+  ASSERT_TRUE(p.result);
+  EXPECT_EQ(p.file.header.line_ending, LineEnding::crlf);
+  EXPECT_EQ(write_text(p.file.header, p.file.records), crlf);
+  WriteOptions lf;
+  lf.line_ending = LineEnding::lf;
+  EXPECT_EQ(write_text(p.file.header, p.file.records, lf), text);
+
+  // No final newline: read, and written back the same way.
+  const std::string no_nl = text.substr(0, text.size() - 1);
+  p = parse(no_nl);
+  ASSERT_TRUE(p.result);
+  EXPECT_EQ(p.file.records.size(), 2u);
+  EXPECT_FALSE(p.file.header.final_newline);
+  EXPECT_EQ(write_text(p.file.header, p.file.records), no_nl);
+
+  // Trailing blank lines.
+  p = parse(text + "\n   \n\n");
+  ASSERT_TRUE(p.result);
+  EXPECT_EQ(p.file.records.size(), 2u);
+
+  // Labels in lower case, not padded to the columns.
+  const std::string loose = " format iaga-2002 |\n iaga code   spt\n reported XYZF |\n data type Definitive|\n" +
+                            column_line("SPT", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
+  p = parse(loose);
+  ASSERT_TRUE(p.result) << p.result.error->to_string();
+  EXPECT_EQ(p.file.header.iaga_code(), "spt");
+  EXPECT_EQ(p.file.header.data_type(), DataType::definitive);
+  EXPECT_EQ(p.file.header.elements[0], "X");
+}
+
+TEST(Iaga2002Reader, MidnightAs2400BelongsToTheNextDay) {
+  const std::string text = standard_header("SPT", "XYZF", "Definitive", "1-hour") + column_line("SPT", "XYZF") +
+                           rec("2013-02-21", "23:00:00.000", 52, 1, 2, 3, 4) +
+                           rec("2013-02-21", "24:00:00.000", 52, 1, 2, 3, 4);
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result) << p.result.error->to_string();
+  EXPECT_EQ(p.file.records[1].time, at("2013-02-22T00:00:00Z"));
+  EXPECT_DOUBLE_EQ(p.file.interval_s(), 3600.0);
+  EXPECT_DOUBLE_EQ(*p.file.header.interval_s(), 3600.0);
+}
+
+TEST(Iaga2002Reader, SecondHourlyAndDailyIntervals) {
+  Parsed p = parse(standard_header("SPT", "XYZF", "Variation", "1-second") + column_line("SPT", "XYZF") +
+                   rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) + rec("2013-02-21", "00:00:01.000", 52, 1, 2, 3, 4));
+  ASSERT_TRUE(p.result);
+  EXPECT_DOUBLE_EQ(p.file.interval_s(), 1.0);
+  EXPECT_DOUBLE_EQ(*p.file.header.interval_s(), 1.0);
+  p = parse(standard_header("SPT", "XYZF", "Definitive", "1-day") + column_line("SPT", "XYZF") +
+            rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) + rec("2013-02-22", "00:00:00.000", 53, 1, 2, 3, 4));
+  ASSERT_TRUE(p.result);
+  EXPECT_DOUBLE_EQ(p.file.interval_s(), 86400.0);
+  // One record: the interval comes from the header.
+  p = parse(standard_header("SPT", "XYZF", "Definitive", "Average 1-Minute (00:30-01:29)") +
+            column_line("SPT", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4));
+  EXPECT_DOUBLE_EQ(p.file.interval_s(), 60.0);
+}
+
+TEST(Iaga2002Reader, StartTimeAndDurationComments) {
+  const std::string text = standard_header("SPT", "XYZF", "Definitive", "") +
+                           " #Start Time           2013-02-21T00:30:00Z                          |\n"
+                           " #Duration-in-seconds  3600                                          |\n" +
+                           column_line("SPT", "XYZF") + rec("2013-02-21", "00:30:00.000", 52, 1, 2, 3, 4);
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result);
+  EXPECT_EQ(*p.file.header.start_time(), at("2013-02-21T00:30:00Z"));
+  EXPECT_DOUBLE_EQ(*p.file.header.duration_s(), 3600);
+  EXPECT_DOUBLE_EQ(p.file.interval_s(), 3600);
+}
+
+TEST(Iaga2002Reader, KyotoIndexFileWithItsOwnColumns) {
+  const std::string text =
+      hline("Format", "IAGA-2002") + hline("Source of Data", "Kyoto University, WDC for Geomagnetism") +
+      hline("Station Name", "") + hline("IAGA CODE", "") + hline("Reported", "ASY-D ASY-H SYM-D SYM-H") +
+      hline("Data Interval Type", "1-minute") + hline("Data Type", "Provisional") +
+      "DATE       TIME         DOY     ASY-D     ASY-H     SYM-D     SYM-H   |\n"
+      "2015-03-17 00:00:00.000 076        24        13       -11        18\n"
+      "2015-03-17 00:01:00.000 076        25        14       -12     99999\n";
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result) << p.result.error->to_string();
+  const Header& h = p.file.header;
+  EXPECT_EQ(h.elements[0], "ASY-D");
+  EXPECT_EQ(h.elements[3], "SYM-H");
+  EXPECT_DOUBLE_EQ(p.file.records[0].value[3], 18);
+  EXPECT_EQ(p.file.records[1].gap[3], Gap::missing);
+  EXPECT_EQ(h.data_type(), DataType::provisional);
+  EXPECT_EQ(write_text(h, p.file.records), text);
+  XyzConverter c;
+  EXPECT_TRUE(XyzConverter::make(h, DataType::provisional, "sym.min", c).has_value());
+}
+
+TEST(Iaga2002Reader, RealFileDeviationsThatAreUnambiguous) {
+  // Values shifted by a column, a blank mandatory header, a NUL fourth column left out.
+  const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "LLO") + hline("Station Name", "") +
+                           hline("Reported", "UVWNUL") +
+                           "DATE       TIME         DOY     LLOU      LLOV      LLOW      LLONUL |\n"
+                           "2020-01-06 00:00:00.000 006       8330.22 -18968.30  39293.03  99999.00\n"
+                           "2020-01-06 00:01:00.000 006     8330.47 -18968.92  39292.86\n";
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result) << p.result.error->to_string();
+  ASSERT_EQ(p.file.records.size(), 2u);
+  EXPECT_DOUBLE_EQ(p.file.records[0].value[0], 8330.22);
+  EXPECT_DOUBLE_EQ(p.file.records[1].value[2], 39292.86);
+  EXPECT_TRUE(std::isnan(p.file.records[1].value[3]));
+  EXPECT_EQ(p.file.header.field("Station Name"), "");
+  EXPECT_EQ(p.file.header.elements[3], "NUL");
+}
+
+TEST(Iaga2002Reader, DataWithoutColumnLineWhenReportedNamesTheElements) {
+  const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "SPT") + hline("Reported", "XYZF") +
+                           rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result) << p.result.error->to_string();
+  EXPECT_EQ(p.file.header.elements[2], "Z");
+  EXPECT_EQ(p.file.records.size(), 1u);
+}
+
+struct BadCase {
+  const char* name;
+  std::string record;  // replaces the second data line
+  std::size_t column;
+  const char* reason_part;
+};
+
+void PrintTo(const BadCase& c, std::ostream* os) { *os << c.name; }
+
+class Iaga2002BadRecord : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(Iaga2002BadRecord, IsRejectedWithLineColumnAndReason) {
+  const BadCase& c = GetParam();
+  const std::string head = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
+  const std::string good = rec("2013-02-21", "00:01:00.000", 52, 1, 2, 3, 4);
+  const std::string text = head + good + c.record + rec("2013-02-21", "00:05:00.000", 52, 5, 6, 7, 8);
+  Parsed p = parse(text);
+  ASSERT_FALSE(p.result) << c.name;
+  EXPECT_EQ(p.result.error->line, 15u) << c.name;
+  EXPECT_EQ(p.result.error->column, c.column) << c.name << ": " << p.result.error->to_string();
+  EXPECT_NE(p.result.error->to_string().find(c.reason_part), std::string::npos) << p.result.error->to_string();
+  EXPECT_EQ(p.result.error->to_string().rfind("test.min:15:", 0), 0u) << p.result.error->to_string();
+
+  // With skip_bad, the line is named and passed over; the good lines are kept, never a value of the bad one.
+  p = parse(text, {.skip_bad = true});
+  ASSERT_TRUE(p.result) << c.name;
+  ASSERT_EQ(p.result.skipped.size(), 1u);
+  EXPECT_EQ(p.result.skipped[0].line, 15u);
+  ASSERT_EQ(p.file.records.size(), 2u);
+  EXPECT_DOUBLE_EQ(p.file.records[1].value[0], 5);
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, Iaga2002BadRecord,
+    ::testing::Values(
+        BadCase{"date", "2013-02-3x 00:02:00.000 052      1.00      2.00      3.00      4.00\n", 1, "date"},
+        BadCase{"no such date", "2013-02-30 00:02:00.000 061      1.00      2.00      3.00      4.00\n", 1,
+                "not a calendar date"},
+        BadCase{"time", "2013-02-21 00:0x:00.000 052      1.00      2.00      3.00      4.00\n", 12, "HH:MM"},
+        BadCase{"hour 25", "2013-02-21 25:00:00.000 052      1.00      2.00      3.00      4.00\n", 12,
+                "not a time of day"},
+        BadCase{"doy", "2013-02-21 00:02:00.000 053      1.00      2.00      3.00      4.00\n", 25, "day of year"},
+        BadCase{"number", "2013-02-21 00:02:00.000 052      1.00      2.x0      3.00      4.00\n", 44,
+                "not a number"},
+        BadCase{"too many", "2013-02-21 00:02:00.000 052      1.00      2.00      3.00      4.00  5.00\n", 70,
+                "more than four"},
+        BadCase{"too few", "2013-02-21 00:02:00.000 052      1.00      2.00\n", 48, "2 values"},
+        BadCase{"repeat", "2013-02-21 00:01:00.000 052      1.00      2.00      3.00      4.00\n", 12, "repeats"},
+        BadCase{"backwards", "2013-02-21 00:00:00.000 052      1.00      2.00      3.00      4.00\n", 12,
+                "before the previous"}),
+    [](const auto& info) {
+      std::string n = info.param.name;
+      for (char& ch : n)
+        if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+      return n;
+    });
+
+TEST(Iaga2002Reader, RejectsWhatIsNotIaga2002) {
+  EXPECT_FALSE(parse("").result);
+  const Parsed html = parse("<!DOCTYPE html>\n<html><body>Service unavailable</body></html>\n");
+  ASSERT_FALSE(html.result);
+  EXPECT_EQ(html.result.error->line, 1u);
+  EXPECT_NE(html.result.error->reason.find("not an IAGA-2002 header line"), std::string::npos);
+  const Parsed other = parse(hline("Format", "IMFV1.22") + column_line("SPT", "XYZF"));
+  ASSERT_FALSE(other.result);
+  EXPECT_NE(other.result.error->reason.find("not IAGA-2002"), std::string::npos);
+  // Two files joined end to end.
+  const std::string one = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF") +
+                          rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
+  const Parsed joined = parse(one + one);
+  ASSERT_FALSE(joined.result);
+  EXPECT_EQ(joined.result.error->line, 15u);
+  // Wrong column line.
+  const Parsed cols = parse(standard_header("SPT", "XYZF", "Definitive") + "DATE TIME DOY SPTX SPTY\n");
+  ASSERT_FALSE(cols.result);
+  EXPECT_NE(cols.result.error->reason.find("2 element columns"), std::string::npos);
+  // A header and no data at all.
+  EXPECT_FALSE(parse(standard_header("SPT", "XYZF", "Definitive")).result);
+}
+
+TEST(Iaga2002Reader, HeaderWithNoRecordsIsAnEmptySeries) {
+  const Parsed p = parse(standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF"));
+  ASSERT_TRUE(p.result);
+  EXPECT_TRUE(p.file.records.empty());
+  EXPECT_EQ(p.file.header.iaga_code(), "SPT");
+}
+
+// --- frames ------------------------------------------------------------------------------------
+
+XyzSample convert_one(const std::string& text, DataType type) {
+  Parsed p = parse(text);
+  EXPECT_TRUE(p.result) << (p.result.error ? p.result.error->to_string() : "");
+  XyzConverter c;
+  auto e = XyzConverter::make(p.file.header, type, "t", c);
+  EXPECT_FALSE(e.has_value()) << (e ? e->to_string() : "");
+  return c.convert(p.file.records.at(0));
+}
+
+TEST(Iaga2002Frames, HdzToXyzWithDInArcMinutes) {
+  // H = 20000 nT, D = 60' = 1°: X = 20000 cos 1° = 19996.953903, Y = 20000 sin 1° = 349.048129.
+  const XyzSample s = convert_one(standard_header("SPT", "HDZF", "Definitive") + column_line("SPT", "HDZF") +
+                                      rec("2013-02-21", "00:00:00.000", 52, 20000, 60, 40000, 44721.36),
+                                  DataType::definitive);
+  EXPECT_NEAR(s.x, 19996.953903, 1e-6);
+  EXPECT_NEAR(s.y, 349.048129, 1e-6);
+  EXPECT_DOUBLE_EQ(s.z, 40000);
+  EXPECT_DOUBLE_EQ(s.s, 44721.36);
+}
+
+TEST(Iaga2002Frames, DecbasMakesVariationDRelative) {
+  MOURA_REQUIRE_SHARED();
+  // BOU variation HDZF: DECBAS 5527 (552.7'); first record H = 20873.75, D = -9.99'.
+  // D = 542.71' = 9.045167°: X = 20614.178977, Y = 3281.625235 (computed by hand with these numbers).
+  File f;
+  ASSERT_TRUE(read_file(test::iaga_data("bou20141101vmin.min"), f));
+  EXPECT_DOUBLE_EQ(*f.header.decbas_tenth_arcmin(), 5527);
+  EXPECT_EQ(f.data_type(), DataType::variation);
+  XyzConverter c;
+  ASSERT_FALSE(XyzConverter::make(f.header, f.data_type(), f.path, c));
+  const XyzSample s = c.convert(f.records[0]);
+  EXPECT_NEAR(s.x, 20614.178977, 1e-6);
+  EXPECT_NEAR(s.y, 3281.625235, 1e-6);
+  EXPECT_DOUBLE_EQ(s.z, 47477.30);
+  EXPECT_DOUBLE_EQ(s.s, 52397.33);
+  // The same file taken as definitive: DECBAS does not apply, D is absolute.
+  ASSERT_FALSE(XyzConverter::make(f.header, DataType::definitive, f.path, c));
+  EXPECT_NEAR(c.convert(f.records[0]).y, 20873.75 * std::sin(-9.99 / 60 * M_PI / 180), 1e-9);
+}
+
+TEST(Iaga2002Frames, HezRotatedByTheBaselineDeclination) {
+  // H = 20000, E = 100 nT, DECBAS 600 (60' = 1°): X = 19995.208662, Y = 449.032898.
+  const std::string head = standard_header("SPT", "HEZF", "Variation") +
+                           " # DECBAS               600     (Baseline declination value in       |\n";
+  const XyzSample s = convert_one(head + column_line("SPT", "HEZF") +
+                                      rec("2013-02-21", "00:00:00.000", 52, 20000, 100, 40000, 44721),
+                                  DataType::variation);
+  EXPECT_NEAR(s.x, 19995.208662, 1e-6);
+  EXPECT_NEAR(s.y, 449.032898, 1e-6);
+  // Without a baseline, H and E are X and Y.
+  const XyzSample t = convert_one(standard_header("SPT", "HEZF", "Variation") + column_line("SPT", "HEZF") +
+                                      rec("2013-02-21", "00:00:00.000", 52, 20000, 100, 40000, 44721),
+                                  DataType::variation);
+  EXPECT_DOUBLE_EQ(t.x, 20000);
+  EXPECT_DOUBLE_EQ(t.y, 100);
+}
+
+TEST(Iaga2002Frames, DhiAndDhzOrders) {
+  // D = -30', H = 18000, I = 3900' (65°): X = 17999.314615, Y = -157.077639, Z = 38601.124569.
+  const XyzSample s = convert_one(standard_header("SPT", "DHIF", "Definitive") + column_line("SPT", "DHIF") +
+                                      rec("2013-02-21", "00:00:00.000", 52, -30, 18000, 3900, 42590),
+                                  DataType::definitive);
+  EXPECT_NEAR(s.x, 17999.314615, 1e-6);
+  EXPECT_NEAR(s.y, -157.077639, 1e-6);
+  EXPECT_NEAR(s.z, 38601.124569, 1e-6);
+  const XyzSample d = convert_one(standard_header("SPT", "DHZF", "Definitive") + column_line("SPT", "DHZF") +
+                                      rec("2013-02-21", "00:00:00.000", 52, -30, 18000, 38601.12, 42590),
+                                  DataType::definitive);
+  EXPECT_NEAR(d.x, 17999.314615, 1e-6);
+  EXPECT_DOUBLE_EQ(d.z, 38601.12);
+}
+
+TEST(Iaga2002Frames, GIsKeptAsGNeverTakenForF) {
+  Parsed p = parse(standard_header("SPT", "XYZG", "Definitive") + column_line("SPT", "XYZG") +
+                   rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, -0.42));
+  ASSERT_TRUE(p.result);
+  XyzConverter c;
+  ASSERT_FALSE(XyzConverter::make(p.file.header, DataType::definitive, "t", c));
+  EXPECT_EQ(c.scalar(), Scalar::g);
+  EXPECT_DOUBLE_EQ(c.convert(p.file.records[0]).s, -0.42);
+}
+
+TEST(Iaga2002Frames, MissingComponentsStayMissing) {
+  const XyzSample s = convert_one(standard_header("SPT", "HDZF", "Definitive") + column_line("SPT", "HDZF") +
+                                      rec("2013-02-21", "00:00:00.000", 52, 20000, 99999, 40000, 88888),
+                                  DataType::definitive);
+  EXPECT_TRUE(std::isnan(s.x));
+  EXPECT_TRUE(std::isnan(s.y));
+  EXPECT_DOUBLE_EQ(s.z, 40000);
+  EXPECT_TRUE(std::isnan(s.s));
+}
+
+// --- real files --------------------------------------------------------------------------------
+
+class RealFiles : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(RealFiles, ReadAndWrittenBackByteIdentical) {
+  MOURA_REQUIRE_SHARED();
+  const auto path = test::iaga_data(GetParam());
+  File f;
+  const ReadResult r = read_file(path, f);
+  ASSERT_TRUE(r) << r.error->to_string();
+  EXPECT_FALSE(f.records.empty());
+  EXPECT_EQ(write_text(f.header, f.records), test::read_all(path)) << GetParam();
+}
+
+INSTANTIATE_TEST_SUITE_P(Shared, RealFiles,
+                         ::testing::Values("bou20141101vmin.min", "esk20031029dmin.min", "esk20031030dmin.min",
+                                           "esk20031031dmin.min", "LLO20200106vmin.min", "LLO20200106vsec.sec"),
+                         [](const auto& info) {
+                           std::string n = info.param;
+                           for (char& ch : n)
+                             if (!std::isalnum(static_cast<unsigned char>(ch))) ch = '_';
+                           return n;
+                         });
+
+TEST(RealFilesContent, EskdalemuirHalloweenValuesAndMetadata) {
+  MOURA_REQUIRE_SHARED();
+  File f;
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031030dmin.min"), f));
+  ASSERT_EQ(f.records.size(), 1440u);
+  EXPECT_EQ(f.data_type(), DataType::definitive);
+  EXPECT_EQ(f.header.field("Station Name"), "Eskdalemuir");
+  EXPECT_EQ(f.records[0].time, at("2003-10-30T00:00:00Z"));
+  EXPECT_DOUBLE_EQ(f.records[0].value[0], 16569.30);
+  EXPECT_DOUBLE_EQ(f.records[0].value[3], 49054.10);
+  EXPECT_EQ(f.records.back().time, at("2003-10-30T23:59:00Z"));
+}
+
+TEST(Iaga2002Join, FilesInTimeOrderWithOverlapPassedOver) {
+  MOURA_REQUIRE_SHARED();
+  std::vector<File> files(3);
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031031dmin.min"), files[0]));
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031029dmin.min"), files[1]));
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031029dmin.min"), files[2]));
+  Joined j;
+  ASSERT_FALSE(join_in_time_order(files, j));
+  EXPECT_EQ(j.records.size(), 2880u);
+  EXPECT_EQ(j.records.front().time, at("2003-10-29T00:00:00Z"));
+  ASSERT_EQ(j.notes.size(), 1u);
+  std::vector<File> mixed(2);
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031029dmin.min"), mixed[0]));
+  ASSERT_TRUE(read_file(test::iaga_data("bou20141101vmin.min"), mixed[1]));
+  EXPECT_TRUE(join_in_time_order(mixed, j).has_value());
+}
+
+TEST(Iaga2002Stream, BatchesAcrossChunksMatchWholeText) {
+  MOURA_REQUIRE_SHARED();
+  // The second file is over 1 MiB: read_stream carries lines across its read chunks.
+  const auto path = test::iaga_data("LLO20200106vsec.sec");
+  File f;
+  ASSERT_TRUE(read_file(path, f));
+  const std::string text = test::read_all(path);
+  Parsed p = parse(text);
+  ASSERT_TRUE(p.result);
+  ASSERT_EQ(p.file.records.size(), f.records.size());
+  EXPECT_EQ(f.records.size(), 14401u);
+  for (std::size_t i = 0; i < f.records.size(); i += 997) {
+    EXPECT_EQ(p.file.records[i].time, f.records[i].time);
+    EXPECT_EQ(p.file.records[i].value[1], f.records[i].value[1]);
+  }
+}
+
+}  // namespace
+}  // namespace moura::iaga
