@@ -154,7 +154,7 @@ Number parse_number(const char* p, const char* e) {
   return n;
 }
 
-bool two_digits(const char* p, int& out) {
+[[gnu::always_inline]] inline bool two_digits(const char* p, int& out) {
   if (!is_digit(p[0]) || !is_digit(p[1])) return false;
   out = (p[0] - '0') * 10 + (p[1] - '0');
   return true;
@@ -182,7 +182,7 @@ class Parser {
  public:
   Parser(const std::string& name, const Sink& sink, const ReadOptions& options)
       : name_(name), sink_(sink), options_(options) {
-    batch_.reserve(kBatch);
+    batch_.resize(kBatch);
   }
 
   // Returns false to stop (a fatal error).
@@ -349,8 +349,71 @@ class Parser {
   }
 
   void flush() {
-    if (!batch_.empty() && sink_.on_records) sink_.on_records(batch_);
-    batch_.clear();
+    if (batch_size_ > 0 && sink_.on_records)
+      sink_.on_records(std::span<const Record>(batch_.data(), batch_size_));
+    batch_size_ = 0;
+  }
+
+  void push(const Record& r) {
+    batch_[batch_size_++] = r;
+    if (batch_size_ == kBatch) flush();
+  }
+
+  // The conformant record, 70 characters at fixed columns, each value "%10.2f": parsed without
+  // scanning. Anything else (and every error) goes to `record`, which gives the same values for
+  // the lines this accepts; this only makes the common case fast.
+  static bool fixed_value(const char* f, double& value, Gap& gap) {
+    // f: 10 characters, right-aligned, two decimals.
+    if (f[7] != '.') return false;
+    const unsigned d8 = static_cast<unsigned>(f[8] - '0'), d9 = static_cast<unsigned>(f[9] - '0');
+    if (d8 > 9 || d9 > 9) return false;
+    std::int64_t whole = 0;
+    int k = 0;
+    while (k < 7 && f[k] == ' ')
+      ++k;
+    bool neg = false;
+    if (k < 7 && f[k] == '-') {
+      neg = true;
+      ++k;
+    }
+    if (k == 7) return false;  // no digit before the point
+    for (; k < 7; ++k) {
+      const unsigned d = static_cast<unsigned>(f[k] - '0');
+      if (d > 9) return false;
+      whole = whole * 10 + d;
+    }
+    const std::int64_t m = whole * 100 + d8 * 10 + d9;
+    const double v = static_cast<double>(m) / 100.0;  // exact division: correctly rounded
+    gap = m >= 8888800 ? classify_sentinel(neg ? -v : v) : Gap::present;
+    value = gap == Gap::present ? (neg ? -v : v) : kNaN;
+    return true;
+  }
+
+  bool record_fixed(std::string_view line) {
+    if (line.size() != 70) return false;
+    const char* p = line.data();
+    if (std::memcmp(p, cached_date_, 10) != 0) return false;  // a new day: the general path caches it
+    if (p[10] != ' ' || p[13] != ':' || p[16] != ':' || p[19] != '.' || p[23] != ' ' || p[27] != ' ' ||
+        p[28] != ' ' || p[29] != ' ')
+      return false;
+    int hh, mm, ss, ms1, ms2;
+    if (!two_digits(p + 11, hh) || !two_digits(p + 14, mm) || !two_digits(p + 17, ss) ||
+        !two_digits(p + 20, ms1) || !is_digit(p[22]) || !two_digits(p + 24, ms2) || !is_digit(p[26]))
+      return false;
+    const int doy = ms2 * 10 + (p[26] - '0');
+    const int ms = ms1 * 10 + (p[22] - '0');
+    if (hh > 23 || mm > 59 || ss > 59 || doy != cached_doy_) return false;
+    Record r;
+    for (int i = 0; i < 4; ++i)
+      if (!fixed_value(p + 30 + 10 * i, r.value[static_cast<std::size_t>(i)],
+                       r.gap[static_cast<std::size_t>(i)]))
+        return false;
+    r.time = cached_days_ * kNsPerDay + (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond +
+             static_cast<TimeNs>(ms) * 1'000'000;
+    if (r.time <= last_time_) return false;  // the general path says why
+    last_time_ = r.time;
+    push(r);
+    return true;
   }
 
   bool record(std::string_view line, std::size_t lineno, std::size_t col0 = 0) {
@@ -474,12 +537,14 @@ class Parser {
     if (!have_last_) {
       layout.columns = static_cast<std::uint8_t>(element_count_);
       header_.layout = layout;
+      const RecordLayout standard;
+      standard_layout_ =
+          element_count_ == 4 && layout.width == standard.width && layout.decimals == standard.decimals;
       if (sink_.on_header) sink_.on_header(header_);
     }
     have_last_ = true;
     last_time_ = r.time;
-    batch_.push_back(r);
-    if (batch_.size() >= kBatch) flush();
+    push(r);
     return true;
   }
 
@@ -490,6 +555,13 @@ class Parser {
   }
 
  public:
+  // A line of exactly 70 characters, taken only when it is a conformant record (see feed_lines).
+  bool fast_line(std::string_view line) {
+    if (in_header_ || !standard_layout_ || !record_fixed(line)) return false;
+    ++lines_;
+    return true;
+  }
+
   // For files with a header and no records: tell the sink about the header at the end.
   void announce_header_if_needed() {
     if (!have_last_ && !in_header_ && !result_.error && sink_.on_header) sink_.on_header(header_);
@@ -504,8 +576,10 @@ class Parser {
   bool in_header_ = true;
   int element_count_ = 4;
   std::size_t lines_ = 0;
-  std::vector<Record> batch_;
+  std::vector<Record> batch_;  // kBatch slots, batch_size_ of them filled
+  std::size_t batch_size_ = 0;
   bool have_last_ = false;
+  bool standard_layout_ = false;  // the first record was laid out as IAGA-2002 says: use record_fixed
   TimeNs last_time_ = 0;
   char cached_date_[10] = {};
   std::int64_t cached_days_ = 0;
@@ -719,20 +793,43 @@ DataType File::data_type() const {
   return DataType::unknown;
 }
 
+namespace {
+
+// Feeds the complete lines of b[pos, total) to the parser; returns where the unfinished rest
+// starts. Most IAGA-2002 lines are records of exactly 70 characters (71 with CR): the parser is
+// offered that guess first, and takes it only when the whole record has the conformant layout
+// (which also proves that no line end lies inside it); anything else is split by searching.
+std::size_t feed_lines(Parser& parser, const char* b, std::size_t pos, std::size_t total, std::size_t& lineno,
+                       bool& ok) {
+  while (ok) {
+    if (pos + 71 < total) {
+      const char c70 = b[pos + 70];
+      const std::size_t end = c70 == '\n' ? pos + 70 : (c70 == '\r' && b[pos + 71] == '\n') ? pos + 71 : 0;
+      if (end != 0 && parser.fast_line(std::string_view(b + pos, 70))) {
+        ++lineno;
+        pos = end + 1;
+        continue;
+      }
+    }
+    const void* nl = std::memchr(b + pos, '\n', total - pos);
+    if (!nl) break;
+    const std::size_t end = static_cast<std::size_t>(static_cast<const char*>(nl) - b);
+    ok = parser.line(std::string_view(b + pos, end - pos), ++lineno);
+    pos = end + 1;
+  }
+  return pos;
+}
+
+}  // namespace
+
 ReadResult parse_text(std::string_view text, const std::string& name, const Sink& sink,
                       const ReadOptions& options) {
   Parser parser(name, sink, options);
   std::size_t lineno = 0;
-  std::size_t pos = 0;
-  bool final_newline = true;
-  while (pos < text.size()) {
-    const void* nl = std::memchr(text.data() + pos, '\n', text.size() - pos);
-    const std::size_t end =
-        nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - text.data()) : text.size();
-    if (!nl) final_newline = false;
-    if (!parser.line(text.substr(pos, end - pos), ++lineno)) break;
-    pos = end + 1;
-  }
+  bool ok = true;
+  const std::size_t pos = feed_lines(parser, text.data(), 0, text.size(), lineno, ok);
+  const bool final_newline = !ok || pos >= text.size();
+  if (ok && pos < text.size()) parser.line(text.substr(pos), ++lineno);
   parser.announce_header_if_needed();
   return parser.finish(final_newline);
 }
@@ -769,14 +866,7 @@ ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOpti
       }
       break;
     }
-    std::size_t pos = 0;
-    while (ok) {
-      const void* nl = std::memchr(buf.data() + pos, '\n', total - pos);
-      if (!nl) break;
-      const std::size_t end = static_cast<std::size_t>(static_cast<const char*>(nl) - buf.data());
-      ok = parser.line(std::string_view(buf.data() + pos, end - pos), ++lineno);
-      pos = end + 1;
-    }
+    const std::size_t pos = feed_lines(parser, buf.data(), 0, total, lineno, ok);
     if (!ok) break;
     have = total - pos;
     std::memmove(buf.data(), buf.data() + pos, have);

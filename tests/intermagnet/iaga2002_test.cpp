@@ -22,10 +22,11 @@ std::string hline(const std::string& label, const std::string& value) {
 std::string standard_header(const std::string& code, const std::string& reported, const std::string& type,
                             const std::string& interval = "Filtered 1-minute (00:15-01:45)") {
   return hline("Format", "IAGA-2002") + hline("Source of Data", "Test Institute") +
-         hline("Station Name", "Testville") + hline("IAGA CODE", code) + hline("Geodetic Latitude", "39.547") +
-         hline("Geodetic Longitude", "355.651") + hline("Elevation", "922") + hline("Reported", reported) +
-         hline("Sensor Orientation", "HDZF") + hline("Digital Sampling", "0.1 second") +
-         hline("Data Interval Type", interval) + hline("Data Type", type);
+         hline("Station Name", "Testville") + hline("IAGA CODE", code) +
+         hline("Geodetic Latitude", "39.547") + hline("Geodetic Longitude", "355.651") +
+         hline("Elevation", "922") + hline("Reported", reported) + hline("Sensor Orientation", "HDZF") +
+         hline("Digital Sampling", "0.1 second") + hline("Data Interval Type", interval) +
+         hline("Data Type", type);
 }
 
 std::string column_line(const std::string& code, const std::string& e) {
@@ -50,19 +51,24 @@ Parsed parse(const std::string& text, ReadOptions options = {}) {
   p.file.path = "test.min";
   Sink sink;
   sink.on_header = [&](const Header& h) { p.file.header = h; };
-  sink.on_records = [&](std::span<const Record> b) { p.file.records.insert(p.file.records.end(), b.begin(), b.end()); };
+  sink.on_records = [&](std::span<const Record> b) {
+    p.file.records.insert(p.file.records.end(), b.begin(), b.end());
+  };
   p.result = parse_text(text, "test.min", sink, options);
   p.file.header.final_newline = p.result.final_newline;
   return p;
 }
 
-TimeNs at(const char* iso) { return *parse_iso8601(iso); }
+TimeNs at(const char* iso) {
+  return *parse_iso8601(iso);
+}
 
 TEST(Iaga2002Reader, ReadsHeadersCommentsColumnsAndRecords) {
-  const std::string text = standard_header("SPT", "XYZF", "Definitive") + hline("Publication Date", "2014-01-01") +
-                           " # This is a comment about the data                                  |\n" +
-                           column_line("SPT", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 26123.4, -1089.5, 34981.2, 43672.1) +
-                           rec("2013-02-21", "00:01:00.000", 52, 26123.5, -1089.6, 34981.3, 43672.2);
+  const std::string text =
+      standard_header("SPT", "XYZF", "Definitive") + hline("Publication Date", "2014-01-01") +
+      " # This is a comment about the data                                  |\n" +
+      column_line("SPT", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 26123.4, -1089.5, 34981.2, 43672.1) +
+      rec("2013-02-21", "00:01:00.000", 52, 26123.5, -1089.6, 34981.3, 43672.2);
   const Parsed p = parse(text);
   ASSERT_TRUE(p.result) << p.result.error->to_string();
   const Header& h = p.file.header;
@@ -80,7 +86,8 @@ TEST(Iaga2002Reader, ReadsHeadersCommentsColumnsAndRecords) {
   EXPECT_DOUBLE_EQ(p.file.records[1].value[1], -1089.6);
   EXPECT_DOUBLE_EQ(p.file.interval_s(), 60.0);
   int comments = 0;
-  for (const auto& l : h.lines) comments += l.kind == HeaderLine::Kind::comment;
+  for (const auto& l : h.lines)
+    comments += l.kind == HeaderLine::Kind::comment;
   EXPECT_EQ(comments, 1);
 }
 
@@ -95,7 +102,8 @@ TEST(Iaga2002Reader, MissingAndNotRecordedSentinelsInBothAccuracies) {
   EXPECT_EQ(r.gap[1], Gap::not_recorded);
   EXPECT_EQ(r.gap[2], Gap::missing_tenths);
   EXPECT_EQ(r.gap[3], Gap::not_recorded_tenths);
-  for (double v : r.value) EXPECT_TRUE(std::isnan(v));
+  for (double v : r.value)
+    EXPECT_TRUE(std::isnan(v));
   EXPECT_EQ(p.file.records[1].gap[0], Gap::present);
   // Written back as read.
   EXPECT_EQ(write_text(p.file.header, p.file.records), text);
@@ -103,10 +111,12 @@ TEST(Iaga2002Reader, MissingAndNotRecordedSentinelsInBothAccuracies) {
 
 TEST(Iaga2002Reader, CrlfNoFinalNewlineTrailingBlankLinesAnyCaseLabels) {
   std::string text = standard_header("SPT", "XYZF", "variation") + column_line("SPT", "XYZF") +
-                     rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) + rec("2013-02-21", "00:01:00.000", 52, 1, 2, 3, 4);
+                     rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) +
+                     rec("2013-02-21", "00:01:00.000", 52, 1, 2, 3, 4);
   // CRLF line ends.
   std::string crlf;
-  for (char c : text) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
+  for (char c : text)
+    crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
   Parsed p = parse(crlf);
   ASSERT_TRUE(p.result);
   EXPECT_EQ(p.file.header.line_ending, LineEnding::crlf);
@@ -129,8 +139,9 @@ TEST(Iaga2002Reader, CrlfNoFinalNewlineTrailingBlankLinesAnyCaseLabels) {
   EXPECT_EQ(p.file.records.size(), 2u);
 
   // Labels in lower case, not padded to the columns.
-  const std::string loose = " format iaga-2002 |\n iaga code   spt\n reported XYZF |\n data type Definitive|\n" +
-                            column_line("SPT", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
+  const std::string loose =
+      " format iaga-2002 |\n iaga code   spt\n reported XYZF |\n data type Definitive|\n" +
+      column_line("SPT", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
   p = parse(loose);
   ASSERT_TRUE(p.result) << p.result.error->to_string();
   EXPECT_EQ(p.file.header.iaga_code(), "spt");
@@ -139,8 +150,8 @@ TEST(Iaga2002Reader, CrlfNoFinalNewlineTrailingBlankLinesAnyCaseLabels) {
 }
 
 TEST(Iaga2002Reader, MidnightAs2400BelongsToTheNextDay) {
-  const std::string text = standard_header("SPT", "XYZF", "Definitive", "1-hour") + column_line("SPT", "XYZF") +
-                           rec("2013-02-21", "23:00:00.000", 52, 1, 2, 3, 4) +
+  const std::string text = standard_header("SPT", "XYZF", "Definitive", "1-hour") +
+                           column_line("SPT", "XYZF") + rec("2013-02-21", "23:00:00.000", 52, 1, 2, 3, 4) +
                            rec("2013-02-21", "24:00:00.000", 52, 1, 2, 3, 4);
   const Parsed p = parse(text);
   ASSERT_TRUE(p.result) << p.result.error->to_string();
@@ -151,12 +162,14 @@ TEST(Iaga2002Reader, MidnightAs2400BelongsToTheNextDay) {
 
 TEST(Iaga2002Reader, SecondHourlyAndDailyIntervals) {
   Parsed p = parse(standard_header("SPT", "XYZF", "Variation", "1-second") + column_line("SPT", "XYZF") +
-                   rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) + rec("2013-02-21", "00:00:01.000", 52, 1, 2, 3, 4));
+                   rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) +
+                   rec("2013-02-21", "00:00:01.000", 52, 1, 2, 3, 4));
   ASSERT_TRUE(p.result);
   EXPECT_DOUBLE_EQ(p.file.interval_s(), 1.0);
   EXPECT_DOUBLE_EQ(*p.file.header.interval_s(), 1.0);
   p = parse(standard_header("SPT", "XYZF", "Definitive", "1-day") + column_line("SPT", "XYZF") +
-            rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) + rec("2013-02-22", "00:00:00.000", 53, 1, 2, 3, 4));
+            rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4) +
+            rec("2013-02-22", "00:00:00.000", 53, 1, 2, 3, 4));
   ASSERT_TRUE(p.result);
   EXPECT_DOUBLE_EQ(p.file.interval_s(), 86400.0);
   // One record: the interval comes from the header.
@@ -200,8 +213,8 @@ TEST(Iaga2002Reader, KyotoIndexFileWithItsOwnColumns) {
 
 TEST(Iaga2002Reader, RealFileDeviationsThatAreUnambiguous) {
   // Values shifted by a column, a blank mandatory header, a NUL fourth column left out.
-  const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "LLO") + hline("Station Name", "") +
-                           hline("Reported", "UVWNUL") +
+  const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "LLO") +
+                           hline("Station Name", "") + hline("Reported", "UVWNUL") +
                            "DATE       TIME         DOY     LLOU      LLOV      LLOW      LLONUL |\n"
                            "2020-01-06 00:00:00.000 006       8330.22 -18968.30  39293.03  99999.00\n"
                            "2020-01-06 00:01:00.000 006     8330.47 -18968.92  39292.86\n";
@@ -216,8 +229,8 @@ TEST(Iaga2002Reader, RealFileDeviationsThatAreUnambiguous) {
 }
 
 TEST(Iaga2002Reader, DataWithoutColumnLineWhenReportedNamesTheElements) {
-  const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "SPT") + hline("Reported", "XYZF") +
-                           rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
+  const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "SPT") +
+                           hline("Reported", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
   const Parsed p = parse(text);
   ASSERT_TRUE(p.result) << p.result.error->to_string();
   EXPECT_EQ(p.file.header.elements[2], "Z");
@@ -231,7 +244,9 @@ struct BadCase {
   const char* reason_part;
 };
 
-void PrintTo(const BadCase& c, std::ostream* os) { *os << c.name; }
+void PrintTo(const BadCase& c, std::ostream* os) {
+  *os << c.name;
+}
 
 class Iaga2002BadRecord : public ::testing::TestWithParam<BadCase> {};
 
@@ -244,7 +259,8 @@ TEST_P(Iaga2002BadRecord, IsRejectedWithLineColumnAndReason) {
   ASSERT_FALSE(p.result) << c.name;
   EXPECT_EQ(p.result.error->line, 15u) << c.name;
   EXPECT_EQ(p.result.error->column, c.column) << c.name << ": " << p.result.error->to_string();
-  EXPECT_NE(p.result.error->to_string().find(c.reason_part), std::string::npos) << p.result.error->to_string();
+  EXPECT_NE(p.result.error->to_string().find(c.reason_part), std::string::npos)
+      << p.result.error->to_string();
   EXPECT_EQ(p.result.error->to_string().rfind("test.min:15:", 0), 0u) << p.result.error->to_string();
 
   // With skip_bad, the line is named and passed over; the good lines are kept, never a value of the bad one.
@@ -265,13 +281,15 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"time", "2013-02-21 00:0x:00.000 052      1.00      2.00      3.00      4.00\n", 12, "HH:MM"},
         BadCase{"hour 25", "2013-02-21 25:00:00.000 052      1.00      2.00      3.00      4.00\n", 12,
                 "not a time of day"},
-        BadCase{"doy", "2013-02-21 00:02:00.000 053      1.00      2.00      3.00      4.00\n", 25, "day of year"},
+        BadCase{"doy", "2013-02-21 00:02:00.000 053      1.00      2.00      3.00      4.00\n", 25,
+                "day of year"},
         BadCase{"number", "2013-02-21 00:02:00.000 052      1.00      2.x0      3.00      4.00\n", 44,
                 "not a number"},
         BadCase{"too many", "2013-02-21 00:02:00.000 052      1.00      2.00      3.00      4.00  5.00\n", 70,
                 "more than four"},
         BadCase{"too few", "2013-02-21 00:02:00.000 052      1.00      2.00\n", 48, "2 values"},
-        BadCase{"repeat", "2013-02-21 00:01:00.000 052      1.00      2.00      3.00      4.00\n", 12, "repeats"},
+        BadCase{"repeat", "2013-02-21 00:01:00.000 052      1.00      2.00      3.00      4.00\n", 12,
+                "repeats"},
         BadCase{"backwards", "2013-02-21 00:00:00.000 052      1.00      2.00      3.00      4.00\n", 12,
                 "before the previous"}),
     [](const auto& info) {
@@ -357,9 +375,9 @@ TEST(Iaga2002Frames, HezRotatedByTheBaselineDeclination) {
   // H = 20000, E = 100 nT, DECBAS 600 (60' = 1°): X = 19995.208662, Y = 449.032898.
   const std::string head = standard_header("SPT", "HEZF", "Variation") +
                            " # DECBAS               600     (Baseline declination value in       |\n";
-  const XyzSample s = convert_one(head + column_line("SPT", "HEZF") +
-                                      rec("2013-02-21", "00:00:00.000", 52, 20000, 100, 40000, 44721),
-                                  DataType::variation);
+  const XyzSample s = convert_one(
+      head + column_line("SPT", "HEZF") + rec("2013-02-21", "00:00:00.000", 52, 20000, 100, 40000, 44721),
+      DataType::variation);
   EXPECT_NEAR(s.x, 19995.208662, 1e-6);
   EXPECT_NEAR(s.y, 449.032898, 1e-6);
   // Without a baseline, H and E are X and Y.
@@ -420,8 +438,9 @@ TEST_P(RealFiles, ReadAndWrittenBackByteIdentical) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Shared, RealFiles,
-                         ::testing::Values("bou20141101vmin.min", "esk20031029dmin.min", "esk20031030dmin.min",
-                                           "esk20031031dmin.min", "LLO20200106vmin.min", "LLO20200106vsec.sec"),
+                         ::testing::Values("bou20141101vmin.min", "esk20031029dmin.min",
+                                           "esk20031030dmin.min", "esk20031031dmin.min",
+                                           "LLO20200106vmin.min", "LLO20200106vsec.sec"),
                          [](const auto& info) {
                            std::string n = info.param;
                            for (char& ch : n)
