@@ -1,0 +1,212 @@
+#include "fusion/frame_check.hpp"
+
+#include <algorithm>
+#include <cassert>
+#include <cmath>
+
+#include "fusion/calibrated_sample.hpp"
+#include "fusion/instrument_model.hpp"
+
+namespace moura {
+
+std::string_view to_string(AxisReason r) {
+  switch (r) {
+    case AxisReason::adc_range: return "adc_range";
+    case AxisReason::saturated: return "saturated";
+    case AxisReason::symmetry: return "symmetry";
+    case AxisReason::spike: return "spike";
+  }
+  return "?";
+}
+
+std::string_view to_string(FrameDrop d) {
+  switch (d) {
+    case FrameDrop::none: return "none";
+    case FrameDrop::malformed: return "malformed";
+    case FrameDrop::crc: return "crc";
+    case FrameDrop::repeat: return "repeat";
+    case FrameDrop::time_backwards: return "time_backwards";
+  }
+  return "?";
+}
+
+std::uint64_t FrameCheckStats::transmission_errors(int a) const {
+  const auto& r = axis[static_cast<std::size_t>(a)];
+  return r[static_cast<std::size_t>(AxisReason::adc_range)] + r[static_cast<std::size_t>(AxisReason::symmetry)] +
+         r[static_cast<std::size_t>(AxisReason::spike)];
+}
+
+RollingMedian::RollingMedian(int capacity) : capacity_(static_cast<std::size_t>(std::max(1, capacity))) {
+  ring_.reserve(capacity_);
+  sorted_.reserve(capacity_);
+}
+
+void RollingMedian::push(double v) {
+  if (ring_.size() == capacity_) {
+    const double old = ring_[next_];
+    sorted_.erase(std::lower_bound(sorted_.begin(), sorted_.end(), old));
+    ring_[next_] = v;
+  } else {
+    ring_.push_back(v);
+  }
+  next_ = (next_ + 1) % capacity_;
+  sorted_.insert(std::upper_bound(sorted_.begin(), sorted_.end(), v), v);
+}
+
+void RollingMedian::clear() {
+  ring_.clear();
+  sorted_.clear();
+  next_ = 0;
+}
+
+double RollingMedian::median() const {
+  assert(!sorted_.empty());
+  const std::size_t n = sorted_.size();
+  return n % 2 ? sorted_[n / 2] : 0.5 * (sorted_[n / 2 - 1] + sorted_[n / 2]);
+}
+
+double RollingMedian::mad() const {
+  const double med = median();
+  std::array<double, 64> dev;
+  const std::size_t n = std::min(sorted_.size(), dev.size());
+  for (std::size_t i = 0; i < n; ++i)
+    dev[i] = std::abs(sorted_[i] - med);
+  std::nth_element(dev.begin(), dev.begin() + static_cast<std::ptrdiff_t>(n / 2), dev.begin() + static_cast<std::ptrdiff_t>(n));
+  return dev[n / 2];
+}
+
+FrameChecker::FrameChecker(const InstrumentConfig& config) : config_(config) {
+  axes_.reserve(kAxisCount);
+  for (int a = 0; a < kAxisCount; ++a)
+    axes_.emplace_back(config_.frame_check.window);
+}
+
+void FrameChecker::reject_line(bool crc_failed) {
+  ++stats_.lines;
+  ++(crc_failed ? stats_.crc : stats_.malformed);
+}
+
+bool FrameChecker::off_median(const RollingMedian& w, double v, double floor) const {
+  if (w.size() < config_.frame_check.warmup) return false;
+  const double dev = std::abs(v - w.median());
+  if (dev <= floor) return false;  // most frames stop here: no MAD needed
+  return dev > config_.frame_check.spike_threshold_mad * 1.4826 * w.mad();
+}
+
+bool FrameChecker::reseed(AxisState& s, double output, double common) {
+  s.candidate_output.push_back(output);
+  s.candidate_common.push_back(common);
+  if (static_cast<int>(s.candidate_output.size()) < config_.frame_check.reseed_frames) return false;
+  const auto spread = [](const std::vector<double>& v) {
+    const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+    return *hi - *lo;
+  };
+  // Garbage is not consistent with itself; a real step is (within the noise floor).
+  const bool consistent = spread(s.candidate_output) <= 2 * config_.frame_check.spike_floor_nt &&
+                          spread(s.candidate_common) <= 2 * config_.frame_check.symmetry_floor_counts;
+  if (!consistent) {
+    s.candidate_output.erase(s.candidate_output.begin());
+    s.candidate_common.erase(s.candidate_common.begin());
+    return false;
+  }
+  s.output.clear();
+  s.common_mode.clear();
+  for (double v : s.candidate_output)
+    s.output.push(v);
+  for (double v : s.candidate_common)
+    s.common_mode.push(v);
+  s.candidate_output.clear();
+  s.candidate_common.clear();
+  return true;
+}
+
+FrameVerdict FrameChecker::push(const RawFrame& f) {
+  ++stats_.lines;
+  FrameVerdict v;
+  if (have_previous_) {
+    if (f.seq == previous_seq_) {
+      ++stats_.repeat;
+      v.drop = FrameDrop::repeat;
+      return v;
+    }
+    if (f.time <= previous_time_) {
+      ++stats_.time_backwards;
+      v.drop = FrameDrop::time_backwards;
+      return v;
+    }
+    const std::uint32_t step = f.seq - previous_seq_;  // modulo 2³²: the counter wraps
+    if (step != 1) {
+      ++stats_.gaps;
+      v.flags |= sample_flag::kSequenceGap;
+      // A counter that went back (an instrument restart) says nothing about how many were lost.
+      if (step < (1u << 31)) stats_.frames_missing += step - 1;
+      if (step > static_cast<std::uint32_t>(config_.frame_check.window))
+        for (AxisState& s : axes_) {  // the history is too old to judge the new frames by
+          s.output.clear();
+          s.common_mode.clear();
+          s.candidate_output.clear();
+          s.candidate_common.clear();
+        }
+    }
+  }
+  have_previous_ = true;
+  previous_seq_ = f.seq;
+  previous_time_ = f.time;
+  ++stats_.frames;
+
+  const FrameCheckConfig& fc = config_.frame_check;
+  const double scale = config_.adc_scale_nt_v_per_count / (2 * f.vreg);
+  for (int a = 0; a < kAxisCount; ++a) {
+    const auto i = static_cast<std::size_t>(a);
+    AxisState& s = axes_[i];
+    const double set = f.set[i], reset = f.reset[i];
+    if (f.coil[i] != 0) v.flags |= sample_flag::coil_active(a);
+    if (f.coil[i] != s.coil) {  // a new coil command moves the output: start its history afresh
+      s.output.clear();
+      s.candidate_output.clear();
+      s.candidate_common.clear();
+      s.coil = f.coil[i];
+    }
+    AxisReason reason;
+    bool bad = true;
+    const double worst = std::max(std::abs(set), std::abs(reset));
+    if (worst > config_.adc_limit_counts) {
+      reason = AxisReason::adc_range;
+    } else if (worst >= config_.saturation_counts) {
+      reason = AxisReason::saturated;
+    } else {
+      const SensorConfig& sensor = config_.sensor[i / 3];
+      const double coil_nt = sensor.axis[i % 3].coil_constant * f.coil[i];
+      const double output = scale * (set - reset) - coil_nt;
+      const double common = 0.5 * (set + reset);
+      if (off_median(s.common_mode, common, fc.symmetry_floor_counts)) {
+        reason = AxisReason::symmetry;
+      } else if (off_median(s.output, output, fc.spike_floor_nt)) {
+        reason = AxisReason::spike;
+      } else {
+        bad = false;
+      }
+      if (bad) {
+        bad = !reseed(s, output, common);  // re-seeding puts this frame in the window too
+      } else {
+        s.output.push(output);
+        s.common_mode.push(common);
+        s.candidate_output.clear();
+        s.candidate_common.clear();
+      }
+    }
+    if (!bad) continue;
+    ++stats_.axis[i][static_cast<std::size_t>(reason)];
+    v.reason[i] = reason;
+    if (reason == AxisReason::saturated) {
+      v.saturated |= 1u << a;
+      v.flags |= sample_flag::saturated(a);
+    } else {
+      v.suppressed |= 1u << a;
+      v.flags |= sample_flag::suppressed(a);
+    }
+  }
+  return v;
+}
+
+}  // namespace moura

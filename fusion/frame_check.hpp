@@ -1,0 +1,93 @@
+// Transmission-error detection and suppression (DESIGN.md §3; the paper's Table 13 counts them).
+//  Whole frame: a line that does not parse or whose CRC fails (counted by `reject_line`), a repeated
+//  frame counter, time not increasing. A sequence gap is counted and flagged; the frame is kept.
+//  One axis alone: a value beyond the ADC's range, a saturated ADC, a broken SET/RESET symmetry (the
+//  common mode (SET + RESET)/2 off its recent median), a spike (the normalised output, coil removed,
+//  off its recent median). "Off" is robust: more than k · 1.4826 · MAD over a short window, and more
+//  than a floor. A run of consistent rejections is a real step: the window is re-seeded with it.
+// A small stateful class: push() each frame in order, stats() at any time.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string_view>
+#include <vector>
+
+#include "fusion/instrument_config.hpp"
+#include "fusion/raw_frame.hpp"
+
+namespace moura {
+
+enum class AxisReason : int { adc_range = 0, saturated, symmetry, spike };
+inline constexpr int kAxisReasonCount = 4;
+std::string_view to_string(AxisReason r);
+
+enum class FrameDrop : int { none = 0, malformed, crc, repeat, time_backwards };
+std::string_view to_string(FrameDrop d);
+
+struct FrameCheckStats {
+  std::uint64_t lines = 0;           // data lines seen (parsed or not)
+  std::uint64_t malformed = 0;       // whole frame: a field did not parse
+  std::uint64_t crc = 0;             // whole frame: CRC-32 mismatch
+  std::uint64_t repeat = 0;          // whole frame: same counter as the frame before
+  std::uint64_t time_backwards = 0;  // whole frame: time not after the frame before
+  std::uint64_t gaps = 0;            // sequence gaps (events)
+  std::uint64_t frames_missing = 0;  // frames lost in those gaps (from the counter)
+  std::uint64_t frames = 0;          // frames that passed the whole-frame checks
+  std::array<std::array<std::uint64_t, kAxisReasonCount>, kAxisCount> axis{};  // [axis][reason]
+
+  // Transmission errors of an axis (Table 13): range, symmetry and spike; saturation is not one.
+  std::uint64_t transmission_errors(int axis) const;
+};
+
+struct FrameVerdict {
+  FrameDrop drop = FrameDrop::none;
+  std::uint32_t suppressed = 0;  // bit i: axis i suppressed as a transmission error
+  std::uint32_t saturated = 0;   // bit i: axis i saturated
+  std::uint32_t flags = 0;       // sample_flag bits (suppressed, saturated, coil active, gap)
+  std::array<AxisReason, kAxisCount> reason{};  // why, where a bit is set
+};
+
+// A window of the last n values with its median kept by insertion into a sorted copy: a few ns a push.
+class RollingMedian {
+ public:
+  explicit RollingMedian(int capacity = 9);
+  void push(double v);
+  void clear();
+  int size() const { return static_cast<int>(sorted_.size()); }
+  double median() const;
+  double mad() const;  // median absolute deviation from the median
+
+ private:
+  std::vector<double> ring_, sorted_;
+  std::size_t capacity_, next_ = 0;
+};
+
+class FrameChecker {
+ public:
+  explicit FrameChecker(const InstrumentConfig& config);
+
+  // A data line the parser refused (CRC mismatch or malformed).
+  void reject_line(bool crc_failed);
+  FrameVerdict push(const RawFrame& frame);
+  const FrameCheckStats& stats() const { return stats_; }
+
+ private:
+  struct AxisState {
+    RollingMedian output, common_mode;
+    double coil = 0;
+    std::vector<double> candidate_output, candidate_common;  // consecutive rejected values
+    AxisState(int w) : output(w), common_mode(w) {}
+  };
+  bool off_median(const RollingMedian& w, double v, double floor) const;
+  bool reseed(AxisState& s, double output, double common);
+
+  InstrumentConfig config_;
+  FrameCheckStats stats_;
+  std::vector<AxisState> axes_;
+  bool have_previous_ = false;
+  std::uint32_t previous_seq_ = 0;
+  TimeNs previous_time_ = 0;
+};
+
+}  // namespace moura

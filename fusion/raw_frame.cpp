@@ -1,0 +1,186 @@
+#include "fusion/raw_frame.hpp"
+
+#include <zlib.h>
+
+#include <charconv>
+#include <cmath>
+#include <limits>
+
+#include "fusion/number_text.hpp"
+
+namespace moura {
+
+namespace {
+
+constexpr std::array<std::string_view, kRawFrameColumns> kColumnNames{
+    "time_utc", "seq",    "x1_set", "x1_reset", "y1_set", "y1_reset", "z1_set",  "z1_reset", "x2_set",
+    "x2_reset", "y2_set", "y2_reset", "z2_set", "z2_reset", "vreg",   "tmp1",    "tmp2",     "acc_x",
+    "acc_y",    "acc_z",  "coil_x1", "coil_y1", "coil_z1", "coil_x2", "coil_y2", "coil_z2", "crc"};
+
+std::string_view strip_cr(std::string_view line) {
+  if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+  return line;
+}
+
+FrameError at(std::size_t column, int field, std::string reason) {
+  return {column, std::string(kColumnNames[static_cast<std::size_t>(field)]), std::move(reason), false};
+}
+
+bool parse_finite(std::string_view text, double& out) {
+  if (text.empty()) return false;
+  const char* first = text.data();
+  if (*first == '+') ++first;  // from_chars refuses a leading '+'; CSV writers emit one sometimes
+  const char* last = text.data() + text.size();
+  const auto r = std::from_chars(first, last, out);
+  return r.ec == std::errc() && r.ptr == last && std::isfinite(out);
+}
+
+bool parse_hex32(std::string_view text, std::uint32_t& out) {
+  if (text.size() != 8) return false;
+  std::uint32_t v = 0;
+  for (char c : text) {
+    int d;
+    if (c >= '0' && c <= '9')
+      d = c - '0';
+    else if (c >= 'a' && c <= 'f')
+      d = c - 'a' + 10;
+    else if (c >= 'A' && c <= 'F')
+      d = c - 'A' + 10;
+    else
+      return false;
+    v = v << 4 | static_cast<std::uint32_t>(d);
+  }
+  out = v;
+  return true;
+}
+
+}  // namespace
+
+std::uint32_t crc32_of(std::string_view bytes) {
+  uLong crc = ::crc32(0L, Z_NULL, 0);
+  crc = ::crc32_z(crc, reinterpret_cast<const Bytef*>(bytes.data()), bytes.size());
+  return static_cast<std::uint32_t>(crc);
+}
+
+std::optional<FrameError> check_raw_frame_header(std::string_view line) {
+  line = strip_cr(line);
+  if (line == kRawFrameHeader) return std::nullopt;
+  // Name the first column that differs, so that a reordered or misspelt header is easy to mend.
+  std::size_t pos = 0;
+  for (int k = 0; k < kRawFrameColumns; ++k) {
+    const std::size_t comma = line.find(',', pos);
+    const std::string_view name = line.substr(pos, comma == std::string_view::npos ? comma : comma - pos);
+    if (name != kColumnNames[static_cast<std::size_t>(k)])
+      return FrameError{pos + 1, std::string(name),
+                        "expected column '" + std::string(kColumnNames[static_cast<std::size_t>(k)]) +
+                            "' (raw frame CSV v1)",
+                        false};
+    if (comma == std::string_view::npos) {
+      if (k + 1 < kRawFrameColumns)
+        return FrameError{line.size() + 1, "", "header ends after " + std::to_string(k + 1) + " columns", false};
+      break;
+    }
+    pos = comma + 1;
+  }
+  return FrameError{pos + 1, "", "extra columns after 'crc'", false};
+}
+
+std::optional<FrameError> parse_raw_frame(std::string_view line, RawFrame& out) {
+  line = strip_cr(line);
+  std::array<std::string_view, kRawFrameColumns> field;
+  std::array<std::size_t, kRawFrameColumns> start{};
+  std::size_t pos = 0;
+  for (int k = 0; k < kRawFrameColumns; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    start[i] = pos;
+    const std::size_t comma = line.find(',', pos);
+    if (k + 1 < kRawFrameColumns) {
+      if (comma == std::string_view::npos)
+        return at(line.size() + 1, k + 1 < kRawFrameColumns ? k + 1 : k,
+                  "missing: the line has " + std::to_string(k + 1) + " of " +
+                      std::to_string(kRawFrameColumns) + " fields");
+      field[i] = line.substr(pos, comma - pos);
+      pos = comma + 1;
+    } else {
+      if (comma != std::string_view::npos) return at(comma + 1, k, "extra fields after the crc");
+      field[i] = line.substr(pos);
+    }
+  }
+
+  const auto t = parse_iso8601(field[0]);
+  if (!t || field[0].empty() || field[0].back() != 'Z')
+    return at(1, 0, "not an ISO 8601 UTC time (YYYY-MM-DDTHH:MM:SS[.f]Z)");
+  out.time = *t;
+
+  {
+    std::uint64_t seq = 0;
+    const std::string_view s = field[1];
+    const auto r = std::from_chars(s.data(), s.data() + s.size(), seq);
+    if (s.empty() || r.ec != std::errc() || r.ptr != s.data() + s.size() ||
+        seq > std::numeric_limits<std::uint32_t>::max())
+      return at(start[1] + 1, 1, "not an unsigned 32-bit frame counter");
+    out.seq = static_cast<std::uint32_t>(seq);
+  }
+
+  for (int a = 0; a < kAxisCount; ++a) {
+    const auto ai = static_cast<std::size_t>(a);
+    const int fs = 2 + 2 * a, fr = 3 + 2 * a;
+    if (!parse_finite(field[static_cast<std::size_t>(fs)], out.set[ai]))
+      return at(start[static_cast<std::size_t>(fs)] + 1, fs, "not a number of ADC counts");
+    if (!parse_finite(field[static_cast<std::size_t>(fr)], out.reset[ai]))
+      return at(start[static_cast<std::size_t>(fr)] + 1, fr, "not a number of ADC counts");
+  }
+  double* const scalars[] = {&out.vreg, &out.tmp1, &out.tmp2, &out.acc[0], &out.acc[1], &out.acc[2],
+                             &out.coil[0], &out.coil[1], &out.coil[2], &out.coil[3], &out.coil[4], &out.coil[5]};
+  for (int k = 14; k <= 25; ++k) {
+    const auto i = static_cast<std::size_t>(k);
+    if (!parse_finite(field[i], *scalars[k - 14])) return at(start[i] + 1, k, "not a finite number");
+  }
+  if (!(out.vreg > 0)) return at(start[14] + 1, 14, "the bridge supply must be positive");
+
+  out.has_crc = !field[26].empty();
+  if (out.has_crc) {
+    std::uint32_t crc = 0;
+    if (!parse_hex32(field[26], crc)) return at(start[26] + 1, 26, "not 8 hexadecimal digits");
+    const std::uint32_t actual = crc32_of(line.substr(0, start[26] - 1));
+    if (crc != actual) {
+      FrameError e = at(start[26] + 1, 26, "CRC-32 mismatch: the line's bytes give " + hex8(actual));
+      e.crc = true;
+      return e;
+    }
+  }
+  return std::nullopt;
+}
+
+void append_raw_frame(std::string& out, const RawFrame& f, bool with_crc) {
+  const std::size_t line_start = out.size();
+  append_iso8601(out, f.time);
+  out += ',';
+  append_integer(out, f.seq);
+  for (int a = 0; a < kAxisCount; ++a) {
+    out += ',';
+    append_number(out, f.set[static_cast<std::size_t>(a)], 3);
+    out += ',';
+    append_number(out, f.reset[static_cast<std::size_t>(a)], 3);
+  }
+  out += ',';
+  append_number(out, f.vreg, 6);
+  out += ',';
+  append_number(out, f.tmp1, 3);
+  out += ',';
+  append_number(out, f.tmp2, 3);
+  for (double a : f.acc) {
+    out += ',';
+    append_number(out, a, 5);
+  }
+  for (double c : f.coil) {
+    out += ',';
+    append_number(out, c, 3);
+  }
+  const std::uint32_t crc = crc32_of(std::string_view(out).substr(line_start));
+  out += ',';
+  if (with_crc) out += hex8(crc);
+  out += '\n';
+}
+
+}  // namespace moura
