@@ -1,0 +1,2 @@
+// The aligner is a class template (aligner.hpp); this unit checks that the header stands alone.
+#include "fusion/aligner.hpp"

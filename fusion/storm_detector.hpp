@@ -1,0 +1,159 @@
+// Storm flags from the horizontal intensity H = √(X² + Y²) of one stream (DESIGN.md §1), the way
+// the paper reads its Fig. 15: a storm is a drop of H from its quiet level.
+//
+// ΔH = H − (quiet level + quiet daily variation). The baseline is causal and learnt only from quiet
+// samples: a slow level (time constant 2 days) plus a quiet-day curve of 48 half-hour bins (time
+// constant 3 days), re-centred daily. Warm-up: the level starts as the median H of the first hour
+// (no flags before); the daily curve is learnt during the first quiet day from its own samples, and
+// a bin not yet learnt takes the value of the last learnt bin, so a storm on the first day still
+// stands out against the held value. A stream that starts inside a storm gets a wrong level.
+//
+// Classes follow Dst (Loewe & Prölss 1997 style thresholds), applied to the trailing one-hour mean
+// of ΔH — Dst is an hourly index, and the hour keeps substorm bays of minutes from being called
+// storms. With latitude scaling, ΔH is divided by cos λ (the ring current's field is along the
+// dipole axis, so a station sees Dst·cos λ), λ being the dipole latitude from the stream's own mean
+// inclination (tan I = 2 tan λ) or configured, clamped to |λ| ≤ 50°: poleward of that the auroral
+// electrojets, not the ring current, dominate ΔH and a larger factor would only inflate them.
+//
+// Spikes: a running median of 5 samples (2 samples of latency; times are those of the centre
+// sample). Gaps: no baseline update across them; windows are by time. One detector per stream.
+// Input: minute values (second data go through the minute filter first). O(1) per sample.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <deque>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "fusion/time.hpp"
+
+namespace moura {
+
+enum class StormClass { weak, moderate, intense, severe, extreme };
+std::string_view to_string(StormClass c);
+
+struct StormThresholds {  // nT (Dst-equivalent ΔH)
+  double weak = -30, moderate = -50, intense = -100, severe = -200, extreme = -350;
+};
+// nullopt above the weak threshold.
+std::optional<StormClass> classify(double delta_h_nt, const StormThresholds& t = {});
+
+struct SuddenCommencement {
+  TimeNs time = 0;          // start of the rise
+  double amplitude_nt = 0;  // rise of H within 10 minutes (station nT, unscaled)
+};
+
+struct StormEvent {
+  std::string source;
+  TimeNs onset = 0;                // when ΔH crossed below the weak threshold
+  TimeNs minimum_time = 0;         // centre of the hour of the lowest hourly mean
+  double delta_h_nt = 0;           // lowest hourly mean ΔH, Dst-equivalent (scaled)
+  double delta_h_min_1min_nt = 0;  // lowest despiked ΔH sample, station nT (unscaled)
+  TimeNs delta_h_min_1min_time = 0;
+  StormClass storm_class = StormClass::weak;
+  std::optional<TimeNs> end;  // hourly mean back above half the weak threshold; nullopt: open
+  std::optional<SuddenCommencement> sudden_commencement;
+  bool baseline_reset = false;  // closed because it outlasted max_event_days (a baseline jump?)
+};
+
+struct StormDetectorOptions {
+  std::string source;
+  StormThresholds thresholds;
+  bool latitude_scaling = true;
+  std::optional<double> geomagnetic_latitude_deg;  // default: the dipole latitude from the data
+  double max_abs_latitude_deg = 50;
+  double quiet_nt = 25;       // |ΔH| below this: the sample teaches the baseline
+  double sc_min_nt = 10;      // a rise of H this large within 10 min, from quiet, is an SC
+  double sc_max_lead_h = 24;  // an SC this long before the onset belongs to the storm
+  double warmup_min = 60;
+  double level_tau_days = 2, sq_tau_days = 3;
+  double max_event_days = 4;
+};
+
+class StormDetector {
+ public:
+  explicit StormDetector(StormDetectorOptions options);
+  // One sample in time order; z may be NaN (then λ must be configured or scaling is off). NaN X or Y
+  // is a gap.
+  void push(TimeNs time, double x, double y, double z);
+  // Closed events, in order.
+  std::optional<StormEvent> pop();
+  // The event in progress, if any.
+  const std::optional<StormEvent>& open_event() const { return open_; }
+
+  // Diagnostics of the latest processed sample.
+  bool warmed_up() const { return warmed_; }
+  double last_delta_h_nt() const { return last_dh_; }  // station nT
+  double latitude_scale() const { return scale_; }     // 1/cos λ applied (1 before warm-up)
+  double latitude_deg() const { return lat_deg_; }
+  std::size_t gaps() const { return gaps_; }
+
+ private:
+  struct Point {
+    TimeNs t;
+    double h;
+  };
+  void process(TimeNs t, double h);
+  double sq_at(TimeNs t) const;
+  void learn(TimeNs t, double h, double dt_s);
+  void close_event(TimeNs t, bool reset);
+
+  StormDetectorOptions o_;
+  // Despiking.
+  std::deque<Point> raw_;
+  // Warm-up.
+  bool warmed_ = false;
+  std::vector<double> warm_h_;
+  double sum_tan_i_ = 0;
+  std::size_t n_tan_i_ = 0;
+  TimeNs first_t_ = 0;
+  bool have_first_ = false;
+  double scale_ = 1, lat_deg_ = 0;
+  // Baseline.
+  double level_ = 0;
+  std::array<double, 48> sq_{};
+  std::array<bool, 48> sq_known_{};
+  double held_sq_ = 0;
+  std::int64_t recentred_day_ = 0;
+  TimeNs last_t_ = 0;
+  bool have_last_ = false;
+  double last_dh_ = 0;
+  // Trailing hour of scaled ΔH.
+  std::deque<Point> hour_;
+  double hour_sum_ = 0;
+  // Last hour of H for a baseline reset, and 10 minutes for SC detection.
+  std::deque<Point> recent_h_;
+  struct ScPoint {
+    TimeNs t;
+    double h;
+    bool quiet;
+  };
+  std::deque<ScPoint> sc_window_;
+  std::optional<SuddenCommencement> sc_candidate_;
+  TimeNs last_above_weak_ = 0;
+  std::optional<StormEvent> open_;
+  std::deque<StormEvent> closed_;
+  std::size_t gaps_ = 0;
+};
+
+// Agreement of two streams' events: events whose intervals (onset − tolerance … end, open-ended
+// when open) overlap are paired, earliest first.
+struct StormMatch {
+  std::size_t a = 0, b = 0;
+  double onset_difference_s = 0;    // b − a
+  double minimum_difference_s = 0;  // b − a
+  double delta_h_ratio = 0;         // b / a
+  bool same_class = false;
+};
+struct StormAgreement {
+  std::vector<StormMatch> matched;
+  std::vector<std::size_t> only_a, only_b;
+  double score = 1;  // 2·matched / (events in a + events in b); 1 when both are empty
+};
+StormAgreement agree(const std::vector<StormEvent>& a, const std::vector<StormEvent>& b,
+                     TimeNs tolerance = 6 * 3600 * kNsPerSecond);
+
+}  // namespace moura
