@@ -65,7 +65,7 @@ std::optional<TimeNs> parse_iso8601(std::string_view s) {
   if (pos < s.size() && s[pos] == 'Z') ++pos;
   if (pos != s.size()) return std::nullopt;
   const auto days = days_from_civil({y, static_cast<unsigned>(mo), static_cast<unsigned>(d)});
-  if (!days) return std::nullopt;
+  if (!days || !representable_day(*days)) return std::nullopt;
   return *days * kNsPerDay + (static_cast<TimeNs>(h) * 3600 + mi * 60 + se) * kNsPerSecond + frac;
 }
 

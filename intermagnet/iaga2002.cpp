@@ -437,6 +437,9 @@ class Parser {
       if (!days)
         return bad_record(lineno, col(p), "DATE",
                           fmt::format("{} is not a calendar date", std::string_view(p, 10)));
+      if (!representable_day(*days))
+        return bad_record(lineno, col(p), "DATE",
+                          fmt::format("{} is outside the years 1678-2261 that moura represents", std::string_view(p, 10)));
       std::memcpy(cached_date_, p, 10);
       cached_days_ = *days;
       cached_doy_ = static_cast<int>(day_of_year({y, static_cast<unsigned>(mo), static_cast<unsigned>(d)}));

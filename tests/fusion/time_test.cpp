@@ -22,6 +22,7 @@ TEST(Time, RejectsWhatIsNotATime) {
   EXPECT_FALSE(parse_iso8601("2013-02-21T00:00:00Zjunk"));
   EXPECT_FALSE(parse_iso8601("2013-02-21"));
   EXPECT_FALSE(parse_iso8601("2013-02-21T24:00:01Z"));
+  EXPECT_FALSE(parse_iso8601("4030-01-01T00:00:00Z"));  // beyond int64 nanoseconds
 }
 
 TEST(Time, DayOfYear) {

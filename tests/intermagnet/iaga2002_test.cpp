@@ -497,3 +497,45 @@ TEST(Iaga2002Stream, BatchesAcrossChunksMatchWholeText) {
 
 }  // namespace
 }  // namespace moura::iaga
+
+namespace moura::iaga {
+namespace {
+
+TEST(Iaga2002Reader, FixedColumnFastPathAgreesWithTheGeneralReader) {
+  MOURA_REQUIRE_SHARED();
+  // A trailing blank makes every record 71 characters, which only the general reader takes.
+  const std::string text = test::read_all(test::iaga_data("esk20031030dmin.min"));
+  std::string padded;
+  std::size_t pos = 0;
+  bool in_data = false;
+  while (pos < text.size()) {
+    const std::size_t nl = text.find('\n', pos);
+    std::string line = text.substr(pos, nl - pos);
+    if (in_data) line += ' ';
+    if (line.rfind("DATE", 0) == 0) in_data = true;
+    padded += line + "\n";
+    pos = nl + 1;
+  }
+  const Parsed fast = parse(text), general = parse(padded);
+  ASSERT_TRUE(fast.result);
+  ASSERT_TRUE(general.result);
+  ASSERT_EQ(fast.file.records.size(), general.file.records.size());
+  for (std::size_t i = 0; i < fast.file.records.size(); ++i) {
+    EXPECT_EQ(fast.file.records[i].time, general.file.records[i].time);
+    for (std::size_t k = 0; k < 4; ++k) {
+      EXPECT_EQ(fast.file.records[i].value[k], general.file.records[i].value[k]);
+      EXPECT_EQ(fast.file.records[i].gap[k], general.file.records[i].gap[k]);
+    }
+  }
+}
+
+TEST(Iaga2002Reader, DatesBeyondTheTimeTypeAreRejected) {
+  const std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF") +
+                           rec("4030-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
+  const Parsed p = parse(text);
+  ASSERT_FALSE(p.result);
+  EXPECT_NE(p.result.error->reason.find("outside the years"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace moura::iaga
