@@ -25,12 +25,16 @@ struct AxisCalibration {
   double offset_drift_per_c = 0;  // ΔOFFSET_i (Table 5), 1/°C, referred to T_OFFSET
   double coil_constant = 1;       // C_i at the coil reference temperature (Table 11 fit), nT/nT
   double coil_constant_per_c = 0; // dC_i/dT (Table 11 fit, erratum 3), (nT/nT)/°C
+
+  bool operator==(const AxisCalibration&) const = default;
 };
 
 // One plane of Table 7: Ω_HC = δ + P · Ω_MOURA (Eq. 4).
 struct PlaneAlignment {
   double delta_deg = 0;  // δ
   double slope = 1;      // P; only its sign is used (it says which axis of the pair is reversed)
+
+  bool operator==(const PlaneAlignment&) const = default;
 };
 
 // Directions u_i of a sensor's three axes in the box frame.
@@ -38,6 +42,8 @@ struct AxisGeometry {
   enum class Kind { table7, matrix } kind = Kind::matrix;
   PlaneAlignment xy, xz, yz;                  // kind == table7
   Matrix3 axes{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};  // kind == matrix: row k = u of component k
+
+  bool operator==(const AxisGeometry&) const = default;
 };
 
 struct SensorConfig {
@@ -46,6 +52,8 @@ struct SensorConfig {
   double coil_reference_temperature_c = 25;    // T_ref of the coil constants (Table 12)
   std::array<AxisCalibration, 3> axis{};       // x, y, z
   AxisGeometry geometry;
+
+  bool operator==(const SensorConfig&) const = default;
 };
 
 // α or β (degrees) from the angle a = arctan(MOU_·/MOU_Z) in degrees: quadratic·a² + slope·a + constant.
@@ -53,6 +61,8 @@ struct TiltFit {
   double quadratic = 0;
   double slope = 1;
   double constant_deg = 0;
+
+  bool operator==(const TiltFit&) const = default;
 };
 
 struct TiltConfig {
@@ -65,6 +75,8 @@ struct TiltConfig {
   std::array<double, 5> gravity_correction{1, 0, 0, 0, 0};
   double alpha_deg = 0;  // mode == fixed
   double beta_deg = 0;   // mode == fixed
+
+  bool operator==(const TiltConfig&) const = default;
 };
 
 // Box → station frame (north, east, down): B_station = M · B_box.
@@ -72,6 +84,8 @@ struct OrientationConfig {
   enum class Kind { azimuth, matrix } kind = Kind::azimuth;
   double azimuth_deg = 0;  // kind == azimuth: M = R_z(azimuth) · R_y(β) · R_x(α)
   Matrix3 box_to_station{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};  // kind == matrix: M as given
+
+  bool operator==(const OrientationConfig&) const = default;
 };
 
 // Transmission-error detection (DESIGN.md §3; Table 13 counts what it finds).
@@ -82,6 +96,8 @@ struct FrameCheckConfig {
   double spike_floor_nt = 15;          // ... and more than this (nT, in the normalised output m_i)
   double symmetry_floor_counts = 20;   // the same floor for the SET/RESET common mode (counts)
   int reseed_frames = 3;               // this many consistent rejected frames in a row: a real step
+
+  bool operator==(const FrameCheckConfig&) const = default;
 };
 
 struct InstrumentConfig {
@@ -94,6 +110,8 @@ struct InstrumentConfig {
   TiltConfig tilt;
   OrientationConfig orientation;
   FrameCheckConfig frame_check;
+
+  bool operator==(const InstrumentConfig&) const = default;
 };
 
 // The simulator's reference field when no observatory file is given: main field + Sq + optional storm.
@@ -107,6 +125,8 @@ struct SyntheticFieldConfig {
   double storm_main_phase_nt = -150;          // H drop at the end of the main phase (Sect. 4: 100–200 nT)
   double storm_main_phase_h = 6;
   double storm_recovery_h = 24;               // e-folding time of the recovery
+
+  bool operator==(const SyntheticFieldConfig&) const = default;
 };
 
 struct TemperatureModelConfig {
@@ -115,6 +135,8 @@ struct TemperatureModelConfig {
   double peak_hour_utc = 14;
   double sensor2_minus_sensor1_c = 0.3;
   double noise_c = 0.01;
+
+  bool operator==(const TemperatureModelConfig&) const = default;
 };
 
 struct SimulatorConfig {
@@ -139,11 +161,15 @@ struct SimulatorConfig {
   double frame_loss_rate = 0;                  // frames lost (a sequence gap)
   SyntheticFieldConfig field;
   TemperatureModelConfig temperature;
+
+  bool operator==(const SimulatorConfig&) const = default;
 };
 
 struct Config {
   InstrumentConfig instrument;
   SimulatorConfig simulator;
+
+  bool operator==(const Config&) const = default;
 };
 
 }  // namespace moura

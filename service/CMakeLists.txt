@@ -6,7 +6,7 @@ file(GLOB MOURA_SERVICE_SOURCES CONFIGURE_DEPENDS
 list(REMOVE_ITEM MOURA_SERVICE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
 add_library(moura_service STATIC ${MOURA_SERVICE_SOURCES})
 target_include_directories(moura_service PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
-target_link_libraries(moura_service PUBLIC moura_intermagnet moura_fusion CLI11::CLI11
+target_link_libraries(moura_service PUBLIC moura_intermagnet moura_fusion tomlplusplus::tomlplusplus CLI11::CLI11
                       nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt)
 
 add_executable(moura main.cpp)

@@ -9,5 +9,6 @@ namespace moura::cli {
 enum Exit : int { kOk = 0, kFailure = 1, kBadInput = 2 };
 
 void add_iaga_commands(CLI::App& app, int& exit_code);
+void add_instrument_commands(CLI::App& app, int& exit_code);  // config check, simulate, calibrate
 
 }  // namespace moura::cli

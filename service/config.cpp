@@ -1,0 +1,560 @@
+#include "service/config.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <toml++/toml.h>
+
+#include "fusion/instrument_model.hpp"
+
+namespace moura {
+
+namespace {
+
+struct ConfigFailure {
+  Error error;
+};
+
+// One TOML table being read: remembers the keys taken so that the rest can be named as unknown.
+class Section {
+ public:
+  Section(const toml::table* table, std::string path, const std::string& file)
+      : table_(table), path_(std::move(path)), file_(file) {}
+
+  bool present() const { return table_ != nullptr; }
+  bool has(std::string_view key) const { return table_ && table_->contains(key); }
+
+  [[noreturn]] void fail(const toml::node* node, std::string_view key, const std::string& reason) const {
+    Error e;
+    e.file = file_;
+    const toml::source_region& where = node ? node->source() : table_ ? table_->source() : toml::source_region{};
+    e.line = where.begin.line;
+    e.column = where.begin.column;
+    e.field = key.empty() ? path_ : (path_.empty() ? std::string(key) : path_ + "." + std::string(key));
+    e.reason = reason;
+    throw ConfigFailure{e};
+  }
+
+  const toml::node* take(std::string_view key) {
+    if (!table_) return nullptr;
+    const toml::node* n = table_->get(key);
+    if (n) used_.insert(std::string(key));
+    return n;
+  }
+
+  double number(std::string_view key, std::optional<double> fallback = std::nullopt) {
+    const toml::node* n = take(key);
+    if (!n) {
+      if (fallback) return *fallback;
+      fail(nullptr, key, "missing (a number is required)");
+    }
+    if (auto i = n->value_exact<std::int64_t>()) return static_cast<double>(*i);
+    if (auto d = n->value_exact<double>()) {
+      if (!std::isfinite(*d)) fail(n, key, "must be finite");
+      return *d;
+    }
+    fail(n, key, "must be a number");
+  }
+
+  double positive(std::string_view key, std::optional<double> fallback = std::nullopt) {
+    const double v = number(key, fallback);
+    if (!(v > 0)) fail(table_ ? table_->get(key) : nullptr, key, fmt::format("must be positive (is {})", v));
+    return v;
+  }
+
+  double fraction(std::string_view key, double fallback) {
+    const double v = number(key, fallback);
+    if (v < 0 || v > 1) fail(table_->get(key), key, fmt::format("must be a fraction in [0, 1] (is {})", v));
+    return v;
+  }
+
+  std::int64_t integer(std::string_view key, std::int64_t fallback, std::int64_t min, std::int64_t max) {
+    const toml::node* n = take(key);
+    if (!n) return fallback;
+    auto i = n->value_exact<std::int64_t>();
+    if (!i) fail(n, key, "must be an integer");
+    if (*i < min || *i > max) fail(n, key, fmt::format("must be in [{}, {}] (is {})", min, max, *i));
+    return *i;
+  }
+
+  bool boolean(std::string_view key, bool fallback) {
+    const toml::node* n = take(key);
+    if (!n) return fallback;
+    auto b = n->value_exact<bool>();
+    if (!b) fail(n, key, "must be true or false");
+    return *b;
+  }
+
+  std::string text(std::string_view key, std::optional<std::string> fallback = std::nullopt) {
+    const toml::node* n = take(key);
+    if (!n) {
+      if (fallback) return *fallback;
+      fail(nullptr, key, "missing (a string is required)");
+    }
+    auto s = n->value_exact<std::string>();
+    if (!s) fail(n, key, "must be a string");
+    return *s;
+  }
+
+  std::string choice(std::string_view key, std::initializer_list<std::string_view> allowed,
+                     std::optional<std::string> fallback = std::nullopt) {
+    const std::string v = text(key, fallback);
+    for (std::string_view a : allowed)
+      if (v == a) return v;
+    std::string list;
+    for (std::string_view a : allowed)
+      list += (list.empty() ? "" : ", ") + fmt::format("\"{}\"", a);
+    fail(table_->get(key), key, fmt::format("\"{}\" is not one of {}", v, list));
+  }
+
+  TimeNs time(std::string_view key, TimeNs fallback) {
+    const toml::node* n = take(key);
+    if (!n) return fallback;
+    auto s = n->value_exact<std::string>();
+    const auto t = s ? parse_iso8601(*s) : std::nullopt;
+    if (!t) fail(n, key, "must be an ISO 8601 UTC time string, e.g. \"2013-02-21T00:00:00Z\"");
+    return *t;
+  }
+
+  template <std::size_t N>
+  std::array<double, N> numbers(std::string_view key, std::optional<std::array<double, N>> fallback = std::nullopt) {
+    const toml::node* n = take(key);
+    if (!n) {
+      if (fallback) return *fallback;
+      fail(nullptr, key, fmt::format("missing (an array of {} numbers is required)", N));
+    }
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != N) fail(n, key, fmt::format("must be an array of {} numbers", N));
+    std::array<double, N> out{};
+    for (std::size_t k = 0; k < N; ++k) {
+      const toml::node& e = *a->get(k);
+      if (auto i = e.value_exact<std::int64_t>())
+        out[k] = static_cast<double>(*i);
+      else if (auto d = e.value_exact<double>(); d && std::isfinite(*d))
+        out[k] = *d;
+      else
+        fail(&e, key, fmt::format("element {} must be a finite number", k + 1));
+    }
+    return out;
+  }
+
+  Matrix3 matrix(std::string_view key) {
+    const toml::node* n = take(key);
+    if (!n) fail(nullptr, key, "missing (a 3×3 matrix, [[a, b, c], [d, e, f], [g, h, i]], is required)");
+    const toml::array* a = n->as_array();
+    if (!a || a->size() != 3) fail(n, key, "must be a 3×3 matrix: an array of 3 rows of 3 numbers");
+    Matrix3 m{};
+    for (std::size_t r = 0; r < 3; ++r) {
+      const toml::array* row = a->get(r)->as_array();
+      if (!row || row->size() != 3) fail(a->get(r), key, fmt::format("row {} must be an array of 3 numbers", r + 1));
+      for (std::size_t c = 0; c < 3; ++c) {
+        const toml::node& e = *row->get(c);
+        if (auto i = e.value_exact<std::int64_t>())
+          m[r][c] = static_cast<double>(*i);
+        else if (auto d = e.value_exact<double>(); d && std::isfinite(*d))
+          m[r][c] = *d;
+        else
+          fail(&e, key, fmt::format("row {} column {} must be a finite number", r + 1, c + 1));
+      }
+    }
+    return m;
+  }
+
+  Section section(std::string_view key, bool required) {
+    const toml::node* n = take(key);
+    const std::string p = path_.empty() ? std::string(key) : path_ + "." + std::string(key);
+    if (!n) {
+      if (required) fail(nullptr, key, "missing (a table is required)");
+      return Section(nullptr, p, file_);
+    }
+    if (!n->is_table()) fail(n, key, "must be a table");
+    return Section(n->as_table(), p, file_);
+  }
+
+  const toml::node* node(std::string_view key) const { return table_ ? table_->get(key) : nullptr; }
+
+  // Every key must have been taken: the others are unknown.
+  void finish() const {
+    if (!table_) return;
+    for (const auto& [k, v] : *table_)
+      if (!used_.count(std::string(k.str())))
+        fail(&v, k.str(), "unknown key (see docs/config.md for the schema)");
+  }
+
+ private:
+  const toml::table* table_;
+  std::string path_;
+  const std::string& file_;
+  std::set<std::string> used_;
+};
+
+constexpr std::array<const char*, 3> kComponents{"x", "y", "z"};
+
+void read_plane(Section& parent, std::string_view key, PlaneAlignment& out) {
+  Section s = parent.section(key, true);
+  out.delta_deg = s.number("delta_deg");
+  out.slope = s.number("p");
+  if (out.slope == 0) s.fail(s.node("p"), "p", "must not be zero (its sign says which axis is reversed)");
+  s.finish();
+}
+
+void read_sensor(Section& root, int index, SensorConfig& out) {
+  Section s = root.section(fmt::format("sensor{}", index + 1), true);
+  out.gain_reference_temperature_c = s.number("gain_reference_temperature_c", 25.0);
+  out.offset_reference_temperature_c = s.number("offset_reference_temperature_c", 25.0);
+  out.coil_reference_temperature_c = s.number("coil_reference_temperature_c", 25.0);
+  for (std::size_t c = 0; c < 3; ++c) {
+    Section a = s.section(kComponents[c], true);
+    AxisCalibration& ax = out.axis[c];
+    ax.gain = a.positive("gain");
+    ax.gain_drift_per_c = a.number("gain_drift_per_c", 0.0);
+    ax.offset_nt = a.number("offset_nt");
+    ax.offset_drift_per_c = a.number("offset_drift_per_c", 0.0);
+    ax.coil_constant = a.positive("coil_constant", 1.0);
+    ax.coil_constant_per_c = a.number("coil_constant_per_c", 0.0);
+    a.finish();
+  }
+  const bool has_axes = s.has("axes"), has_table7 = s.has("table7");
+  if (has_axes == has_table7)
+    s.fail(nullptr, "", "give the axis directions either as `axes` (a 3×3 matrix) or as `table7` (δ and P per plane), "
+                        "exactly one of them");
+  if (has_axes) {
+    out.geometry.kind = AxisGeometry::Kind::matrix;
+    out.geometry.axes = s.matrix("axes");
+    for (std::size_t r = 0; r < 3; ++r) {
+      const auto& row = out.geometry.axes[r];
+      const double norm = std::sqrt(row[0] * row[0] + row[1] * row[1] + row[2] * row[2]);
+      if (std::abs(norm - 1) > 0.01)
+        s.fail(s.node("axes"), "axes", fmt::format("row {} (axis {}) must be a unit vector; its norm is {:.6g}", r + 1,
+                                                   kComponents[r], norm));
+    }
+    if (std::abs(to_eigen(out.geometry.axes).determinant()) < 1e-3)
+      s.fail(s.node("axes"), "axes", "the three directions are (nearly) coplanar: the matrix cannot be inverted");
+  } else {
+    out.geometry.kind = AxisGeometry::Kind::table7;
+    Section t = s.section("table7", true);
+    read_plane(t, "xy", out.geometry.xy);
+    read_plane(t, "xz", out.geometry.xz);
+    read_plane(t, "yz", out.geometry.yz);
+    const bool consistent = (out.geometry.xy.slope < 0) == ((out.geometry.xz.slope < 0) != (out.geometry.yz.slope < 0));
+    if (!consistent)
+      t.fail(t.node("xy"), "xy",
+             "the signs of P contradict each other: P_xy must have the sign of P_xz · P_yz (reversed axes)");
+    t.finish();
+  }
+  s.finish();
+}
+
+TiltFit read_fit(Section& parent, std::string_view key, bool quadratic, bool required) {
+  TiltFit f;
+  Section s = parent.section(key, required);
+  if (!s.present()) return f;
+  if (quadratic) f.quadratic = s.number("quadratic");
+  f.slope = s.number("slope");
+  if (f.slope == 0) s.fail(s.node("slope"), "slope", "must not be zero");
+  f.constant_deg = s.number("constant_deg");
+  s.finish();
+  return f;
+}
+
+void read_tilt(Section& root, TiltConfig& out) {
+  Section s = root.section("tilt", true);
+  out.mode = s.choice("mode", {"accelerometer", "fixed"}) == "fixed" ? TiltConfig::Mode::fixed
+                                                                    : TiltConfig::Mode::accelerometer;
+  const bool acc = out.mode == TiltConfig::Mode::accelerometer;
+  out.fit = s.choice("fit", {"linear", "polynomial"}, "linear") == "polynomial" ? TiltConfig::Fit::polynomial
+                                                                               : TiltConfig::Fit::linear;
+  if (acc || s.has("acc_to_box")) {
+    out.acc_to_box = s.matrix("acc_to_box");
+    if (std::abs(to_eigen(out.acc_to_box).determinant()) < 1e-3)
+      s.fail(s.node("acc_to_box"), "acc_to_box", "cannot be inverted");
+  }
+  const bool poly = out.fit == TiltConfig::Fit::polynomial;
+  out.alpha_linear = read_fit(s, "alpha_linear", false, acc && !poly);
+  out.beta_linear = read_fit(s, "beta_linear", false, acc && !poly);
+  out.alpha_polynomial = read_fit(s, "alpha_polynomial", true, acc && poly);
+  out.beta_polynomial = read_fit(s, "beta_polynomial", true, acc && poly);
+  out.gravity_correction = s.numbers<5>("gravity_correction", std::array<double, 5>{1, 0, 0, 0, 0});
+  if (!(out.gravity_correction[0] > 0))
+    s.fail(s.node("gravity_correction"), "gravity_correction", "its first coefficient (k0) must be positive");
+  if (acc) {
+    if (s.has("alpha_deg") || s.has("beta_deg"))
+      s.fail(s.node(s.has("alpha_deg") ? "alpha_deg" : "beta_deg"), s.has("alpha_deg") ? "alpha_deg" : "beta_deg",
+             "a fixed tilt is only read with mode = \"fixed\"");
+  } else {
+    out.alpha_deg = s.number("alpha_deg");
+    out.beta_deg = s.number("beta_deg");
+    if (std::abs(out.alpha_deg) >= 90) s.fail(s.node("alpha_deg"), "alpha_deg", "must be within ±90°");
+    if (std::abs(out.beta_deg) >= 90) s.fail(s.node("beta_deg"), "beta_deg", "must be within ±90°");
+  }
+  s.finish();
+}
+
+void read_orientation(Section& root, OrientationConfig& out) {
+  Section s = root.section("orientation", true);
+  const bool az = s.has("azimuth_deg"), mat = s.has("box_to_station");
+  if (az == mat)
+    s.fail(nullptr, "", "give either `azimuth_deg` (with the tilt) or `box_to_station` (a 3×3 matrix), exactly one");
+  if (az) {
+    out.kind = OrientationConfig::Kind::azimuth;
+    out.azimuth_deg = s.number("azimuth_deg");
+  } else {
+    out.kind = OrientationConfig::Kind::matrix;
+    out.box_to_station = s.matrix("box_to_station");
+    const Eigen::Matrix3d m = to_eigen(out.box_to_station);
+    const double err = (m * m.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+    if (err > 2e-3)
+      s.fail(s.node("box_to_station"), "box_to_station",
+             fmt::format("must be a rotation (orthonormal rows); M·Mᵀ differs from I by {:.3g}", err));
+  }
+  s.finish();
+}
+
+void read_frame_check(Section& root, FrameCheckConfig& out) {
+  Section s = root.section("frame_check", false);
+  const FrameCheckConfig d;
+  out.window = static_cast<int>(s.integer("window", d.window, 3, 63));
+  out.warmup = static_cast<int>(s.integer("warmup", d.warmup, 1, out.window));
+  out.spike_threshold_mad = s.positive("spike_threshold_mad", d.spike_threshold_mad);
+  out.spike_floor_nt = s.positive("spike_floor_nt", d.spike_floor_nt);
+  out.symmetry_floor_counts = s.positive("symmetry_floor_counts", d.symmetry_floor_counts);
+  out.reseed_frames = static_cast<int>(s.integer("reseed_frames", d.reseed_frames, 2, 63));
+  s.finish();
+}
+
+void read_instrument(Section& root, InstrumentConfig& out) {
+  Section s = root.section("instrument", true);
+  const InstrumentConfig d;
+  out.name = s.text("name", d.name);
+  out.adc_scale_nt_v_per_count = s.positive("adc_scale_nt_v_per_count", d.adc_scale_nt_v_per_count);
+  out.adc_limit_counts = s.positive("adc_limit_counts", d.adc_limit_counts);
+  out.saturation_counts = s.positive("saturation_counts", d.saturation_counts);
+  if (out.saturation_counts > out.adc_limit_counts)
+    s.fail(s.node("saturation_counts"), "saturation_counts", "must not exceed adc_limit_counts");
+  out.gradiometer_baseline_m = s.positive("gradiometer_baseline_m", d.gradiometer_baseline_m);
+  s.finish();
+}
+
+void read_simulator(Section& root, SimulatorConfig& out) {
+  Section s = root.section("simulator", false);
+  const SimulatorConfig d;
+  out.rate_hz = s.positive("rate_hz", d.rate_hz);
+  out.seed = static_cast<std::uint64_t>(s.integer("seed", static_cast<std::int64_t>(d.seed), 0, INT64_MAX));
+  out.start = s.time("start", d.start);
+  out.duration_s = s.positive("duration_s", d.duration_s);
+  out.noise_psd_nt_per_sqrt_hz = s.number("noise_psd_nt_per_sqrt_hz", d.noise_psd_nt_per_sqrt_hz);
+  if (out.noise_psd_nt_per_sqrt_hz < 0)
+    s.fail(s.node("noise_psd_nt_per_sqrt_hz"), "noise_psd_nt_per_sqrt_hz", "must not be negative");
+  out.quantise = s.boolean("quantise", d.quantise);
+  out.vreg_v = s.positive("vreg_v", d.vreg_v);
+  out.vreg_noise_v = s.number("vreg_noise_v", d.vreg_noise_v);
+  out.bridge_offset_counts = s.numbers<kAxisCount>("bridge_offset_counts", d.bridge_offset_counts);
+  out.alpha_deg = s.number("alpha_deg", d.alpha_deg);
+  out.beta_deg = s.number("beta_deg", d.beta_deg);
+  out.accelerometer_noise_g = s.number("accelerometer_noise_g", d.accelerometer_noise_g);
+  out.coil_step_nt = s.positive("coil_step_nt", d.coil_step_nt);
+  out.nominal_range_nt = s.positive("nominal_range_nt", d.nominal_range_nt);
+  out.axis_error_rate = s.numbers<kAxisCount>("axis_error_rate", d.axis_error_rate);
+  for (double r : out.axis_error_rate)
+    if (r < 0 || r > 1) s.fail(s.node("axis_error_rate"), "axis_error_rate", "each rate must be in [0, 1]");
+  out.frame_crc_error_rate = s.fraction("frame_crc_error_rate", d.frame_crc_error_rate);
+  out.frame_repeat_rate = s.fraction("frame_repeat_rate", d.frame_repeat_rate);
+  out.frame_loss_rate = s.fraction("frame_loss_rate", d.frame_loss_rate);
+
+  Section f = s.section("field", false);
+  const SyntheticFieldConfig df;
+  out.field.main_field_nt = f.numbers<3>("main_field_nt", df.main_field_nt);
+  out.field.sq_amplitude_nt = f.number("sq_amplitude_nt", df.sq_amplitude_nt);
+  out.field.sq_peak_hour_utc = f.number("sq_peak_hour_utc", df.sq_peak_hour_utc);
+  out.field.storm = f.boolean("storm", df.storm);
+  out.field.storm_onset = f.time("storm_onset", out.start + 6 * 3600 * kNsPerSecond);
+  out.field.storm_commencement_nt = f.number("storm_commencement_nt", df.storm_commencement_nt);
+  out.field.storm_main_phase_nt = f.number("storm_main_phase_nt", df.storm_main_phase_nt);
+  out.field.storm_main_phase_h = f.positive("storm_main_phase_h", df.storm_main_phase_h);
+  out.field.storm_recovery_h = f.positive("storm_recovery_h", df.storm_recovery_h);
+  f.finish();
+
+  Section t = s.section("temperature", false);
+  const TemperatureModelConfig dt;
+  out.temperature.mean_c = t.number("mean_c", dt.mean_c);
+  out.temperature.amplitude_c = t.number("amplitude_c", dt.amplitude_c);
+  out.temperature.peak_hour_utc = t.number("peak_hour_utc", dt.peak_hour_utc);
+  out.temperature.sensor2_minus_sensor1_c = t.number("sensor2_minus_sensor1_c", dt.sensor2_minus_sensor1_c);
+  out.temperature.noise_c = t.number("noise_c", dt.noise_c);
+  t.finish();
+  s.finish();
+}
+
+}  // namespace
+
+ConfigResult parse_config(std::string_view text, const std::string& name, Config& out) {
+  ConfigResult r;
+  toml::table root;
+  try {
+    root = toml::parse(text, name);
+  } catch (const toml::parse_error& e) {
+    Error err;
+    err.file = name;
+    err.line = e.source().begin.line;
+    err.column = e.source().begin.column;
+    err.reason = std::string(e.description());
+    r.error = err;
+    return r;
+  }
+  try {
+    Config c;
+    Section s(&root, "", name);
+    read_instrument(s, c.instrument);
+    read_sensor(s, 0, c.instrument.sensor[0]);
+    read_sensor(s, 1, c.instrument.sensor[1]);
+    read_tilt(s, c.instrument.tilt);
+    read_orientation(s, c.instrument.orientation);
+    read_frame_check(s, c.instrument.frame_check);
+    read_simulator(s, c.simulator);
+    s.finish();
+    out = c;
+  } catch (const ConfigFailure& f) {
+    r.error = f.error;
+  }
+  return r;
+}
+
+ConfigResult load_config(const std::string& path, Config& out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) {
+    ConfigResult r;
+    r.error = Error{path, 0, 0, "", "cannot open the file"};
+    return r;
+  }
+  std::ostringstream s;
+  s << in.rdbuf();
+  return parse_config(s.str(), path, out);
+}
+
+namespace {
+
+toml::array to_array(const Matrix3& m) {
+  toml::array a;
+  for (const auto& row : m)
+    a.push_back(toml::array{row[0], row[1], row[2]});
+  return a;
+}
+template <std::size_t N>
+toml::array to_array(const std::array<double, N>& v) {
+  toml::array a;
+  for (double x : v)
+    a.push_back(x);
+  return a;
+}
+toml::table fit_table(const TiltFit& f, bool quadratic) {
+  toml::table t;
+  if (quadratic) t.insert("quadratic", f.quadratic);
+  t.insert("slope", f.slope);
+  t.insert("constant_deg", f.constant_deg);
+  return t;
+}
+
+}  // namespace
+
+std::string to_toml(const Config& c) {
+  const InstrumentConfig& in = c.instrument;
+  toml::table root;
+  root.insert("instrument", toml::table{{"name", in.name},
+                                        {"adc_scale_nt_v_per_count", in.adc_scale_nt_v_per_count},
+                                        {"adc_limit_counts", in.adc_limit_counts},
+                                        {"saturation_counts", in.saturation_counts},
+                                        {"gradiometer_baseline_m", in.gradiometer_baseline_m}});
+  for (std::size_t s = 0; s < 2; ++s) {
+    const SensorConfig& sc = in.sensor[s];
+    toml::table t{{"gain_reference_temperature_c", sc.gain_reference_temperature_c},
+                  {"offset_reference_temperature_c", sc.offset_reference_temperature_c},
+                  {"coil_reference_temperature_c", sc.coil_reference_temperature_c}};
+    for (std::size_t k = 0; k < 3; ++k) {
+      const AxisCalibration& a = sc.axis[k];
+      t.insert(kComponents[k], toml::table{{"gain", a.gain},
+                                           {"gain_drift_per_c", a.gain_drift_per_c},
+                                           {"offset_nt", a.offset_nt},
+                                           {"offset_drift_per_c", a.offset_drift_per_c},
+                                           {"coil_constant", a.coil_constant},
+                                           {"coil_constant_per_c", a.coil_constant_per_c}});
+    }
+    if (sc.geometry.kind == AxisGeometry::Kind::matrix) {
+      t.insert("axes", to_array(sc.geometry.axes));
+    } else {
+      auto plane = [](const PlaneAlignment& p) { return toml::table{{"delta_deg", p.delta_deg}, {"p", p.slope}}; };
+      t.insert("table7", toml::table{{"xy", plane(sc.geometry.xy)},
+                                     {"xz", plane(sc.geometry.xz)},
+                                     {"yz", plane(sc.geometry.yz)}});
+    }
+    root.insert(fmt::format("sensor{}", s + 1), std::move(t));
+  }
+  const TiltConfig& tc = in.tilt;
+  toml::table tilt{{"mode", tc.mode == TiltConfig::Mode::fixed ? "fixed" : "accelerometer"},
+                   {"fit", tc.fit == TiltConfig::Fit::polynomial ? "polynomial" : "linear"},
+                   {"acc_to_box", to_array(tc.acc_to_box)},
+                   {"alpha_linear", fit_table(tc.alpha_linear, false)},
+                   {"beta_linear", fit_table(tc.beta_linear, false)},
+                   {"alpha_polynomial", fit_table(tc.alpha_polynomial, true)},
+                   {"beta_polynomial", fit_table(tc.beta_polynomial, true)},
+                   {"gravity_correction", to_array(tc.gravity_correction)}};
+  if (tc.mode == TiltConfig::Mode::fixed) {
+    tilt.insert("alpha_deg", tc.alpha_deg);
+    tilt.insert("beta_deg", tc.beta_deg);
+  }
+  root.insert("tilt", std::move(tilt));
+  if (in.orientation.kind == OrientationConfig::Kind::azimuth)
+    root.insert("orientation", toml::table{{"azimuth_deg", in.orientation.azimuth_deg}});
+  else
+    root.insert("orientation", toml::table{{"box_to_station", to_array(in.orientation.box_to_station)}});
+  const FrameCheckConfig& fc = in.frame_check;
+  root.insert("frame_check", toml::table{{"window", fc.window},
+                                         {"warmup", fc.warmup},
+                                         {"spike_threshold_mad", fc.spike_threshold_mad},
+                                         {"spike_floor_nt", fc.spike_floor_nt},
+                                         {"symmetry_floor_counts", fc.symmetry_floor_counts},
+                                         {"reseed_frames", fc.reseed_frames}});
+  const SimulatorConfig& sc = c.simulator;
+  const SyntheticFieldConfig& f = sc.field;
+  const TemperatureModelConfig& t = sc.temperature;
+  root.insert("simulator",
+              toml::table{{"rate_hz", sc.rate_hz},
+                          {"seed", static_cast<std::int64_t>(sc.seed)},
+                          {"start", format_iso8601(sc.start)},
+                          {"duration_s", sc.duration_s},
+                          {"noise_psd_nt_per_sqrt_hz", sc.noise_psd_nt_per_sqrt_hz},
+                          {"quantise", sc.quantise},
+                          {"vreg_v", sc.vreg_v},
+                          {"vreg_noise_v", sc.vreg_noise_v},
+                          {"bridge_offset_counts", to_array(sc.bridge_offset_counts)},
+                          {"alpha_deg", sc.alpha_deg},
+                          {"beta_deg", sc.beta_deg},
+                          {"accelerometer_noise_g", sc.accelerometer_noise_g},
+                          {"coil_step_nt", sc.coil_step_nt},
+                          {"nominal_range_nt", sc.nominal_range_nt},
+                          {"axis_error_rate", to_array(sc.axis_error_rate)},
+                          {"frame_crc_error_rate", sc.frame_crc_error_rate},
+                          {"frame_repeat_rate", sc.frame_repeat_rate},
+                          {"frame_loss_rate", sc.frame_loss_rate},
+                          {"field", toml::table{{"main_field_nt", to_array(f.main_field_nt)},
+                                                {"sq_amplitude_nt", f.sq_amplitude_nt},
+                                                {"sq_peak_hour_utc", f.sq_peak_hour_utc},
+                                                {"storm", f.storm},
+                                                {"storm_onset", format_iso8601(f.storm_onset)},
+                                                {"storm_commencement_nt", f.storm_commencement_nt},
+                                                {"storm_main_phase_nt", f.storm_main_phase_nt},
+                                                {"storm_main_phase_h", f.storm_main_phase_h},
+                                                {"storm_recovery_h", f.storm_recovery_h}}},
+                          {"temperature", toml::table{{"mean_c", t.mean_c},
+                                                      {"amplitude_c", t.amplitude_c},
+                                                      {"peak_hour_utc", t.peak_hour_utc},
+                                                      {"sensor2_minus_sensor1_c", t.sensor2_minus_sensor1_c},
+                                                      {"noise_c", t.noise_c}}}});
+  std::ostringstream out;
+  out << root << '\n';
+  return out.str();
+}
+
+}  // namespace moura
