@@ -6,9 +6,9 @@
 
 namespace moura {
 
-ReferenceSeries::ReferenceSeries(std::vector<FieldSample> samples) {
+ReferenceSeries::ReferenceSeries(std::vector<ReferenceSample> samples) {
   samples_.reserve(samples.size());
-  for (const FieldSample& s : samples)
+  for (const ReferenceSample& s : samples)
     if (samples_.empty() || s.time > samples_.back().time) samples_.push_back(s);
 }
 
@@ -22,18 +22,18 @@ std::optional<Vector3> ReferenceSeries::at(TimeNs t) const {
       ++i;
     if (i + 1 < samples_.size() && samples_[i + 1].time <= t) {
       auto it = std::upper_bound(samples_.begin() + static_cast<std::ptrdiff_t>(i), samples_.end(), t,
-                                 [](TimeNs v, const FieldSample& s) { return v < s.time; });
+                                 [](TimeNs v, const ReferenceSample& s) { return v < s.time; });
       i = static_cast<std::size_t>(it - samples_.begin()) - 1;
     }
     hint_ = i;
   }
-  const FieldSample& a = samples_[hint_];
+  const ReferenceSample& a = samples_[hint_];
   if (a.time == t || hint_ + 1 == samples_.size()) {
     for (double v : a.b)
       if (!std::isfinite(v)) return std::nullopt;
     return a.b;
   }
-  const FieldSample& b = samples_[hint_ + 1];
+  const ReferenceSample& b = samples_[hint_ + 1];
   const double w = static_cast<double>(t - a.time) / static_cast<double>(b.time - a.time);
   Vector3 out;
   for (std::size_t k = 0; k < 3; ++k) {

@@ -11,7 +11,7 @@
 
 namespace moura {
 
-struct FieldSample {
+struct ReferenceSample {
   TimeNs time = 0;
   Vector3 b{};  // north, east, down (nT); NaN where absent
 };
@@ -19,7 +19,7 @@ struct FieldSample {
 class ReferenceSeries {
  public:
   // Samples in increasing time order (a sample at or before the one before is passed over).
-  explicit ReferenceSeries(std::vector<FieldSample> samples);
+  explicit ReferenceSeries(std::vector<ReferenceSample> samples);
   // Linear interpolation between the two samples around t; nullopt outside the series or where
   // either neighbour is absent (a gap is never bridged by guessing).
   std::optional<Vector3> at(TimeNs t) const;
@@ -28,7 +28,7 @@ class ReferenceSeries {
   TimeNs last() const { return samples_.back().time; }
 
  private:
-  std::vector<FieldSample> samples_;
+  std::vector<ReferenceSample> samples_;
   mutable std::size_t hint_ = 0;  // the frames come in time order: search from the last position
 };
 

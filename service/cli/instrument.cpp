@@ -38,7 +38,7 @@ int run_config_check(const std::string& path) {
 }
 
 // The reference field from IAGA-2002 files, in X Y Z (north, east, down).
-bool load_reference(const std::vector<std::string>& paths, std::vector<FieldSample>& out) {
+bool load_reference(const std::vector<std::string>& paths, std::vector<ReferenceSample>& out) {
   std::vector<iaga::File> files(paths.size());
   for (std::size_t i = 0; i < paths.size(); ++i) {
     const iaga::ReadResult r = iaga::read_file(paths[i], files[i]);
@@ -161,7 +161,7 @@ int run_simulate(const SimulateOptions& o) {
   std::optional<ReferenceSeries> reference;
   TimeNs start = sim.start, end = sim.start + static_cast<TimeNs>(sim.duration_s * 1e9);
   if (!o.reference.empty()) {
-    std::vector<FieldSample> samples;
+    std::vector<ReferenceSample> samples;
     if (!load_reference(o.reference, samples)) return kBadInput;
     reference.emplace(std::move(samples));
     start = o.start.empty() ? reference->first() : std::max(sim.start, reference->first());
