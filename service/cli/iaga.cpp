@@ -213,16 +213,29 @@ iaga::Header xyz_header(const iaga::Header& in, const iaga::XyzConverter& conv) 
     if (l.kind == iaga::HeaderLine::Kind::field &&
         (l.label == "Reported" || l.label == "REPORTED" || l.label == "reported"))
       l.text = "XYZ" + scalar;
-  // D was relative to DECBAS; once in X Y Z that baseline no longer applies.
-  std::erase_if(h.lines, [&](const iaga::HeaderLine& l) {
-    return conv.baseline_declination_rad() != 0 && l.kind == iaga::HeaderLine::Kind::comment &&
-           l.text.find("DECBAS") != std::string::npos;
-  });
+  // D was relative to DECBAS; once in X Y Z that baseline no longer applies: drop the comment and
+  // its continuation lines (comments whose text starts indented, as USGS writes them).
+  if (conv.baseline_declination_rad() != 0) {
+    std::vector<iaga::HeaderLine> kept;
+    bool in_decbas = false;
+    for (const iaga::HeaderLine& l : h.lines) {
+      const bool comment = l.kind == iaga::HeaderLine::Kind::comment;
+      if (comment && l.text.find("DECBAS") != std::string::npos) {
+        in_decbas = true;
+        continue;
+      }
+      if (in_decbas && comment && l.text.rfind("     ", 0) == 0) continue;
+      in_decbas = false;
+      kept.push_back(l);
+    }
+    h.lines = std::move(kept);
+  }
   if (conv.native() != "XYZ")
-    h.lines.push_back({iaga::HeaderLine::Kind::comment,
-                       {},
-                       fmt::format(" X Y Z computed by moura from {}{}", conv.native(),
-                                   conv.baseline_declination_rad() != 0 ? " and DECBAS" : "")});
+    h.lines.push_back(
+        {iaga::HeaderLine::Kind::comment,
+         {},
+         fmt::format(" X Y Z computed by moura from {}{}", conv.native(),
+                     conv.baseline_declination_rad() != 0 ? ", D taken from its baseline" : "")});
   h.column_line.clear();
   const int d = max_decimals(in);
   h.layout = iaga::RecordLayout{};
