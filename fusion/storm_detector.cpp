@@ -12,7 +12,7 @@ namespace {
 
 constexpr double kSecPerDay = 86400.0;
 constexpr TimeNs kMedianGap = 10 * kNsPerMinute;  // a longer gap restarts the median
-constexpr TimeNs kScWindow = 10 * kNsPerMinute;
+constexpr TimeNs kScWindow = 5 * kNsPerMinute;    // a commencement is a rise of minutes
 constexpr TimeNs kHour = 60 * kNsPerMinute;
 constexpr int kBins = 48;
 
@@ -145,7 +145,7 @@ void StormDetector::process(TimeNs t, double h) {
     warmed_ = true;
     last_t_ = t;
     have_last_ = true;
-    last_above_weak_ = t;
+    last_above_onset_ = t;
     return;
   }
   const double dt_s = have_last_ ? std::min(seconds(t - last_t_), 600.0) : 60.0;
@@ -168,7 +168,8 @@ void StormDetector::process(TimeNs t, double h) {
   const bool hour_valid = hour_.size() >= 10 && t - hour_.front().t >= 45 * kNsPerMinute;
   const double hour_mean = hour_valid ? hour_sum_ / static_cast<double>(hour_.size()) : 0.0;
 
-  // Sudden commencement: a rise of ≥ sc_min_nt within 10 minutes from a quiet sample.
+  if (!quiet || open_) last_disturbed_ = t;
+  // Sudden commencement: a rise of ≥ sc_min_nt within 5 minutes from a quiet sample.
   sc_window_.push_back({t, h, quiet});
   while (sc_window_.front().t < t - kScWindow)
     sc_window_.pop_front();
@@ -177,18 +178,24 @@ void StormDetector::process(TimeNs t, double h) {
                                    [&](const ScPoint& p) { return p.t == sc_candidate_->time; });
     if (base != sc_window_.end())
       sc_candidate_->amplitude_nt = std::max(sc_candidate_->amplitude_nt, h - base->h);
-  } else if (!open_ && (!sc_candidate_ || seconds(t - sc_candidate_->time) > o_.sc_max_lead_h * 3600)) {
+  } else if (!open_) {
+    if (sc_candidate_ && seconds(t - sc_candidate_->time) > o_.sc_max_lead_h * 3600) sc_candidate_.reset();
     const auto lowest = std::min_element(sc_window_.begin(), sc_window_.end(),
                                          [](const ScPoint& a, const ScPoint& b) { return a.h < b.h; });
-    if (lowest->quiet && h - lowest->h >= o_.sc_min_nt)
-      sc_candidate_ = SuddenCommencement{lowest->t, h - lowest->h};
+    // The largest rise of the last sc_max_lead_h wins: a storm has one commencement, noise many.
+    const double rise = h - lowest->h;
+    // …and from a quiet magnetosphere: after sc_quiet_before_h of quiet, else it is an electrojet.
+    const bool quiet_before = seconds(lowest->t - last_disturbed_) >= o_.sc_quiet_before_h * 3600;
+    if (lowest->quiet && quiet_before && rise >= o_.sc_min_nt &&
+        (!sc_candidate_ || rise > sc_candidate_->amplitude_nt))
+      sc_candidate_ = SuddenCommencement{lowest->t, rise};
   }
 
   if (!open_) {
     if (hour_valid && hour_mean < o_.thresholds.weak) {
       StormEvent e;
       e.source = o_.source;
-      e.onset = last_above_weak_;
+      e.onset = last_above_onset_;
       e.minimum_time = t - kHour / 2;
       e.delta_h_nt = hour_mean;
       e.delta_h_min_1min_nt = dh;
@@ -196,13 +203,14 @@ void StormDetector::process(TimeNs t, double h) {
       if (sc_candidate_ && sc_candidate_->time <= e.onset &&
           seconds(e.onset - sc_candidate_->time) <= o_.sc_max_lead_h * 3600) {
         e.sudden_commencement = sc_candidate_;
+        e.onset = sc_candidate_->time;
         sc_candidate_.reset();
       }
       open_ = e;
     } else if (quiet) {
       learn(t, h, dt_s);
     }
-    if (dh_eq >= o_.thresholds.weak) last_above_weak_ = t;
+    if (dh_eq >= o_.onset_nt) last_above_onset_ = t;
   }
   if (open_) {
     if (hour_valid && hour_mean < open_->delta_h_nt) {
@@ -214,8 +222,15 @@ void StormDetector::process(TimeNs t, double h) {
       open_->delta_h_min_1min_time = t;
     }
     open_->storm_class = classify(open_->delta_h_nt, o_.thresholds).value_or(StormClass::weak);
+    // The end: the hourly mean back above half the weak threshold and staying there for
+    // recovery_hold_h (a positive excursion of the electrojets inside a storm does not end it).
     if (hour_valid && hour_mean >= 0.5 * o_.thresholds.weak) {
-      close_event(t, false);
+      if (!recovered_since_) recovered_since_ = t;
+    } else if (hour_valid) {
+      recovered_since_.reset();
+    }
+    if (recovered_since_ && seconds(t - *recovered_since_) >= o_.recovery_hold_h * 3600) {
+      close_event(*recovered_since_, false);
     } else if (seconds(t - open_->onset) > o_.max_event_days * kSecPerDay) {
       // Too long for a storm: take the last hour as the new quiet level.
       std::vector<double> v;
@@ -236,7 +251,8 @@ void StormDetector::close_event(TimeNs t, bool reset) {
   open_->baseline_reset = reset;
   closed_.push_back(std::move(*open_));
   open_.reset();
-  last_above_weak_ = t;
+  recovered_since_.reset();
+  last_above_onset_ = t;
 }
 
 std::optional<StormEvent> StormDetector::pop() {

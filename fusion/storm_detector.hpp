@@ -22,6 +22,7 @@
 
 #include <array>
 #include <cstddef>
+#include <cstdint>
 #include <deque>
 #include <optional>
 #include <string>
@@ -43,7 +44,7 @@ std::optional<StormClass> classify(double delta_h_nt, const StormThresholds& t =
 
 struct SuddenCommencement {
   TimeNs time = 0;          // start of the rise
-  double amplitude_nt = 0;  // rise of H within 10 minutes (station nT, unscaled)
+  double amplitude_nt = 0;  // rise of H within 5 minutes (station nT, unscaled)
 };
 
 struct StormEvent {
@@ -54,7 +55,7 @@ struct StormEvent {
   double delta_h_min_1min_nt = 0;  // lowest despiked ΔH sample, station nT (unscaled)
   TimeNs delta_h_min_1min_time = 0;
   StormClass storm_class = StormClass::weak;
-  std::optional<TimeNs> end;  // hourly mean back above half the weak threshold; nullopt: open
+  std::optional<TimeNs> end;  // hourly mean back above weak/2 (for recovery_hold_h); nullopt: open
   std::optional<SuddenCommencement> sudden_commencement;
   bool baseline_reset = false;  // closed because it outlasted max_event_days (a baseline jump?)
 };
@@ -65,9 +66,12 @@ struct StormDetectorOptions {
   bool latitude_scaling = true;
   std::optional<double> geomagnetic_latitude_deg;  // default: the dipole latitude from the data
   double max_abs_latitude_deg = 50;
-  double quiet_nt = 25;       // |ΔH| below this: the sample teaches the baseline
-  double sc_min_nt = 10;      // a rise of H this large within 10 min, from quiet, is an SC
-  double sc_max_lead_h = 24;  // an SC this long before the onset belongs to the storm
+  double onset_nt = -10;         // the onset: when ΔH last left this level before the flag
+  double quiet_nt = 25;          // |ΔH| below this: the sample teaches the baseline
+  double recovery_hold_h = 6;    // the hourly mean above weak/2 this long ends a storm
+  double sc_min_nt = 15;         // a rise of H this large within 5 min, from quiet, is an SC
+  double sc_quiet_before_h = 3;  // ... after this long without a disturbed sample
+  double sc_max_lead_h = 24;     // an SC this long before the onset belongs to the storm
   double warmup_min = 60;
   double level_tau_days = 2, sq_tau_days = 3;
   double max_event_days = 4;
@@ -133,8 +137,10 @@ class StormDetector {
   };
   std::deque<ScPoint> sc_window_;
   std::optional<SuddenCommencement> sc_candidate_;
-  TimeNs last_above_weak_ = 0;
+  TimeNs last_above_onset_ = 0;
   std::optional<StormEvent> open_;
+  std::optional<TimeNs> recovered_since_;
+  TimeNs last_disturbed_ = INT64_MIN / 2;
   std::deque<StormEvent> closed_;
   std::size_t gaps_ = 0;
 };
