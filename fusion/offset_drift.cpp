@@ -3,18 +3,14 @@
 #include <fmt/format.h>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <utility>
 
 namespace moura {
 
-namespace {
-constexpr TimeNs kMaxDifferenceGap = 5 * kNsPerMinute;  // consecutive samples for ρ
-}
-
 void OffsetDriftEstimator::Sums::add(const Sums& o) {
   w += o.w, wx += o.wx, wy += o.wy, wxx += o.wxx, wxy += o.wxy, wyy += o.wyy;
   n += o.n, x += o.x, y += o.y, xx += o.xx, xy += o.xy, yy += o.yy;
-  dn += o.dn, dxx += o.dxx, dxy += o.dxy, dyy += o.dyy;
   t += o.t, out += o.out;
   t_min = std::min(t_min, o.t_min);
   t_max = std::max(t_max, o.t_max);
@@ -57,18 +53,10 @@ void OffsetDriftEstimator::push(TimeNs t, double temp, double r) {
   Sums& s = current_.s;
   s.w += w, s.wx += w * x, s.wy += w * r, s.wxx += w * x * x, s.wxy += w * x * r, s.wyy += w * r * r;
   s.n += 1, s.x += x, s.y += r, s.xx += x * x, s.xy += x * r, s.yy += r * r;
-  if (have_prev_ && t > prev_t_ && t - prev_t_ <= kMaxDifferenceGap) {
-    const double dx = x - prev_x_, dy = r - prev_y_;
-    s.dn += w, s.dxx += w * dx * dx, s.dxy += w * dx * dy, s.dyy += w * dy * dy;
-  }
   s.t += temp;
   s.out += r * gain_at(temp);
   s.t_min = std::min(s.t_min, temp);
   s.t_max = std::max(s.t_max, temp);
-  have_prev_ = true;
-  prev_t_ = t;
-  prev_x_ = x;
-  prev_y_ = r;
   last_t_ = t;
 }
 
@@ -77,13 +65,14 @@ void OffsetDriftEstimator::close_block() {
   // The sliding window: blocks older than window_blocks before the newest go (gaps count as blocks).
   while (!ring_.empty() && ring_.front().key <= current_.key - static_cast<std::int64_t>(o_.window_blocks))
     ring_.erase(ring_.begin());
-  const RegressionEstimate e = regress(totals(o_.window_blocks));
-  fit_.valid = e.valid;
-  if (e.valid) {
-    fit_.b = e.per_c - m_.applied_offset_drift_per_c;
-    fit_.a = e.bias_nt + fit_.b * x0_;
-    // The weighted residual scatter, from the sums.
-    const Sums s = totals(o_.window_blocks);
+  // The fit that weighs the next block: the point estimate alone (no standard error needed), once
+  // the window has the samples and the span to separate bias and coefficient.
+  const Sums s = totals(o_.window_blocks);
+  const double det = s.w * s.wxx - s.wx * s.wx;
+  fit_.valid = s.n >= static_cast<double>(o_.min_samples) && s.t_max - s.t_min >= o_.min_span_c && det > 0;
+  if (fit_.valid) {
+    fit_.b = (s.w * s.wxy - s.wx * s.wy) / det;
+    fit_.a = (s.wy - fit_.b * s.wx) / s.w;
     const double sse = s.wyy - 2 * fit_.a * s.wy - 2 * fit_.b * s.wxy + fit_.a * fit_.a * s.w +
                        2 * fit_.a * fit_.b * s.wx + fit_.b * fit_.b * s.wxx;
     fit_.scale = s.w > 2 ? std::sqrt(std::max(sse, 0.0) / (s.w - 2)) : 0;
@@ -130,17 +119,52 @@ RegressionEstimate OffsetDriftEstimator::regress(const Sums& s) const {
   const double sse =
       std::max(0.0, s.wyy - 2 * a * s.wy - 2 * b * s.wxy + a * a * s.w + 2 * a * b * s.wx + b * b * s.wxx);
   const double sigma2 = sse / std::max(s.w - 2, 1.0);
-  // ρ from the consecutive differences: E[(e_k − e_{k−1})²] = 2σ²(1 − ρ).
-  double rho = 0;
-  if (s.dn > 10 && sse > 0) {
-    const double dsse = std::max(0.0, s.dyy - 2 * b * s.dxy + b * b * s.dxx);
-    rho = std::clamp(1 - (dsse / s.dn) / (2 * sse / s.w), 0.0, 0.99);
+  e.stderr_iid_per_c = std::sqrt(sigma2 * s.w / det);
+  // Cluster-robust (sandwich) covariance with clusters of cluster_blocks consecutive blocks: the
+  // residuals of minutes, and of hours, are correlated (site differences, the reference's own
+  // noise), and an i.i.d. formula would claim a precision the data do not have. Per cluster the
+  // score g = Σ w·(1, x)·e comes from the block sums.
+  const std::int64_t newest = current_.key, span = static_cast<std::int64_t>(o_.cluster_blocks);
+  std::int64_t cluster_key = INT64_MIN;
+  double g0 = 0, g1 = 0;
+  double m00 = 0, m01 = 0, m11 = 0;  // Σ g gᵀ
+  std::size_t clusters = 0;
+  const auto flush = [&] {
+    if (cluster_key == INT64_MIN) return;
+    m00 += g0 * g0, m01 += g0 * g1, m11 += g1 * g1;
+    ++clusters;
+    g0 = g1 = 0;
+  };
+  const auto visit = [&](const Block& blk) {
+    if (blk.key <= newest - static_cast<std::int64_t>(o_.window_blocks)) return;
+    const std::int64_t ck = floor_div(blk.key, span);
+    if (ck != cluster_key) {
+      flush();
+      cluster_key = ck;
+    }
+    const Sums& q = blk.s;
+    g0 += q.wy - a * q.w - b * q.wx;
+    g1 += q.wxy - a * q.wx - b * q.wxx;
+  };
+  for (const Block& blk : ring_)
+    visit(blk);
+  if (ring_.empty() || ring_.back().key != current_.key) visit(current_);
+  flush();
+  e.clusters = clusters;
+  // (XᵀWX)⁻¹ = [[wxx, −wx], [−wx, w]] / det; V = A⁻¹ M A⁻¹ · G/(G − 1).
+  const double i00 = s.wxx / det, i01 = -s.wx / det, i11 = s.w / det;
+  const double c = clusters > 1 ? static_cast<double>(clusters) / static_cast<double>(clusters - 1) : 1.0;
+  const auto sandwich = [&](double r0, double r1, double q0, double q1) {
+    return c * (r0 * (m00 * q0 + m01 * q1) + r1 * (m01 * q0 + m11 * q1));
+  };
+  const double var_a = sandwich(i00, i01, i00, i01);
+  const double var_b = sandwich(i01, i11, i01, i11);
+  const double cov_ab = sandwich(i00, i01, i01, i11);
+  if (clusters < o_.min_clusters) {
+    e.reason = fmt::format("{} clusters of {} blocks, {} needed for a standard error", clusters,
+                           o_.cluster_blocks, o_.min_clusters);
+    return e;
   }
-  const double inflation = (1 + rho) / (1 - rho);
-  e.autocorrelation = rho;
-  const double var_b = sigma2 * s.w / det * inflation;
-  const double var_a = sigma2 * s.wxx / det * inflation;
-  const double cov_ab = -sigma2 * s.wx / det * inflation;
   e.valid = true;
   e.per_c = m_.applied_offset_drift_per_c + b;
   e.ppm_per_c = e.per_c * 1e6;

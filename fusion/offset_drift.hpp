@@ -17,10 +17,10 @@
 // from the drift: a crustal difference of b nT moves it by b·GAIN/(OFFSET·(T_SPT − T_OFFSET)).
 // (b) Regression of r on x with a bias, over a sliding window of hourly blocks (bounded memory):
 // Huber weights (k = 1.345 scales) against the fit of the previous block once that fit is valid;
-// standard errors from the weighted residual scatter, inflated by (1+ρ)/(1−ρ) for the lag-one
-// autocorrelation ρ of the residuals (minute residuals are far from independent); the temperature
-// span of the window. It declines, saying why, while the span or the sample count is too small to
-// separate the bias from the coefficient.
+// cluster-robust (sandwich) standard errors with clusters of 6 h, because minute residuals are far
+// from independent (a lag-one AR correction was tried and underestimated the error by 4× on a
+// residual with 6 h memory); the temperature span of the window. It declines, saying why, while the span or
+// the sample count is too small to separate the bias from the coefficient.
 #pragma once
 
 #include <cstddef>
@@ -51,6 +51,8 @@ struct OffsetDriftOptions {
   std::size_t min_samples = 120;
   double eq22_min_distance_c = 2;  // |T_SPT − T_OFFSET| needed by Eq. 22
   double huber_k = 1.345;
+  std::size_t cluster_blocks = 12;  // standard errors: clusters of 12 h
+  std::size_t min_clusters = 8;
 };
 
 struct Eq22Estimate {
@@ -70,7 +72,8 @@ struct RegressionEstimate {
   double bias_nt = 0, stderr_bias_nt = 0;
   double temperature_span_c = 0, temperature_min_c = 0, temperature_max_c = 0;
   std::size_t n = 0;
-  double autocorrelation = 0;         // ρ used for the inflation
+  double stderr_iid_per_c = 0;        // what independent residuals would give (for comparison)
+  std::size_t clusters = 0;           // of the cluster-robust standard error
   double residual_rms_before_nt = 0;  // r as pushed
   double residual_rms_after_nt = 0;   // r − δ·x (the bias stays: it is the site's)
 };
@@ -99,8 +102,6 @@ class OffsetDriftEstimator {
     double w = 0, wx = 0, wy = 0, wxx = 0, wxy = 0, wyy = 0;
     // Unweighted, for the RMS before and after.
     double n = 0, x = 0, y = 0, xx = 0, xy = 0, yy = 0;
-    // Consecutive differences, for the residuals' autocorrelation.
-    double dn = 0, dxx = 0, dxy = 0, dyy = 0;
     // Eq. 22.
     double t = 0, out = 0;
     double t_min = 1e300, t_max = -1e300;
@@ -126,9 +127,6 @@ class OffsetDriftEstimator {
   Block current_;
   bool have_current_ = false;
   Fit fit_;
-  bool have_prev_ = false;
-  TimeNs prev_t_ = 0;
-  double prev_x_ = 0, prev_y_ = 0;
   TimeNs last_t_ = 0;
 };
 
