@@ -1,8 +1,10 @@
 #include "fusion/clock_offset.hpp"
 
+#include <algorithm>
 #include <cassert>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 namespace moura {
 
@@ -96,12 +98,33 @@ ClockOffsetResult ClockOffsetEstimator::result() const {
     r.reason = "the peak is at the edge of the lag range";
     return r;
   }
-  double ym = r.correlation[best - 1], y0 = r.correlation[best], yp = r.correlation[best + 1];
-  if (o_.interpolation == PeakInterpolation::gaussian && ym > 0 && yp > 0) {
-    ym = std::log(ym), y0 = std::log(y0), yp = std::log(yp);
+  if (o_.interpolation == PeakInterpolation::phase) {
+    // S(f) = Σ_m C(ℓ* + m) e^{−i2πfm} over lags symmetric about the peak; a peak at ℓ* + s of a
+    // symmetric shape has arg S(f) = −2πfs. Weighted least squares through the origin, weights |S|,
+    // at frequencies up to 0.4 cycles per sample (the top of the band is aliased in minute data).
+    const int m_max = std::min(static_cast<int>(best), static_cast<int>(width_ - 1 - best));
+    double num = 0, den = 0;
+    for (int j = 1; j <= 10; ++j) {
+      const double f = o_.phase_max_frequency * j / 10;
+      double re = 0, im = 0;
+      for (int m = -m_max; m <= m_max; ++m) {
+        const double c = r.correlation[static_cast<std::size_t>(static_cast<int>(best) + m)];
+        re += c * std::cos(2 * std::numbers::pi * f * m);
+        im -= c * std::sin(2 * std::numbers::pi * f * m);
+      }
+      const double w = std::hypot(re, im), phi = std::atan2(im, re);
+      num += w * phi * f;
+      den += w * f * f;
+    }
+    r.sub_sample = den > 0 ? std::clamp(-num / (2 * std::numbers::pi * den), -1.0, 1.0) : 0.0;
+  } else {
+    double ym = r.correlation[best - 1], y0 = r.correlation[best], yp = r.correlation[best + 1];
+    if (o_.interpolation == PeakInterpolation::gaussian && ym > 0 && yp > 0) {
+      ym = std::log(ym), y0 = std::log(y0), yp = std::log(yp);
+    }
+    const double denom = ym - 2 * y0 + yp;
+    r.sub_sample = denom < 0 ? 0.5 * (ym - yp) / denom : 0.0;
   }
-  const double denom = ym - 2 * y0 + yp;
-  r.sub_sample = denom < 0 ? 0.5 * (ym - yp) / denom : 0.0;
   r.valid = true;
   // MOURA at j matches the reference at j + ℓ: MOURA's stamps are late by −ℓ samples.
   r.offset_s = -(r.peak_lag + r.sub_sample) * static_cast<double>(o_.step) / kNsPerSecond;

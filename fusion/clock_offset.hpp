@@ -1,7 +1,7 @@
 // Clock offset of the MOURA stream against the reference (DESIGN.md §1, aligner): the lag of the
 // peak of the cross-correlation of the two series' first differences, refined below one sample by
-// interpolating the peak. First differences, because the field's level, the offsets and the daily
-// variation would otherwise dominate the correlation and smear its peak over hours.
+// interpolating the peak (see PeakInterpolation). First differences, because the field's level, the offsets
+// and the daily variation would otherwise dominate the correlation and smear its peak over hours.
 //
 // Sign: offset_s > 0 when MOURA's clock is ahead (an event at true time τ is stamped τ + offset);
 // correct by subtracting offset_s from MOURA's times.
@@ -19,14 +19,20 @@
 
 namespace moura {
 
-enum class PeakInterpolation { parabolic, gaussian };
+// How the peak is placed between lags. `phase` (the default) fits the slope of the cross-spectrum's
+// phase over the lags symmetric about the integer peak: exact for a delayed band-limited signal.
+// `parabolic` and `gaussian` fit three points; at one-minute resolution the peak of differenced
+// data is about one lag wide and they pull the estimate toward the integer lag (measured: they
+// return ≈ 0.3 of an injected offset of a few seconds — docs/comparison.md).
+enum class PeakInterpolation { phase, parabolic, gaussian };
 
 struct ClockOffsetOptions {
-  TimeNs step = kNsPerMinute;     // the grid
-  int max_lag = 10;               // samples each way
+  TimeNs step = kNsPerMinute;  // the grid
+  int max_lag = 10;            // samples each way; the phase fit needs the width (5 was too few at minutes)
   double forgetting_samples = 0;  // e-folding memory in samples; 0 = everything
-  PeakInterpolation interpolation = PeakInterpolation::parabolic;
+  PeakInterpolation interpolation = PeakInterpolation::phase;
   double min_peak_correlation = 0.3;
+  double phase_max_frequency = 0.1;  // cycles per sample: the top of the phase fit
 };
 
 struct ClockOffsetResult {

@@ -107,7 +107,7 @@ TEST(OffsetDrift, RecoversTable5PerAxisFromAFieldWeekAtFiveDegrees) {
   }
 }
 
-TEST(OffsetDrift, ACrusalDifferenceBiasesEq22ButNotTheRegression) {
+TEST(OffsetDrift, ACrustalDifferenceBiasesEq22ButNotTheRegression) {
   const AxisTruth x1 = table5(0.0)[0];
   Campaign c;
   c.site_bias_nt = 15;
