@@ -105,10 +105,15 @@ RotationResult RotationEstimator::result() const {
   }
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(info);
   const double lmin = eig.eigenvalues()(0), lmax = eig.eigenvalues()(2);
+  // The weakest axis, signed so that its largest component is positive (for a stable message).
+  Eigen::Vector3d weak = eig.eigenvectors().col(0);
+  Eigen::Index largest = 0;
+  weak.cwiseAbs().maxCoeff(&largest);
+  if (weak(largest) < 0) weak = -weak;
   r.valid = true;
   if (!(lmin > lmax * 1e-12)) {
     r.ill_conditioned = true;
-    const Eigen::Vector3d axis = eig.eigenvectors().col(0);
+    const Eigen::Vector3d axis = weak + Eigen::Vector3d::Zero();  // (+0: no "-0.00")
     r.warning = fmt::format(
         "singular: a rotation about ({:.2f}, {:.2f}, {:.2f}) (north, east, down) is not observable", axis(0),
         axis(1), axis(2));
@@ -121,7 +126,7 @@ RotationResult RotationEstimator::result() const {
   const double worst = std::sqrt(1 / lmin) * kDeg;
   if (worst > o_.warn_sigma_deg) {
     r.ill_conditioned = true;
-    const Eigen::Vector3d axis = eig.eigenvectors().col(0);
+    const Eigen::Vector3d axis = weak + Eigen::Vector3d::Zero();  // (+0: no "-0.00")
     r.warning =
         fmt::format("ill-conditioned: σ = {:.2f}° about ({:.2f}, {:.2f}, {:.2f}) (north, east, down){}",
                     worst, axis(0), axis(1), axis(2), gravity ? "" : "; no gravity direction was given");
