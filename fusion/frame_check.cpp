@@ -175,9 +175,10 @@ FrameVerdict FrameChecker::push(const RawFrame& f) {
     } else if (worst >= config_.saturation_counts) {
       reason = AxisReason::saturated;
     } else {
-      const SensorConfig& sensor = config_.sensor[i / 3];
-      const double coil_nt = sensor.axis[i % 3].coil_constant * f.coil[i];
-      const double output = scale * (set - reset) - coil_nt;
+      // Judged on the projection p_i (Eq. 18 inverted at TMP_s), not on the raw output: the coil
+      // constant's and the offset's drifts with temperature would otherwise look like a moving level.
+      const AxisTerms k = axis_terms(config_.sensor[i / 3], static_cast<int>(i % 3), i < 3 ? f.tmp1 : f.tmp2);
+      const double output = (scale * (set - reset) - k.coil_constant * f.coil[i] + k.offset_nt) / k.gain;
       const double common = 0.5 * (set + reset);
       if (off_median(s.common_mode, common, fc.symmetry_floor_counts)) {
         reason = AxisReason::symmetry;

@@ -2,8 +2,8 @@
 //  Whole frame: a line that does not parse or whose CRC fails (counted by `reject_line`), a repeated
 //  frame counter, time not increasing. A sequence gap is counted and flagged; the frame is kept.
 //  One axis alone: a value beyond the ADC's range, a saturated ADC, a broken SET/RESET symmetry (the
-//  common mode (SET + RESET)/2 off its recent median), a spike (the normalised output, coil removed,
-//  off its recent median). "Off" is robust: more than k · 1.4826 · MAD over a short window, and more
+//  common mode (SET + RESET)/2 off its recent median), a spike (the axis's projection p_i, Eq. 18
+//  inverted with its coil removed, off its recent median). "Off" is robust: more than k · 1.4826 · MAD over a short window, and more
 //  than a floor. A run of consistent rejections is a real step: the window is re-seeded with it.
 // A small stateful class: push() each frame in order, stats() at any time.
 #pragma once

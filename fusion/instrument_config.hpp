@@ -73,6 +73,9 @@ struct TiltConfig {
   TiltFit alpha_polynomial, beta_polynomial;  // Eqs. 16, 17
   // Gravity modulus: g = |ACC| / (k0 + k1·α + k2·α² + k3·β + k4·β²), α and β in degrees.
   std::array<double, 5> gravity_correction{1, 0, 0, 0, 0};
+  // Time constant of an exponential average of the accelerometer before the tilt is computed (0: none).
+  // A field station tilts slowly; one frame's accelerometer noise (≈ 0.03° at 0.0005 g) would be ≈ 20 nT.
+  double smoothing_s = 0;
   double alpha_deg = 0;  // mode == fixed
   double beta_deg = 0;   // mode == fixed
 
@@ -93,7 +96,7 @@ struct FrameCheckConfig {
   int window = 9;                      // frames of each axis's recent history (median and MAD)
   int warmup = 5;                      // accepted frames needed before spikes are judged
   double spike_threshold_mad = 8;      // |value − median| > this · 1.4826 · MAD is a spike ...
-  double spike_floor_nt = 15;          // ... and more than this (nT, in the normalised output m_i)
+  double spike_floor_nt = 15;          // ... and more than this (nT, in the axis's projection p_i)
   double symmetry_floor_counts = 20;   // the same floor for the SET/RESET common mode (counts)
   int reseed_frames = 3;               // this many consistent rejected frames in a row: a real step
 

@@ -171,7 +171,7 @@ void append_raw_frame(std::string& out, const RawFrame& f, bool with_crc) {
   append_number(out, f.tmp2, 3);
   for (double a : f.acc) {
     out += ',';
-    append_number(out, a, 5);
+    append_number(out, a, 6);
   }
   for (double c : f.coil) {
     out += ',';

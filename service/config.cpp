@@ -38,6 +38,17 @@ class Section {
     throw ConfigFailure{e};
   }
 
+  // A missing key is reported after the unknown ones (a typo is the likelier cause), so reading goes on
+  // with a harmless stand-in value.
+  void missing(std::string_view key, const std::string& reason) {
+    if (pending_ || !table_) return;  // inside an absent table, the table's own absence is the error
+    try {
+      fail(nullptr, key, reason);
+    } catch (const ConfigFailure& f) {
+      pending_ = f.error;
+    }
+  }
+
   const toml::node* take(std::string_view key) {
     if (!table_) return nullptr;
     const toml::node* n = table_->get(key);
@@ -49,7 +60,8 @@ class Section {
     const toml::node* n = take(key);
     if (!n) {
       if (fallback) return *fallback;
-      fail(nullptr, key, "missing (a number is required)");
+      missing(key, "missing (a number is required)");
+      return 1;
     }
     if (auto i = n->value_exact<std::int64_t>()) return static_cast<double>(*i);
     if (auto d = n->value_exact<double>()) {
@@ -92,7 +104,8 @@ class Section {
     const toml::node* n = take(key);
     if (!n) {
       if (fallback) return *fallback;
-      fail(nullptr, key, "missing (a string is required)");
+      missing(key, "missing (a string is required)");
+      return {};
     }
     auto s = n->value_exact<std::string>();
     if (!s) fail(n, key, "must be a string");
@@ -102,6 +115,9 @@ class Section {
   std::string choice(std::string_view key, std::initializer_list<std::string_view> allowed,
                      std::optional<std::string> fallback = std::nullopt) {
     const std::string v = text(key, fallback);
+    if (!table_ || !table_->get(key)) {
+      if (!fallback) return std::string(*allowed.begin());
+    }
     for (std::string_view a : allowed)
       if (v == a) return v;
     std::string list;
@@ -124,7 +140,8 @@ class Section {
     const toml::node* n = take(key);
     if (!n) {
       if (fallback) return *fallback;
-      fail(nullptr, key, fmt::format("missing (an array of {} numbers is required)", N));
+      missing(key, fmt::format("missing (an array of {} numbers is required)", N));
+      return {};
     }
     const toml::array* a = n->as_array();
     if (!a || a->size() != N) fail(n, key, fmt::format("must be an array of {} numbers", N));
@@ -143,7 +160,10 @@ class Section {
 
   Matrix3 matrix(std::string_view key) {
     const toml::node* n = take(key);
-    if (!n) fail(nullptr, key, "missing (a 3×3 matrix, [[a, b, c], [d, e, f], [g, h, i]], is required)");
+    if (!n) {
+      missing(key, "missing (a 3×3 matrix, [[a, b, c], [d, e, f], [g, h, i]], is required)");
+      return {{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
+    }
     const toml::array* a = n->as_array();
     if (!a || a->size() != 3) fail(n, key, "must be a 3×3 matrix: an array of 3 rows of 3 numbers");
     Matrix3 m{};
@@ -167,7 +187,7 @@ class Section {
     const toml::node* n = take(key);
     const std::string p = path_.empty() ? std::string(key) : path_ + "." + std::string(key);
     if (!n) {
-      if (required) fail(nullptr, key, "missing (a table is required)");
+      if (required) missing(key, "missing (a table is required)");
       return Section(nullptr, p, file_);
     }
     if (!n->is_table()) fail(n, key, "must be a table");
@@ -178,10 +198,18 @@ class Section {
 
   // Every key must have been taken: the others are unknown.
   void finish() const {
-    if (!table_) return;
-    for (const auto& [k, v] : *table_)
-      if (!used_.count(std::string(k.str())))
-        fail(&v, k.str(), "unknown key (see docs/config.md for the schema)");
+    if (table_)
+      for (const auto& [k, v] : *table_)
+        if (!used_.count(std::string(k.str()))) {
+          Error e;
+          e.file = file_;
+          e.line = k.source().begin.line;
+          e.column = k.source().begin.column;
+          e.field = path_.empty() ? std::string(k.str()) : path_ + "." + std::string(k.str());
+          e.reason = "unknown key (see docs/config.md for the schema)";
+          throw ConfigFailure{e};
+        }
+    if (pending_) throw ConfigFailure{*pending_};
   }
 
  private:
@@ -189,6 +217,7 @@ class Section {
   std::string path_;
   const std::string& file_;
   std::set<std::string> used_;
+  std::optional<Error> pending_;
 };
 
 constexpr std::array<const char*, 3> kComponents{"x", "y", "z"};
@@ -277,6 +306,8 @@ void read_tilt(Section& root, TiltConfig& out) {
   out.beta_linear = read_fit(s, "beta_linear", false, acc && !poly);
   out.alpha_polynomial = read_fit(s, "alpha_polynomial", true, acc && poly);
   out.beta_polynomial = read_fit(s, "beta_polynomial", true, acc && poly);
+  out.smoothing_s = s.number("smoothing_s", 0.0);
+  if (out.smoothing_s < 0) s.fail(s.node("smoothing_s"), "smoothing_s", "must not be negative");
   out.gravity_correction = s.numbers<5>("gravity_correction", std::array<double, 5>{1, 0, 0, 0, 0});
   if (!(out.gravity_correction[0] > 0))
     s.fail(s.node("gravity_correction"), "gravity_correction", "its first coefficient (k0) must be positive");
@@ -499,7 +530,8 @@ std::string to_toml(const Config& c) {
                    {"beta_linear", fit_table(tc.beta_linear, false)},
                    {"alpha_polynomial", fit_table(tc.alpha_polynomial, true)},
                    {"beta_polynomial", fit_table(tc.beta_polynomial, true)},
-                   {"gravity_correction", to_array(tc.gravity_correction)}};
+                   {"gravity_correction", to_array(tc.gravity_correction)},
+                   {"smoothing_s", tc.smoothing_s}};
   if (tc.mode == TiltConfig::Mode::fixed) {
     tilt.insert("alpha_deg", tc.alpha_deg);
     tilt.insert("beta_deg", tc.beta_deg);

@@ -14,6 +14,7 @@
 #include "fusion/frame_check.hpp"
 #include "fusion/reference_field.hpp"
 #include "fusion/simulator.hpp"
+#include "fusion/tilt_smoother.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "service/cli/command.hpp"
@@ -272,10 +273,16 @@ int run_calibrate(const std::string& config_path, const std::string& in, const s
   std::uint64_t bad_lines = 0;
   constexpr std::uint64_t kShownBadLines = 20;
   RawFrameSink sink;
+  TiltSmoother smoother(config.instrument.tilt.mode == TiltConfig::Mode::accelerometer
+                            ? config.instrument.tilt.smoothing_s
+                            : 0.0);
+  RawFrame smoothed;
   sink.on_frame = [&](const RawFrame& f) {
     const FrameVerdict v = checker.push(f);
     if (v.drop != FrameDrop::none) return;
-    append_calibrated_csv(out.buffer(), calibrator.calibrate(f, v.suppressed | v.saturated, v.flags));
+    smoothed = f;
+    smoothed.acc = smoother.push(f.time, f.acc);
+    append_calibrated_csv(out.buffer(), calibrator.calibrate(smoothed, v.suppressed | v.saturated, v.flags));
     out.maybe_flush();
   };
   sink.on_bad_line = [&](const Error& e, bool crc) {

@@ -1,0 +1,46 @@
+// An exponential average of the accelerometer reading (time constant TiltConfig::smoothing_s), applied
+// before the tilt is computed: the tilt of a field station changes over hours, its accelerometer's
+// noise from frame to frame. Time comes in with the frames; a gap longer than the time constant, or
+// time going back, starts the average afresh.
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+
+#include "fusion/instrument_config.hpp"
+#include "fusion/time.hpp"
+
+namespace moura {
+
+class TiltSmoother {
+ public:
+  explicit TiltSmoother(double time_constant_s) : tau_s_(time_constant_s) {}
+
+  Vector3 push(TimeNs t, const Vector3& acc) {
+    if (!(tau_s_ > 0)) return acc;
+    const double dt = started_ ? static_cast<double>(t - last_) * 1e-9 : 0;
+    if (!started_ || dt <= 0 || dt > tau_s_) {
+      mean_ = acc;
+      started_ = true;
+      count_ = 1;
+    } else {
+      // A plain mean of the first frames, until it holds about a time constant's worth: the first
+      // frame alone would otherwise weigh for minutes.
+      const double w = std::max(1 - std::exp(-dt / tau_s_), 1.0 / static_cast<double>(++count_));
+      for (std::size_t k = 0; k < 3; ++k)
+        mean_[k] += w * (acc[k] - mean_[k]);
+    }
+    last_ = t;
+    return mean_;
+  }
+
+ private:
+  double tau_s_;
+  bool started_ = false;
+  std::uint64_t count_ = 0;
+  TimeNs last_ = 0;
+  Vector3 mean_{};
+};
+
+}  // namespace moura

@@ -1,0 +1,208 @@
+// The configuration loader: the shipped config/moura-qm.toml holds the paper's values (Tables 5, 7,
+// the Table 11 fit, Eqs. 9, 14–17); configs round-trip; bad configs give located errors.
+#include "service/config.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include <Eigen/Dense>
+
+#include "test_support.hpp"
+
+namespace moura {
+namespace {
+
+const std::string kQm = std::string(MOURA_SOURCE_DIR) + "/config/moura-qm.toml";
+
+Config qm() {
+  Config c;
+  const ConfigResult r = load_config(kQm, c);
+  EXPECT_TRUE(r) << r.error->to_string();
+  return c;
+}
+
+TEST(Config, ShippedQmHoldsTable5) {
+  const InstrumentConfig in = qm().instrument;
+  const double gain[6] = {0.910, 0.902, 0.832, 0.815, 0.807, 0.783};
+  const double dgain[6] = {-0.00370, -0.00382, -0.00384, -0.00591, -0.00621, -0.00616};
+  const double offset[6] = {764, -1130, 1582, 1107, -538, 1427};
+  const double doffset[6] = {-0.0037, -0.00450, -0.00352, -0.00200, -0.00794, -0.0379};  // Z2 kept (erratum 4)
+  for (int i = 0; i < 6; ++i) {
+    const AxisCalibration& a = in.sensor[static_cast<std::size_t>(i / 3)].axis[static_cast<std::size_t>(i % 3)];
+    EXPECT_EQ(a.gain, gain[i]) << kAxisNames[static_cast<std::size_t>(i)];
+    EXPECT_EQ(a.gain_drift_per_c, dgain[i]);
+    EXPECT_EQ(a.offset_nt, offset[i]);
+    EXPECT_EQ(a.offset_drift_per_c, doffset[i]);
+  }
+  EXPECT_EQ(in.sensor[0].gain_reference_temperature_c, 25.9);
+  EXPECT_EQ(in.sensor[1].gain_reference_temperature_c, 25.6);
+  EXPECT_EQ(in.sensor[0].offset_reference_temperature_c, 18.13);
+  EXPECT_EQ(in.sensor[1].offset_reference_temperature_c, 19.21);
+  EXPECT_EQ(in.adc_scale_nt_v_per_count, 11.111);
+}
+
+TEST(Config, ShippedQmHoldsTable7) {
+  const InstrumentConfig in = qm().instrument;
+  const double table7[6][2] = {{0.64, -0.997}, {7.3, -0.986}, {-0.42, 1.005},
+                               {1.76, -0.997}, {-5.3, 0.973}, {1.12, -1.006}};
+  for (int s = 0; s < 2; ++s) {
+    const AxisGeometry& g = in.sensor[static_cast<std::size_t>(s)].geometry;
+    ASSERT_EQ(g.kind, AxisGeometry::Kind::table7);
+    const PlaneAlignment* planes[3] = {&g.xy, &g.xz, &g.yz};
+    for (int p = 0; p < 3; ++p) {
+      EXPECT_EQ(planes[p]->delta_deg, table7[3 * s + p][0]);
+      EXPECT_EQ(planes[p]->slope, table7[3 * s + p][1]);
+    }
+  }
+}
+
+// Erratum 3: Table 12's drifts do not fit Table 11; the shipped coil constants are the least-squares
+// line through Table 11's seven temperatures, evaluated at the reference temperature.
+TEST(Config, CoilConstantsAreTheLeastSquaresFitOfTable11) {
+  const double tmp1[7] = {16.41, 49.55, 26.92, 0.69, 11.42, 37.53, 50.37};
+  const double constant[3][7] = {{0.8879, 0.7743, 0.8518, 0.9406, 0.9045, 0.8160, 0.7722},
+                                 {0.9116, 0.8022, 0.8767, 0.9656, 0.9290, 0.8414, 0.7988},
+                                 {0.8617, 0.7644, 0.8293, 0.9086, 0.8760, 0.7961, 0.7564}};
+  const InstrumentConfig in = qm().instrument;
+  const double t_ref = in.sensor[0].coil_reference_temperature_c;
+  EXPECT_EQ(t_ref, 25.9);
+  for (int k = 0; k < 3; ++k) {
+    Eigen::MatrixXd a(7, 2);
+    Eigen::VectorXd y(7);
+    for (int i = 0; i < 7; ++i) {
+      a.row(i) << 1, tmp1[i] - t_ref;
+      y(i) = constant[k][i];
+    }
+    const Eigen::Vector2d fit = a.colPivHouseholderQr().solve(y);
+    const AxisCalibration& ax = in.sensor[0].axis[static_cast<std::size_t>(k)];
+    EXPECT_NEAR(ax.coil_constant, fit(0), 1e-6) << "xyz"[k];
+    EXPECT_NEAR(ax.coil_constant_per_c, fit(1), 1e-7) << "xyz"[k];
+    // The slope is ≈ −0.0034 /°C; Table 12's −0.088 is ≈ that times 25.9 °C (erratum 3).
+    EXPECT_NEAR(fit(1) * 25.9, k == 0 ? -0.088034 : k == 1 ? -0.086506 : -0.078218, 0.001);
+  }
+}
+
+TEST(Config, ShippedQmHoldsEquations9And14To17) {
+  const TiltConfig t = qm().instrument.tilt;
+  EXPECT_EQ(t.mode, TiltConfig::Mode::accelerometer);
+  const double s = std::sqrt(2.0);
+  Eigen::Matrix3d b, r;
+  b << s, 1, 1, -s, 1, 1, 0, -s, s;  // Eq. 6
+  b /= 2;
+  r << 0.9995, -0.0309, 0, 0.0309, 0.9995, 0, 0, 0, 1;  // Eq. 9
+  const Eigen::Matrix3d bexp = b * r;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      EXPECT_NEAR(t.acc_to_box[static_cast<std::size_t>(i)][static_cast<std::size_t>(j)], bexp(i, j), 1e-7);
+  EXPECT_EQ(t.alpha_linear.slope, 0.9179);
+  EXPECT_EQ(t.alpha_linear.constant_deg, 6.0237);
+  EXPECT_EQ(t.beta_linear.slope, -1.0226);
+  EXPECT_EQ(t.beta_linear.constant_deg, -20.1347);
+  EXPECT_EQ(t.alpha_polynomial.quadratic, -0.0012);
+  EXPECT_EQ(t.alpha_polynomial.slope, 0.8921);
+  EXPECT_EQ(t.alpha_polynomial.constant_deg, 6.5543);
+  EXPECT_EQ(t.beta_polynomial.quadratic, 0.0038);
+  EXPECT_EQ(t.beta_polynomial.slope, -0.8656);
+  EXPECT_EQ(t.beta_polynomial.constant_deg, -20.3296);
+}
+
+TEST(Config, EffectiveConfigRoundTrips) {
+  const Config a = qm();
+  const std::string text = to_toml(a);
+  Config b;
+  const ConfigResult r = parse_config(text, "effective.toml", b);
+  ASSERT_TRUE(r) << r.error->to_string() << "\n" << text;
+  EXPECT_TRUE(a == b);
+  EXPECT_EQ(to_toml(b), text);
+}
+
+TEST(Config, ExplicitMatricesAndFixedTiltRoundTrip) {
+  const std::string text = R"(
+[instrument]
+[sensor1]
+axes = [[-1, 0, 0], [0, 1, 0], [0, 0, 1]]
+x = { gain = 0.9, offset_nt = 700 }
+y = { gain = 0.9, offset_nt = -1100 }
+z = { gain = 0.8, offset_nt = 1500, offset_drift_per_c = -0.003 }
+[sensor2]
+axes = [[1, 0, 0], [0, -1, 0], [0, 0, 1]]
+x = { gain = 0.8, offset_nt = 1100 }
+y = { gain = 0.8, offset_nt = -500 }
+z = { gain = 0.8, offset_nt = 1400 }
+[tilt]
+mode = "fixed"
+alpha_deg = 1.5
+beta_deg = -0.5
+[orientation]
+box_to_station = [[0, -1, 0], [1, 0, 0], [0, 0, 1]]
+)";
+  Config a;
+  ASSERT_TRUE(parse_config(text, "explicit.toml", a));
+  EXPECT_EQ(a.instrument.sensor[1].geometry.kind, AxisGeometry::Kind::matrix);
+  EXPECT_EQ(a.instrument.sensor[1].geometry.axes[1][1], -1);
+  EXPECT_EQ(a.instrument.orientation.kind, OrientationConfig::Kind::matrix);
+  EXPECT_EQ(a.instrument.tilt.mode, TiltConfig::Mode::fixed);
+  EXPECT_EQ(a.instrument.sensor[0].axis[2].offset_drift_per_c, -0.003);
+  Config b;
+  const ConfigResult r = parse_config(to_toml(a), "effective.toml", b);
+  ASSERT_TRUE(r) << r.error->to_string();
+  EXPECT_TRUE(a == b);
+}
+
+struct BadCase {
+  const char* what;
+  std::string from, to;  // a replacement in the shipped file
+  std::string field, reason_part;
+};
+
+TEST(Config, BadConfigsGiveLocatedErrors) {
+  const std::string good = test::read_all(kQm);
+  const BadCase cases[] = {
+      {"typo", "gain_drift_per_c = -0.00370", "gain_drift_perc = -0.00370", "sensor1.x.gain_drift_perc", "unknown key"},
+      {"unknown section", "[frame_check]", "[frame_checks]", "frame_checks", "unknown key"},
+      {"missing", "gain = 0.910                    # Table 5, X1\n", "", "sensor1.x.gain", "missing"},
+      {"type", "offset_nt = 764 ", "offset_nt = \"764\" ", "sensor1.x.offset_nt", "must be a number"},
+      {"negative gain", "gain = 0.910 ", "gain = -0.910 ", "sensor1.x.gain", "positive"},
+      {"mode", "mode = \"accelerometer\"", "mode = \"gyro\"", "tilt.mode", "not one of"},
+      {"P signs", "xy = { delta_deg = 0.64, p = -0.997 }", "xy = { delta_deg = 0.64, p = 0.997 }",
+       "sensor1.table7.xy", "contradict"},
+      {"matrix shape", "[-0.0218496, -0.7067532, 0.7071068]]", "[-0.0218496, -0.7067532]]", "tilt.acc_to_box",
+       "row 3"},
+      {"both orientations", "azimuth_deg = 0.0", "azimuth_deg = 0.0\nbox_to_station = [[1,0,0],[0,1,0],[0,0,1]]",
+       "orientation", "exactly one"},
+      {"rate", "rate_hz = 1.0", "rate_hz = 0", "simulator.rate_hz", "positive"},
+      {"time", "start = \"2013-02-21T00:00:00Z\"", "start = \"21/02/2013\"", "simulator.start", "ISO 8601"},
+      {"syntax", "[simulator.field]", "[simulator.field", "", ""},
+  };
+  for (const BadCase& c : cases) {
+    std::string text = good;
+    const std::size_t at = text.find(c.from);
+    ASSERT_NE(at, std::string::npos) << c.what;
+    text.replace(at, c.from.size(), c.to);
+    Config out;
+    const ConfigResult r = parse_config(text, "bad.toml", out);
+    ASSERT_FALSE(r) << c.what;
+    const Error& e = *r.error;
+    EXPECT_EQ(e.file, "bad.toml");
+    EXPECT_GT(e.line, 0u) << c.what << ": " << e.to_string();
+    EXPECT_EQ(e.field, c.field) << c.what << ": " << e.to_string();
+    EXPECT_NE(e.reason.find(c.reason_part), std::string::npos) << c.what << ": " << e.to_string();
+  }
+}
+
+TEST(Config, UnknownKeyIsLocatedOnItsLine) {
+  Config out;
+  const ConfigResult r = parse_config("[instrument]\nname = \"x\"\nnmae = \"y\"\n", "t.toml", out);
+  ASSERT_FALSE(r);
+  EXPECT_EQ(r.error->to_string(), "t.toml:3:1: instrument.nmae: unknown key (see docs/config.md for the schema)");
+}
+
+TEST(Config, MissingFileIsAnError) {
+  Config out;
+  EXPECT_FALSE(load_config("/nonexistent/moura.toml", out));
+}
+
+}  // namespace
+}  // namespace moura
