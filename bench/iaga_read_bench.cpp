@@ -156,7 +156,8 @@ int main(int argc, char** argv) {
   fmt::print("{:<28} {:>10.2f} {:>10.2f} {:>12.0f}\n", "moura read -> XYZF", rd_med * 1e3, rd.front() * 1e3,
              mb / rd_med);
   const double ratio = rd_med / wc_med;
-  fmt::print("ratio read/wc (median): {:.2f}  goal <= 3.00: {}\n", ratio, ratio <= 3.0 ? "met" : "NOT met");
+  fmt::print("ratio read/wc (median): {:.2f}  goal <= 3.00: {}   (best-of-{} ratio: {:.2f})\n", ratio,
+             ratio <= 3.0 ? "met" : "NOT met", repeat, rd.front() / wc.front());
   fmt::print("throughput: {:.0f} MB/s  goal >= 300: {}\n", mb / rd_med,
              mb / rd_med >= 300 ? "met" : "NOT met");
   if (keep.empty()) std::filesystem::remove(path);

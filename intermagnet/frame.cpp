@@ -1,6 +1,7 @@
 #include "intermagnet/frame.hpp"
 
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 #include <fmt/format.h>
@@ -96,6 +97,16 @@ XyzSample XyzConverter::convert(const Record& r) const {
 
 void XyzConverter::convert(std::span<const Record> in, std::vector<XyzSample>& out) const {
   out.reserve(out.size() + in.size());
+  if (kind_ == Kind::xyz) {
+    // The common case, a copy: kept free of the per-record switch.
+    const auto a = static_cast<std::size_t>(a_), b = static_cast<std::size_t>(b_),
+               c = static_cast<std::size_t>(c_);
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    for (const Record& r : in)
+      out.push_back(XyzSample{r.time, r.value[a], r.value[b], r.value[c],
+                              s_ >= 0 ? r.value[static_cast<std::size_t>(s_)] : nan});
+    return;
+  }
   for (const Record& r : in)
     out.push_back(convert(r));
 }

@@ -354,7 +354,7 @@ class Parser {
     batch_size_ = 0;
   }
 
-  void push(const Record& r) {
+  [[gnu::always_inline]] void push(const Record& r) {
     batch_[batch_size_++] = r;
     if (batch_size_ == kBatch) flush();
   }
@@ -438,8 +438,9 @@ class Parser {
         return bad_record(lineno, col(p), "DATE",
                           fmt::format("{} is not a calendar date", std::string_view(p, 10)));
       if (!representable_day(*days))
-        return bad_record(lineno, col(p), "DATE",
-                          fmt::format("{} is outside the years 1678-2261 that moura represents", std::string_view(p, 10)));
+        return bad_record(
+            lineno, col(p), "DATE",
+            fmt::format("{} is outside the years 1678-2261 that moura represents", std::string_view(p, 10)));
       std::memcpy(cached_date_, p, 10);
       cached_days_ = *days;
       cached_doy_ = static_cast<int>(day_of_year({y, static_cast<unsigned>(mo), static_cast<unsigned>(d)}));
@@ -845,7 +846,7 @@ ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOpti
     return r;
   }
   Parser parser(path, sink, options);
-  constexpr std::size_t kChunk = 1 << 20;
+  constexpr std::size_t kChunk = 4 << 20;
   std::string buf;
   buf.resize(kChunk + 4096);
   std::size_t have = 0;  // bytes of an unfinished line carried over
