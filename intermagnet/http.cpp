@@ -1,0 +1,129 @@
+#include "intermagnet/http.hpp"
+
+#include <curl/curl.h>
+
+#include <chrono>
+#include <memory>
+#include <mutex>
+
+namespace moura::intermagnet {
+
+namespace {
+
+void init_once() {
+  static std::once_flag once;
+  std::call_once(once, [] { curl_global_init(CURL_GLOBAL_DEFAULT); });
+}
+
+struct Body {
+  std::string* out;
+  std::int64_t limit;
+  bool too_large = false;
+};
+
+std::size_t on_data(char* data, std::size_t size, std::size_t n, void* user) {
+  auto* b = static_cast<Body*>(user);
+  const std::size_t bytes = size * n;
+  if (static_cast<std::int64_t>(b->out->size() + bytes) > b->limit) {
+    b->too_large = true;
+    return 0;  // makes curl stop with CURLE_WRITE_ERROR
+  }
+  b->out->append(data, bytes);
+  return bytes;
+}
+
+// Tracks when the last byte arrived; curl's own low-speed check averages over seconds and lets a
+// server that sent a burst and then stalled hold the transfer for several times the limit.
+struct Progress {
+  double stall_s;
+  curl_off_t last_bytes = -1;
+  std::chrono::steady_clock::time_point last_change = std::chrono::steady_clock::now();
+  bool stalled = false;
+};
+
+int on_progress(void* user, curl_off_t /*dltotal*/, curl_off_t dlnow, curl_off_t /*ultotal*/,
+                curl_off_t /*ulnow*/) {
+  auto* p = static_cast<Progress*>(user);
+  const auto now = std::chrono::steady_clock::now();
+  if (dlnow != p->last_bytes) {
+    p->last_bytes = dlnow;
+    p->last_change = now;
+    return 0;
+  }
+  if (std::chrono::duration<double>(now - p->last_change).count() > p->stall_s) {
+    p->stalled = true;
+    return 1;  // aborts the transfer
+  }
+  return 0;
+}
+
+}  // namespace
+
+HttpResponse http_get(const std::string& url, const HttpOptions& o) {
+  init_once();
+  HttpResponse r;
+  std::unique_ptr<CURL, decltype(&curl_easy_cleanup)> h(curl_easy_init(), &curl_easy_cleanup);
+  if (!h) {
+    r.transport_error = "curl_easy_init failed";
+    return r;
+  }
+  CURL* c = h.get();
+  char errbuf[CURL_ERROR_SIZE] = {};
+  Body body{&r.body, o.max_body_bytes};
+  curl_easy_setopt(c, CURLOPT_URL, url.c_str());
+  curl_easy_setopt(c, CURLOPT_ERRORBUFFER, errbuf);
+  curl_easy_setopt(c, CURLOPT_PROTOCOLS_STR, "http,https");
+  curl_easy_setopt(c, CURLOPT_REDIR_PROTOCOLS_STR, "https");
+  curl_easy_setopt(c, CURLOPT_FOLLOWLOCATION, 1L);
+  curl_easy_setopt(c, CURLOPT_MAXREDIRS, 5L);
+  curl_easy_setopt(c, CURLOPT_NOSIGNAL, 1L);
+  curl_easy_setopt(c, CURLOPT_CONNECTTIMEOUT_MS, static_cast<long>(o.connect_timeout_s * 1000));
+  curl_easy_setopt(c, CURLOPT_TIMEOUT_MS, static_cast<long>(o.total_timeout_s * 1000));
+  Progress progress{o.stall_time_s};
+  curl_easy_setopt(c, CURLOPT_NOPROGRESS, 0L);
+  curl_easy_setopt(c, CURLOPT_XFERINFOFUNCTION, &on_progress);
+  curl_easy_setopt(c, CURLOPT_XFERINFODATA, &progress);
+  curl_easy_setopt(c, CURLOPT_MAXFILESIZE_LARGE, static_cast<curl_off_t>(o.max_body_bytes));
+  curl_easy_setopt(c, CURLOPT_SSL_VERIFYPEER, o.verify_tls ? 1L : 0L);
+  curl_easy_setopt(c, CURLOPT_SSL_VERIFYHOST, o.verify_tls ? 2L : 0L);
+  curl_easy_setopt(c, CURLOPT_USERAGENT, o.user_agent.c_str());
+  curl_easy_setopt(c, CURLOPT_ACCEPT_ENCODING, "");  // whatever curl can decode
+  curl_easy_setopt(c, CURLOPT_WRITEFUNCTION, &on_data);
+  curl_easy_setopt(c, CURLOPT_WRITEDATA, &body);
+  const CURLcode rc = curl_easy_perform(c);
+  double seconds = 0;
+  curl_easy_getinfo(c, CURLINFO_TOTAL_TIME, &seconds);
+  r.seconds = seconds;
+  curl_easy_getinfo(c, CURLINFO_RESPONSE_CODE, &r.status);
+  char* ct = nullptr;
+  if (curl_easy_getinfo(c, CURLINFO_CONTENT_TYPE, &ct) == CURLE_OK && ct) r.content_type = ct;
+  if (rc != CURLE_OK) {
+    if (progress.stalled)
+      r.transport_error = "stalled: no data for " + std::to_string(o.stall_time_s) + " s";
+    else if (body.too_large)
+      r.transport_error = "response body larger than the limit";
+    else
+      r.transport_error = errbuf[0] ? std::string(errbuf) : std::string(curl_easy_strerror(rc));
+    return r;
+  }
+  r.transport_ok = true;
+  return r;
+}
+
+std::string url_encode(const std::string& value) {
+  static const char* hex = "0123456789ABCDEF";
+  std::string out;
+  for (unsigned char ch : value) {
+    if ((ch >= 'A' && ch <= 'Z') || (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9') || ch == '-' ||
+        ch == '_' || ch == '.' || ch == '~') {
+      out += static_cast<char>(ch);
+    } else {
+      out += '%';
+      out += hex[ch >> 4];
+      out += hex[ch & 15];
+    }
+  }
+  return out;
+}
+
+}  // namespace moura::intermagnet

@@ -1,0 +1,264 @@
+#include "intermagnet/reference_client.hpp"
+
+#include <algorithm>
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <thread>
+
+#include <fmt/format.h>
+
+namespace moura::intermagnet {
+
+namespace {
+
+std::string date_of(std::int64_t day) {
+  const CivilDate d = civil_from_days(day);
+  return fmt::format("{:04d}-{:02d}-{:02d}", d.year, d.month, d.day);
+}
+
+std::string lower(std::string s) {
+  for (char& c : s)
+    c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+bool starts_with_ci(std::string_view s, std::string_view p) {
+  if (s.size() < p.size()) return false;
+  for (std::size_t i = 0; i < p.size(); ++i)
+    if (std::tolower(static_cast<unsigned char>(s[i])) != std::tolower(static_cast<unsigned char>(p[i])))
+      return false;
+  return true;
+}
+
+}  // namespace
+
+std::string_view to_string(Api api) {
+  return api == Api::gin ? "gin" : "hapi";
+}
+
+std::optional<Api> api_from_string(std::string_view s) {
+  if (s == "gin") return Api::gin;
+  if (s == "hapi") return Api::hapi;
+  return std::nullopt;
+}
+
+std::string_view to_string(PublicationState s) {
+  switch (s) {
+    case PublicationState::best_avail:
+      return "best-avail";
+    case PublicationState::definitive:
+      return "definitive";
+    case PublicationState::quasi_def:
+      return "quasi-def";
+    case PublicationState::adjusted:
+      return "adjusted";
+    case PublicationState::reported:
+      return "reported";
+    case PublicationState::adj_or_rep:
+      break;
+  }
+  return "adj-or-rep";
+}
+
+std::optional<PublicationState> publication_state_from_string(std::string_view s) {
+  for (auto st : {PublicationState::best_avail, PublicationState::definitive, PublicationState::quasi_def,
+                  PublicationState::adjusted, PublicationState::reported, PublicationState::adj_or_rep})
+    if (to_string(st) == s) return st;
+  return std::nullopt;
+}
+
+std::string gin_data_url(const ClientConfig& c, std::int64_t first_day, int days) {
+  return fmt::format(
+      "{}/GINServices?Request=GetData&format=IAGA2002&testObsys=0&observatoryIagaCode={}&samplesPerDay=minute"
+      "&orientation={}&publicationState={}&recordTermination=UNIX&dataStartDate={}&dataDuration={}",
+      c.base_url, url_encode(c.observatory), url_encode(c.orientation), to_string(c.state),
+      date_of(first_day), days);
+}
+
+std::string hapi_data_url(const ClientConfig& c, std::int64_t first_day, int days) {
+  const std::string dataset = lower(c.observatory) + "/" + std::string(to_string(c.state)) + "/PT1M/xyzf";
+  return fmt::format(
+      "{}/hapi/data?dataset={}&parameters=Field_Vector&start={}T00:00:00Z&stop={}T00:00:00Z&format=csv",
+      c.base_url, url_encode(dataset), date_of(first_day), date_of(first_day + days));
+}
+
+std::optional<Refusal> check_response(const HttpResponse& r) {
+  if (!r.transport_ok) return Refusal{"no complete response: " + r.transport_error, true};
+  std::string_view body = r.body;
+  while (!body.empty() && std::isspace(static_cast<unsigned char>(body.front())))
+    body.remove_prefix(1);
+  const bool html = starts_with_ci(r.content_type, "text/html") || starts_with_ci(body, "<!doctype") ||
+                    starts_with_ci(body, "<html") || starts_with_ci(body, "<?xml");
+  if (r.status < 200 || r.status >= 300) {
+    // 408, 429 and 5xx are the server's trouble, worth another try; other 4xx are ours.
+    const bool retry = r.status == 408 || r.status == 429 || r.status >= 500;
+    return Refusal{fmt::format("HTTP status {}", r.status), retry};
+  }
+  if (html)
+    return Refusal{
+        fmt::format("an HTML page (content type '{}') served with status {}", r.content_type, r.status)};
+  if (body.empty()) return Refusal{"an empty body"};
+  return std::nullopt;
+}
+
+std::optional<Error> parse_hapi_csv(std::string_view body, const std::string& name,
+                                    std::vector<ReferenceMinute>& out) {
+  std::size_t lineno = 0, pos = 0;
+  TimeNs last = std::numeric_limits<TimeNs>::min();
+  while (pos < body.size()) {
+    std::size_t nl = body.find('\n', pos);
+    if (nl == std::string_view::npos) nl = body.size();
+    std::string_view line = body.substr(pos, nl - pos);
+    pos = nl + 1;
+    ++lineno;
+    if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+    if (line.empty() || line.front() == '#') continue;
+    std::vector<std::string_view> f;
+    for (std::size_t b = 0;;) {
+      const std::size_t comma = line.find(',', b);
+      f.push_back(line.substr(b, comma == std::string_view::npos ? std::string_view::npos : comma - b));
+      if (comma == std::string_view::npos) break;
+      b = comma + 1;
+    }
+    if (f.size() != 4 && f.size() != 5)
+      return Error{name, lineno, 1, "",
+                   fmt::format("{} fields; HAPI Field_Vector rows are time,x,y,z[,f]", f.size())};
+    const auto t = parse_iso8601(f[0]);
+    if (!t) return Error{name, lineno, 1, "time", fmt::format("'{}' is not an ISO 8601 time", f[0])};
+    if (*t <= last) return Error{name, lineno, 1, "time", "time does not increase"};
+    last = *t;
+    ReferenceMinute m{*t, NAN, NAN, NAN, NAN};
+    double* dst[4] = {&m.x, &m.y, &m.z, &m.f};
+    std::size_t col = f[0].size() + 2;
+    for (std::size_t k = 1; k < f.size(); ++k) {
+      std::string_view v = f[k];
+      while (!v.empty() && v.front() == ' ')
+        v.remove_prefix(1);
+      while (!v.empty() && v.back() == ' ')
+        v.remove_suffix(1);
+      double x = 0;
+      const char* b = v.data() + (!v.empty() && v.front() == '+' ? 1 : 0);
+      const auto res = std::from_chars(b, v.data() + v.size(), x);
+      if (v.empty() || res.ec != std::errc() || res.ptr != v.data() + v.size() || !std::isfinite(x))
+        return Error{name, lineno, col, fmt::format("field {}", k + 1),
+                     fmt::format("'{}' is not a number", f[k])};
+      if (x < 88888.0) *dst[k - 1] = x;  // 88888 and 99999 (with any decimals) are HAPI's fills here
+      col += f[k].size() + 1;
+    }
+    out.push_back(m);
+  }
+  return std::nullopt;
+}
+
+ReferenceClient::ReferenceClient(ClientConfig config, Sleep sleep, Get get, std::uint64_t seed)
+    : config_(std::move(config)), sleep_(std::move(sleep)), get_(std::move(get)), rng_(seed) {
+  if (!sleep_) sleep_ = [](double s) { std::this_thread::sleep_for(std::chrono::duration<double>(s)); };
+  if (!get_) get_ = &http_get;
+  config_.chunk_days = std::max(1, config_.chunk_days);
+  config_.attempts = std::max(1, config_.attempts);
+}
+
+bool ReferenceClient::accept(const HttpResponse& r, const std::string& url, FetchResult& out,
+                             std::string& why) {
+  std::vector<ReferenceMinute> minutes;
+  if (config_.api == Api::gin) {
+    iaga::Header header;
+    std::vector<iaga::Record> records;
+    iaga::Sink sink;
+    sink.on_header = [&](const iaga::Header& h) { header = h; };
+    sink.on_records = [&](std::span<const iaga::Record> b) {
+      records.insert(records.end(), b.begin(), b.end());
+    };
+    const iaga::ReadResult rr = iaga::parse_text(r.body, url, sink);
+    if (!rr) {
+      why = "not IAGA-2002: " + rr.error->to_string();
+      return false;
+    }
+    iaga::File f;
+    f.path = url;
+    f.header = header;
+    iaga::XyzConverter conv;
+    if (auto e = iaga::XyzConverter::make(header, f.data_type(), url, conv)) {
+      why = e->to_string();
+      return false;
+    }
+    for (const iaga::Record& rec : records) {
+      const iaga::XyzSample s = conv.convert(rec);
+      minutes.push_back({s.time, s.x, s.y, s.z, conv.scalar() == iaga::Scalar::f ? s.s : NAN});
+    }
+    f.records = std::move(records);
+    out.provenance = iaga::provenance_of(f);
+    if (!out.provenance.observatory.empty() &&
+        lower(out.provenance.observatory) != lower(config_.observatory)) {
+      why = fmt::format("the data are of {}, not {}", out.provenance.observatory, config_.observatory);
+      return false;
+    }
+  } else {
+    if (auto e = parse_hapi_csv(r.body, url, minutes)) {
+      why = "not HAPI CSV: " + e->to_string();
+      return false;
+    }
+    out.provenance.observatory = config_.observatory;
+    out.provenance.interval_s = 60;
+    out.provenance.source = url;
+  }
+  // Keep what lies in the requested days; count complete minutes per day.
+  const TimeNs begin = out.first_day * kNsPerDay, end = (out.first_day + out.days) * kNsPerDay;
+  out.minutes.clear();
+  out.complete_minutes_per_day.assign(static_cast<std::size_t>(out.days), 0);
+  for (const ReferenceMinute& m : minutes) {
+    if (m.time < begin || m.time >= end) continue;
+    out.minutes.push_back(m);
+    if (std::isfinite(m.x) && std::isfinite(m.y) && std::isfinite(m.z))
+      ++out.complete_minutes_per_day[static_cast<std::size_t>((m.time - begin) / kNsPerDay)];
+  }
+  out.body = r.body;
+  return true;
+}
+
+FetchResult ReferenceClient::fetch_chunk(std::int64_t first_day, int days) {
+  FetchResult out;
+  out.first_day = first_day;
+  out.days = days;
+  const std::string url = config_.api == Api::gin ? gin_data_url(config_, first_day, days)
+                                                  : hapi_data_url(config_, first_day, days);
+  double delay = config_.backoff_initial_s;
+  for (int attempt = 1; attempt <= config_.attempts; ++attempt) {
+    const HttpResponse r = get_(url, config_.http);
+    Attempt a{url, r.status, "ok", r.seconds, 0};
+    std::string why;
+    bool retryable = true;
+    if (auto refusal = check_response(r)) {
+      why = refusal->reason;
+      retryable = refusal->retryable;
+    } else if (accept(r, url, out, why)) {
+      out.ok = true;
+      out.error.reset();
+      out.attempts.push_back(a);
+      return out;
+    }
+    a.outcome = why;
+    out.error = Error{url, 0, 0, "", why};
+    if (!retryable || attempt == config_.attempts) {
+      out.attempts.push_back(a);
+      break;
+    }
+    std::uniform_real_distribution<double> u(1.0 - config_.backoff_jitter, 1.0);
+    a.backoff_s = std::min(delay, config_.backoff_max_s) * u(rng_);
+    out.attempts.push_back(a);
+    sleep_(a.backoff_s);
+    delay = std::min(delay * 2, config_.backoff_max_s);
+  }
+  return out;
+}
+
+std::vector<FetchResult> ReferenceClient::fetch_range(std::int64_t first_day, int days) {
+  std::vector<FetchResult> out;
+  for (int done = 0; done < days; done += config_.chunk_days)
+    out.push_back(fetch_chunk(first_day + done, std::min(config_.chunk_days, days - done)));
+  return out;
+}
+
+}  // namespace moura::intermagnet
