@@ -1,0 +1,116 @@
+// `moura filter` and `moura storms` end to end: exit codes, located errors, the filtered LLO minutes
+// against USGS's, the Halloween storm in the JSON storms list.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include <nlohmann/json.hpp>
+
+#include "intermagnet/iaga2002.hpp"
+#include "test_support.hpp"
+
+namespace moura {
+namespace {
+
+std::string q(const std::filesystem::path& p) {
+  return "'" + p.string() + "'";
+}
+
+TEST(FilterCommand, FiltersLloSecondsToMinutesCloseToUsgs) {
+  MOURA_REQUIRE_SHARED();
+  test::TempDir dir;
+  const auto out = dir / "llo.min";
+  const auto r =
+      test::run_moura("filter --in " + q(test::iaga_data("LLO20200106vsec.sec")) + " --out " + q(out), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  iaga::File mine, usgs;
+  ASSERT_TRUE(iaga::read_file(out.string(), mine));
+  ASSERT_TRUE(iaga::read_file(test::iaga_data("LLO20200106vmin.min").string(), usgs));
+  EXPECT_EQ(mine.header.field("Data Interval Type"), "Filtered 1-minute (00:15-01:45)");
+  EXPECT_EQ(mine.header.reported(), "UVWNUL");
+  // 00:00 … 04:00; the first minute lacks the seconds before midnight (< 90 %), the last too.
+  ASSERT_EQ(mine.records.size(), 241u);
+  EXPECT_EQ(mine.records.front().gap[0], iaga::Gap::missing);
+  EXPECT_EQ(mine.records.back().gap[0], iaga::Gap::missing);
+  double worst = 0;
+  std::size_t n = 0;
+  for (std::size_t i = 0; i < mine.records.size(); ++i)
+    for (std::size_t k = 0; k < 3; ++k)
+      if (std::isfinite(mine.records[i].value[k]) && std::isfinite(usgs.records[i].value[k])) {
+        EXPECT_EQ(mine.records[i].time, usgs.records[i].time);
+        worst = std::max(worst, std::abs(mine.records[i].value[k] - usgs.records[i].value[k]));
+        ++n;
+      }
+  EXPECT_GT(n, 700u);
+  // The shipped filter is the symmetric one; USGS's is off-centre by half a second (DESIGN.md §7).
+  EXPECT_LT(worst, 6.0);
+  EXPECT_GT(worst, 0.05);
+  // The NUL column stays missing.
+  EXPECT_EQ(mine.records[10].gap[3], iaga::Gap::missing);
+}
+
+TEST(FilterCommand, RejectsMinuteInputAndBadFiles) {
+  MOURA_REQUIRE_SHARED();
+  test::TempDir dir;
+  auto r = test::run_moura(
+      "filter --in " + q(test::iaga_data("LLO20200106vmin.min")) + " --out " + q(dir / "x.min"), dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("one-second"), std::string::npos) << r.err;
+  test::write_all(dir / "bad.sec",
+                  " Format                 IAGA-2002                                    |\nnonsense\n");
+  r = test::run_moura("filter --in " + q(dir / "bad.sec") + " --out " + q(dir / "x.min"), dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("bad.sec:"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(dir / "x.min"));
+  r = test::run_moura("filter --in " + q(dir / "absent.sec") + " --out " + q(dir / "x.min"), dir);
+  EXPECT_EQ(r.exit_code, 2);
+}
+
+TEST(StormsCommand, JsonListsTheHalloweenStormAsExtreme) {
+  MOURA_REQUIRE_SHARED();
+  test::TempDir dir;
+  std::string args = "storms --json --reference";
+  for (const char* f : {"esk20031029dmin.min", "esk20031030dmin.min", "esk20031031dmin.min"})
+    args += " " + q(test::iaga_data(f));
+  const auto r = test::run_moura(args, dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto list = nlohmann::json::parse(r.out);
+  ASSERT_TRUE(list.is_array());
+  ASSERT_GE(list.size(), 1u);
+  bool extreme = false;
+  for (const auto& e : list) {
+    for (const char* key :
+         {"source", "onset", "minimum_time", "delta_h_nt", "class", "end", "sudden_commencement"})
+      EXPECT_TRUE(e.contains(key)) << key;
+    EXPECT_EQ(e["source"], "ESK");
+    extreme = extreme || e["class"] == "extreme";
+  }
+  EXPECT_TRUE(extreme);
+  EXPECT_EQ(list[0]["onset"].get<std::string>().substr(0, 13), "2003-10-29T06");
+}
+
+TEST(StormsCommand, QuietDayHasNoStormsAndTextNamesEachStream) {
+  MOURA_REQUIRE_SHARED();
+  test::TempDir dir;
+  const auto r = test::run_moura("storms --reference " + q(test::iaga_data("bou20141101vmin.min")) + " " +
+                                     q(test::iaga_data("esk20031029dmin.min")),
+                                 dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("BOU: 1440 minutes"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("0 storms"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("agreement BOU / ESK"), std::string::npos) << r.out;
+  const auto j =
+      test::run_moura("storms --json --reference " + q(test::iaga_data("bou20141101vmin.min")), dir);
+  EXPECT_EQ(nlohmann::json::parse(j.out), nlohmann::json::array());
+}
+
+TEST(StormsCommand, UnconvertibleElementsAreBadInput) {
+  MOURA_REQUIRE_SHARED();
+  test::TempDir dir;
+  const auto r = test::run_moura("storms --reference " + q(test::iaga_data("LLO20200106vsec.sec")), dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("UVWNUL"), std::string::npos) << r.err;
+}
+
+}  // namespace
+}  // namespace moura
