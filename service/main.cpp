@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   int exit_code = moura::cli::kOk;
   moura::cli::add_iaga_commands(app, exit_code);
+  moura::cli::add_comparison_commands(app, exit_code);
   moura::cli::add_instrument_commands(app, exit_code);
   try {
     app.parse(argc, argv);

@@ -9,6 +9,7 @@ namespace moura::cli {
 enum Exit : int { kOk = 0, kFailure = 1, kBadInput = 2 };
 
 void add_iaga_commands(CLI::App& app, int& exit_code);
+void add_comparison_commands(CLI::App& app, int& exit_code);  // filter, storms
 void add_instrument_commands(CLI::App& app, int& exit_code);  // config check, simulate, calibrate
 
 }  // namespace moura::cli
