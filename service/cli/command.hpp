@@ -11,5 +11,6 @@ enum Exit : int { kOk = 0, kFailure = 1, kBadInput = 2 };
 void add_iaga_commands(CLI::App& app, int& exit_code);
 void add_comparison_commands(CLI::App& app, int& exit_code);  // filter, storms
 void add_instrument_commands(CLI::App& app, int& exit_code);  // config check, simulate, calibrate
+void add_fetch_command(CLI::App& app, int& exit_code);        // fetch (INTERMAGNET)
 
 }  // namespace moura::cli
