@@ -20,6 +20,9 @@ Calibrator::Calibrator(const InstrumentConfig& config) : config_(config) {
   fixed_orientation_ = config_.orientation.kind == OrientationConfig::Kind::matrix ||
                        config_.tilt.mode == TiltConfig::Mode::fixed;
   const double deg = std::numbers::pi / 180;
+  acc_to_box_ = to_eigen(config_.tilt.acc_to_box);
+  cos_azimuth_ = std::cos(config_.orientation.azimuth_deg * deg);
+  sin_azimuth_ = std::sin(config_.orientation.azimuth_deg * deg);
   fixed_box_to_station_ =
       box_to_station(config_.orientation, config_.tilt.alpha_deg * deg, config_.tilt.beta_deg * deg);
 }
@@ -48,8 +51,9 @@ CalibratedSample Calibrator::calibrate(const RawFrame& f, std::uint32_t unusable
   out.tmp2 = f.tmp2;
   out.flags = flags;
 
-  Tilt tilt = config_.tilt.mode == TiltConfig::Mode::accelerometer ? tilt_from_accelerometer(config_.tilt, f.acc)
-                                                                    : configured_tilt(config_.tilt, f.acc);
+  Tilt tilt = config_.tilt.mode == TiltConfig::Mode::accelerometer
+                  ? tilt_from_accelerometer(config_.tilt, acc_to_box_, f.acc)
+                  : configured_tilt(config_.tilt, f.acc);
   if (!tilt.valid) out.flags |= sample_flag::kTiltInvalid;
   out.alpha_deg = tilt.alpha * kRadToDeg;
   out.beta_deg = tilt.beta * kRadToDeg;
@@ -59,7 +63,7 @@ CalibratedSample Calibrator::calibrate(const RawFrame& f, std::uint32_t unusable
   if (fixed_orientation_)
     m = fixed_box_to_station_;
   else if (tilt.valid)
-    m = box_to_station(config_.orientation, tilt.alpha, tilt.beta);
+    m = rotation_zyx(cos_azimuth_, sin_azimuth_, tilt.beta, tilt.alpha);
   else
     m.setConstant(kNaN);
 

@@ -36,43 +36,54 @@ std::uint64_t FrameCheckStats::transmission_errors(int a) const {
          r[static_cast<std::size_t>(AxisReason::spike)];
 }
 
-RollingMedian::RollingMedian(int capacity) : capacity_(static_cast<std::size_t>(std::max(1, capacity))) {
-  ring_.reserve(capacity_);
-  sorted_.reserve(capacity_);
-}
+RollingMedian::RollingMedian(int capacity)
+    : capacity_(static_cast<std::size_t>(std::clamp(capacity, 1, kMaxCapacity))) {}
 
 void RollingMedian::push(double v) {
-  if (ring_.size() == capacity_) {
+  std::size_t pos;  // where the sorted copy has room for v
+  if (size_ == capacity_) {
     const double old = ring_[next_];
-    sorted_.erase(std::lower_bound(sorted_.begin(), sorted_.end(), old));
-    ring_[next_] = v;
+    std::size_t k = 0;
+    while (sorted_[k] != old)
+      ++k;
+    // Close the gap left by `old` while moving towards v's place.
+    while (k > 0 && sorted_[k - 1] > v) {
+      sorted_[k] = sorted_[k - 1];
+      --k;
+    }
+    while (k + 1 < size_ && sorted_[k + 1] < v) {
+      sorted_[k] = sorted_[k + 1];
+      ++k;
+    }
+    pos = k;
   } else {
-    ring_.push_back(v);
+    pos = size_++;
+    while (pos > 0 && sorted_[pos - 1] > v) {
+      sorted_[pos] = sorted_[pos - 1];
+      --pos;
+    }
   }
+  sorted_[pos] = v;
+  ring_[next_] = v;
   next_ = (next_ + 1) % capacity_;
-  sorted_.insert(std::upper_bound(sorted_.begin(), sorted_.end(), v), v);
-}
-
-void RollingMedian::clear() {
-  ring_.clear();
-  sorted_.clear();
-  next_ = 0;
 }
 
 double RollingMedian::median() const {
-  assert(!sorted_.empty());
-  const std::size_t n = sorted_.size();
+  assert(size_ > 0);
+  const std::size_t n = size_;
   return n % 2 ? sorted_[n / 2] : 0.5 * (sorted_[n / 2 - 1] + sorted_[n / 2]);
 }
 
 double RollingMedian::mad() const {
   const double med = median();
-  std::array<double, 64> dev;
-  const std::size_t n = std::min(sorted_.size(), dev.size());
+  std::array<double, kMaxCapacity> dev{};
+  const std::size_t n = size_;
   for (std::size_t i = 0; i < n; ++i)
     dev[i] = std::abs(sorted_[i] - med);
-  std::nth_element(dev.begin(), dev.begin() + static_cast<std::ptrdiff_t>(n / 2), dev.begin() + static_cast<std::ptrdiff_t>(n));
-  return dev[n / 2];
+  const auto mid = dev.begin() + static_cast<std::ptrdiff_t>(n / 2);
+  std::nth_element(dev.begin(), mid, dev.begin() + static_cast<std::ptrdiff_t>(n));
+  if (n % 2) return *mid;
+  return 0.5 * (*mid + *std::max_element(dev.begin(), mid));
 }
 
 FrameChecker::FrameChecker(const InstrumentConfig& config) : config_(config) {
@@ -180,7 +191,9 @@ FrameVerdict FrameChecker::push(const RawFrame& f) {
       const AxisTerms k = axis_terms(config_.sensor[i / 3], static_cast<int>(i % 3), i < 3 ? f.tmp1 : f.tmp2);
       const double output = (scale * (set - reset) - k.coil_constant * f.coil[i] + k.offset_nt) / k.gain;
       const double common = 0.5 * (set + reset);
-      if (off_median(s.common_mode, common, fc.symmetry_floor_counts)) {
+      if (!std::isfinite(output)) {  // a temperature reading so wild that Eq. 18's gain term vanishes
+        reason = AxisReason::spike;
+      } else if (off_median(s.common_mode, common, fc.symmetry_floor_counts)) {
         reason = AxisReason::symmetry;
       } else if (off_median(s.output, output, fc.spike_floor_nt)) {
         reason = AxisReason::spike;
@@ -188,7 +201,7 @@ FrameVerdict FrameChecker::push(const RawFrame& f) {
         bad = false;
       }
       if (bad) {
-        bad = !reseed(s, output, common);  // re-seeding puts this frame in the window too
+        if (std::isfinite(output)) bad = !reseed(s, output, common);  // re-seeding puts this frame in the window too
       } else {
         s.output.push(output);
         s.common_mode.push(common);

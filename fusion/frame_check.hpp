@@ -48,19 +48,21 @@ struct FrameVerdict {
   std::array<AxisReason, kAxisCount> reason{};  // why, where a bit is set
 };
 
-// A window of the last n values with its median kept by insertion into a sorted copy: a few ns a push.
+// A window of the last n (≤ 63) values with its median kept by insertion into a sorted copy: a few ns
+// a push, no allocation.
 class RollingMedian {
  public:
+  static constexpr int kMaxCapacity = 63;
   explicit RollingMedian(int capacity = 9);
   void push(double v);
-  void clear();
-  int size() const { return static_cast<int>(sorted_.size()); }
+  void clear() { size_ = next_ = 0; }
+  int size() const { return static_cast<int>(size_); }
   double median() const;
   double mad() const;  // median absolute deviation from the median
 
  private:
-  std::vector<double> ring_, sorted_;
-  std::size_t capacity_, next_ = 0;
+  std::array<double, kMaxCapacity> ring_{}, sorted_{};
+  std::size_t capacity_, size_ = 0, next_ = 0;
 };
 
 class FrameChecker {

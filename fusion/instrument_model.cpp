@@ -65,7 +65,11 @@ Eigen::Matrix3d sensor_axes(const AxisGeometry& g) {
 }
 
 Tilt tilt_from_accelerometer(const TiltConfig& t, const Vector3& acc) {
-  const Eigen::Vector3d mou = to_eigen(t.acc_to_box) * Eigen::Vector3d(acc[0], acc[1], acc[2]);
+  return tilt_from_accelerometer(t, to_eigen(t.acc_to_box), acc);
+}
+
+Tilt tilt_from_accelerometer(const TiltConfig& t, const Eigen::Matrix3d& acc_to_box, const Vector3& acc) {
+  const Eigen::Vector3d mou = acc_to_box * Eigen::Vector3d(acc[0], acc[1], acc[2]);
   Tilt out;
   const double norm = mou.norm();
   if (!(norm > 0) || mou.z() == 0) {
@@ -108,11 +112,18 @@ Vector3 accelerometer_for_tilt(const TiltConfig& t, double alpha, double beta, d
 
 Eigen::Matrix3d box_to_station(const OrientationConfig& o, double alpha, double beta) {
   if (o.kind == OrientationConfig::Kind::matrix) return to_eigen(o.box_to_station);
-  using Eigen::AngleAxisd;
-  using Eigen::Vector3d;
-  return (AngleAxisd(o.azimuth_deg * kDeg, Vector3d::UnitZ()) * AngleAxisd(beta, Vector3d::UnitY()) *
-          AngleAxisd(alpha, Vector3d::UnitX()))
-      .toRotationMatrix();
+  const double az = o.azimuth_deg * kDeg;
+  return rotation_zyx(std::cos(az), std::sin(az), beta, alpha);
+}
+
+Eigen::Matrix3d rotation_zyx(double cos_z, double sin_z, double beta, double alpha) {
+  // R_z · R_y(β) · R_x(α) written out: this runs once a frame in the calibrator.
+  const double cb = std::cos(beta), sb = std::sin(beta), ca = std::cos(alpha), sa = std::sin(alpha);
+  Eigen::Matrix3d ry_rx;
+  ry_rx << cb, sb * sa, sb * ca, 0, ca, -sa, -sb, cb * sa, cb * ca;
+  Eigen::Matrix3d rz;
+  rz << cos_z, -sin_z, 0, sin_z, cos_z, 0, 0, 0, 1;
+  return rz * ry_rx;
 }
 
 void tilt_of(const Eigen::Matrix3d& m, double& alpha, double& beta) {

@@ -55,6 +55,8 @@ struct Tilt {
 // α, β from the accelerometer (Eq. 9 change of basis, then Eqs. 14–15 or 16–17), and the gravity
 // modulus with its quadratic correction.
 Tilt tilt_from_accelerometer(const TiltConfig& tilt, const Vector3& acc);
+// The same with B_exp already as a matrix (the calibrator's per-frame path).
+Tilt tilt_from_accelerometer(const TiltConfig& tilt, const Eigen::Matrix3d& acc_to_box, const Vector3& acc);
 // The fixed tilt of the config (g from the accelerometer's modulus, uncorrected).
 Tilt configured_tilt(const TiltConfig& tilt, const Vector3& acc);
 // The accelerometer reading that `tilt_from_accelerometer` turns into (alpha, beta, g): the fit is
@@ -63,6 +65,8 @@ Vector3 accelerometer_for_tilt(const TiltConfig& tilt, double alpha, double beta
 
 // R_z(azimuth) · R_y(β) · R_x(α), or the explicit matrix.
 Eigen::Matrix3d box_to_station(const OrientationConfig& orientation, double alpha, double beta);
+// R_z · R_y(β) · R_x(α) with R_z given by its cosine and sine.
+Eigen::Matrix3d rotation_zyx(double cos_z, double sin_z, double beta, double alpha);
 // The exact tilt of a box whose box-to-station matrix is M (gravity seen by the box, Eqs. 14–15 form).
 void tilt_of(const Eigen::Matrix3d& box_to_station, double& alpha, double& beta);
 

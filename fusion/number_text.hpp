@@ -16,33 +16,58 @@ inline void append_integer(std::string& out, std::int64_t v) {
   out.append(buf.data(), r.ptr);
 }
 
-// Fixed notation with at most `decimals` digits after the point, trailing zeros dropped ("12", "0.5").
-inline void append_number(std::string& out, double v, int decimals) {
-  if (v == 0) v = 0;  // no "-0"
-  std::array<char, 64> buf;
-  auto r = std::to_chars(buf.data(), buf.data() + buf.size(), v, std::chars_format::fixed, decimals);
-  if (r.ec != std::errc()) {  // beyond 1e40: never in these formats, but never truncate silently
-    r = std::to_chars(buf.data(), buf.data() + buf.size(), v);
-  } else if (decimals > 0) {
-    char* p = r.ptr;
-    while (p[-1] == '0') --p;
-    if (p[-1] == '.') --p;
-    r.ptr = p;
-    if (r.ptr - buf.data() == 2 && buf[0] == '-' && buf[1] == '0') {  // "-0.0001" rounded to "-0"
-      out += '0';
-      return;
-    }
+namespace detail {
+
+inline constexpr double kPow10[] = {1, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9};
+inline constexpr std::uint64_t kPow10Int[] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000,
+                                              1000000000};
+
+inline char* put_digits(char* p, std::uint64_t v, int width) {  // exactly `width` digits, right to left
+  for (int i = width - 1; i >= 0; --i) {
+    p[i] = static_cast<char>('0' + v % 10);
+    v /= 10;
   }
-  out.append(buf.data(), r.ptr);
+  return p + width;
 }
 
-// Fixed notation with exactly `decimals` digits: the calibrated CSV keeps its columns aligned in width.
+}  // namespace detail
+
+// Writes v in fixed notation with `decimals` (0..9) digits at p (room for 40 characters) and returns
+// the end; `trim` drops trailing zeros and a bare point. No "-0". One multiplication, a rounding and an
+// integer division: an order of magnitude faster than to_chars with a precision. Values too large
+// for that (|v|·10^decimals ≥ 9·10^15) go through to_chars' shortest form.
+inline char* write_fixed(char* p, double v, int decimals, bool trim) {
+  const double scaled = v * detail::kPow10[decimals];
+  if (!(std::abs(scaled) < 9.0e15)) return std::to_chars(p, p + 40, v).ptr;
+  // Round half away from zero, as printf does for the values these formats hold.
+  const auto n = static_cast<std::int64_t>(scaled < 0 ? scaled - 0.5 : scaled + 0.5);
+  const std::uint64_t u = static_cast<std::uint64_t>(n < 0 ? -n : n);
+  std::uint64_t whole = u / detail::kPow10Int[decimals], fraction = u % detail::kPow10Int[decimals];
+  if (n < 0) *p++ = '-';
+  p = std::to_chars(p, p + 24, whole).ptr;
+  int width = decimals;
+  if (trim)
+    while (width > 0 && fraction % 10 == 0) {
+      fraction /= 10;
+      --width;
+    }
+  if (width > 0) {
+    *p++ = '.';
+    p = detail::put_digits(p, fraction, width);
+  }
+  return p;
+}
+
+// Fixed notation with at most `decimals` (≤ 9) digits after the point, trailing zeros dropped ("12", "0.5").
+inline void append_number(std::string& out, double v, int decimals) {
+  char buf[48];
+  out.append(buf, write_fixed(buf, v, decimals, true));
+}
+
+// Fixed notation with exactly `decimals` (≤ 9) digits: the calibrated CSV keeps its columns' widths.
 inline void append_fixed(std::string& out, double v, int decimals) {
-  if (v == 0) v = 0;
-  std::array<char, 64> buf;
-  auto r = std::to_chars(buf.data(), buf.data() + buf.size(), v, std::chars_format::fixed, decimals);
-  if (r.ec != std::errc()) r = std::to_chars(buf.data(), buf.data() + buf.size(), v);
-  out.append(buf.data(), r.ptr);
+  char buf[48];
+  out.append(buf, write_fixed(buf, v, decimals, false));
 }
 
 inline std::string hex8(std::uint32_t v) {

@@ -27,7 +27,11 @@ class TiltSmoother {
     } else {
       // A plain mean of the first frames, until it holds about a time constant's worth: the first
       // frame alone would otherwise weigh for minutes.
-      const double w = std::max(1 - std::exp(-dt / tau_s_), 1.0 / static_cast<double>(++count_));
+      if (dt != last_dt_) {  // frames come at a steady rate: one exp per change of rate
+        last_dt_ = dt;
+        w_ = 1 - std::exp(-dt / tau_s_);
+      }
+      const double w = std::max(w_, 1.0 / static_cast<double>(++count_));
       for (std::size_t k = 0; k < 3; ++k)
         mean_[k] += w * (acc[k] - mean_[k]);
     }
@@ -39,6 +43,7 @@ class TiltSmoother {
   double tau_s_;
   bool started_ = false;
   std::uint64_t count_ = 0;
+  double last_dt_ = -1, w_ = 0;
   TimeNs last_ = 0;
   Vector3 mean_{};
 };
