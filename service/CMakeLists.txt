@@ -2,12 +2,21 @@
 configure_file(version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/service/version.hpp @ONLY)
 
 file(GLOB MOURA_SERVICE_SOURCES CONFIGURE_DEPENDS
-     ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+     ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/dds/*.cpp)
 list(REMOVE_ITEM MOURA_SERVICE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
+# The DDS types, compiled from the IDL by idlc (C, designated initialisers: DESIGN.md §5).
+idlc_generate(TARGET moura_idl FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DEFAULT_EXTENSIBILITY final)
+install(FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DESTINATION share/moura/idl)
+# Compiled here, once: the generated source is known only in this directory.
+add_library(moura_dds_types STATIC)
+target_link_libraries(moura_dds_types PRIVATE moura_idl PUBLIC CycloneDDS::ddsc)
+target_include_directories(moura_dds_types PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
+set_target_properties(moura_dds_types PROPERTIES LINKER_LANGUAGE C)
+
 add_library(moura_service STATIC ${MOURA_SERVICE_SOURCES})
 target_include_directories(moura_service PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(moura_service PUBLIC moura_intermagnet moura_fusion tomlplusplus::tomlplusplus CLI11::CLI11
-                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt)
+                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt moura_dds_types)
 
 add_executable(moura main.cpp)
 target_link_libraries(moura PRIVATE moura_service)

@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   moura::cli::add_comparison_commands(app, exit_code);
   moura::cli::add_instrument_commands(app, exit_code);
   moura::cli::add_fetch_command(app, exit_code);
+  moura::cli::add_monitor_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -82,6 +84,79 @@ inline RunResult run_moura(const std::string& args, const TempDir& dir) {
   r.out = read_all(out);
   r.err = read_all(err);
   return r;
+}
+
+}  // namespace moura::test
+
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+#include <vector>
+
+extern char** environ;
+
+namespace moura::test {
+
+// `moura` with arguments in the background, stdout and stderr to files; killed when destroyed.
+class Background {
+ public:
+  Background(const std::vector<std::string>& args, const std::filesystem::path& out,
+             const std::filesystem::path& err) {
+    const char* bin = std::getenv("MOURA_BINARY");
+    const std::string exe = bin ? bin : (std::string(MOURA_BINARY_DIR) + "/moura");
+    std::vector<std::string> all{exe};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all)
+      argv.push_back(a.data());
+    argv.push_back(nullptr);
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (posix_spawn(&pid_, exe.c_str(), &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  ~Background() {
+    if (pid_ > 0 && !done_) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  // Exit code, or -1 when it did not end within the time.
+  int wait(double seconds) {
+    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (std::chrono::steady_clock::now() < end) {
+      if (poll_exit()) return code_;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return -1;
+  }
+  bool running() { return !poll_exit(); }
+  pid_t pid() const { return pid_; }
+
+ private:
+  bool poll_exit() {
+    if (done_ || pid_ <= 0) return true;
+    int status = 0;
+    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
+      done_ = true;
+      code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    return done_;
+  }
+  pid_t pid_ = -1;
+  bool done_ = false;
+  int code_ = -1;
+};
+
+// A DDS domain id of the test's own, so that tests running side by side never hear each other.
+inline int test_domain_id() {
+  return 100 + static_cast<int>(::getpid() % 100);
 }
 
 }  // namespace moura::test

@@ -1,0 +1,180 @@
+#include "service/dds/dds.hpp"
+
+#include <map>
+#include <mutex>
+
+#include <fmt/format.h>
+
+namespace moura::dds {
+
+const char* const kLoopbackConfig =
+    "<CycloneDDS><Domain Id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
+    "<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>"
+    "<MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer Address=\"127.0.0.1\"/></Peers>"
+    "</Discovery></Domain></CycloneDDS>";
+
+namespace {
+
+// One domain entity per domain id per process, shared by the participants in it.
+struct Domains {
+  std::mutex mu;
+  std::map<int, std::pair<dds_entity_t, int>> open;  // id -> (domain, participants)
+};
+Domains& domains() {
+  static Domains d;
+  return d;
+}
+
+}  // namespace
+
+std::string error_text(dds_return_t rc) {
+  return fmt::format("{} ({})", dds_strretcode(rc), rc);
+}
+
+const std::vector<TopicSpec>& topics() {
+  static const std::vector<TopicSpec> t = {
+      {"CalibratedSample", &moura_CalibratedSample_desc, false, 1000},
+      {"MinuteSample", &moura_MinuteSample_desc, false, 64},
+      {"ReferenceMinute", &moura_ReferenceMinute_desc, false, 1440},
+      {"Comparison", &moura_Comparison_desc, false, 64},
+      {"OffsetDriftEstimate", &moura_OffsetDriftEstimate_desc, true, 1},
+      {"StormEvent", &moura_StormEvent_desc, true, 1},
+      {"Health", &moura_Health_desc, true, 1},
+      {"ReportAnnouncement", &moura_ReportAnnouncement_desc, true, 1},
+  };
+  return t;
+}
+
+const TopicSpec* find_topic(std::string_view name) {
+  for (const TopicSpec& t : topics())
+    if (name == t.name) return &t;
+  return nullptr;
+}
+
+dds_qos_t* make_qos(const TopicSpec& spec) {
+  dds_qos_t* q = dds_create_qos();
+  dds_qset_reliability(q, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
+  dds_qset_history(q, DDS_HISTORY_KEEP_LAST, spec.history);
+  if (spec.state) {
+    dds_qset_durability(q, DDS_DURABILITY_TRANSIENT_LOCAL);
+    // Needed by the writer to keep the latest sample per key for late joiners.
+    dds_qset_durability_service(q, 0, DDS_HISTORY_KEEP_LAST, 1, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED,
+                                DDS_LENGTH_UNLIMITED);
+  } else {
+    dds_qset_durability(q, DDS_DURABILITY_VOLATILE);
+  }
+  return q;
+}
+
+std::unique_ptr<Participant> Participant::create(const DdsConfig& config, std::string& error) {
+  std::unique_ptr<Participant> p(new Participant);
+  p->domain_id_ = config.domain_id;
+  {
+    Domains& d = domains();
+    std::lock_guard<std::mutex> l(d.mu);
+    auto it = d.open.find(config.domain_id);
+    if (it == d.open.end()) {
+      const dds_entity_t dom =
+          dds_create_domain(static_cast<dds_domainid_t>(config.domain_id), config.config.c_str());
+      if (dom < 0) {
+        error = "DDS domain " + std::to_string(config.domain_id) + ": " + error_text(dom);
+        return nullptr;
+      }
+      it = d.open.emplace(config.domain_id, std::make_pair(dom, 0)).first;
+    }
+    ++it->second.second;
+  }
+  p->participant_ = dds_create_participant(static_cast<dds_domainid_t>(config.domain_id), nullptr, nullptr);
+  if (p->participant_ < 0) {
+    error = "DDS participant: " + error_text(p->participant_);
+    p->participant_ = 0;
+    return nullptr;
+  }
+  dds_qos_t* q = nullptr;
+  if (!config.partition.empty()) {
+    q = dds_create_qos();
+    const char* parts[] = {config.partition.c_str()};
+    dds_qset_partition(q, 1, parts);
+  }
+  p->publisher_ = dds_create_publisher(p->participant_, q, nullptr);
+  p->subscriber_ = dds_create_subscriber(p->participant_, q, nullptr);
+  if (q) dds_delete_qos(q);
+  if (p->publisher_ < 0 || p->subscriber_ < 0) {
+    error = "DDS publisher/subscriber: " + error_text(p->publisher_ < 0 ? p->publisher_ : p->subscriber_);
+    return nullptr;
+  }
+  return p;
+}
+
+Participant::~Participant() {
+  if (participant_ > 0) dds_delete(participant_);
+  Domains& d = domains();
+  std::lock_guard<std::mutex> l(d.mu);
+  auto it = d.open.find(domain_id_);
+  if (it != d.open.end() && --it->second.second == 0) {
+    dds_delete(it->second.first);
+    d.open.erase(it);
+  }
+}
+
+dds_entity_t Participant::topic(const TopicSpec& spec) {
+  for (const auto& [s, t] : topics_)
+    if (s == &spec) return t;
+  dds_qos_t* q = make_qos(spec);
+  const dds_entity_t t = dds_create_topic(participant_, spec.descriptor, spec.name, q, nullptr);
+  dds_delete_qos(q);
+  if (t > 0) topics_.emplace_back(&spec, t);
+  return t;
+}
+
+Writer::Writer(Participant& p, const TopicSpec& spec, std::string& error) {
+  const dds_entity_t t = p.topic(spec);
+  if (t < 0) {
+    error = fmt::format("DDS topic {}: {}", spec.name, error_text(t));
+    return;
+  }
+  dds_qos_t* q = make_qos(spec);
+  writer_ = dds_create_writer(p.publisher(), t, q, nullptr);
+  dds_delete_qos(q);
+  if (writer_ < 0) {
+    error = fmt::format("DDS writer {}: {}", spec.name, error_text(writer_));
+    writer_ = 0;
+  }
+}
+
+Writer::~Writer() {
+  if (writer_ > 0) dds_delete(writer_);
+}
+
+int Writer::matched() const {
+  dds_publication_matched_status_t st{};
+  if (dds_get_publication_matched_status(writer_, &st) < 0) return 0;
+  return static_cast<int>(st.current_count);
+}
+
+Reader::Reader(Participant& p, const TopicSpec& spec, std::string& error) : spec_(&spec) {
+  const dds_entity_t t = p.topic(spec);
+  if (t < 0) {
+    error = fmt::format("DDS topic {}: {}", spec.name, error_text(t));
+    return;
+  }
+  dds_qos_t* q = make_qos(spec);
+  reader_ = dds_create_reader(p.subscriber(), t, q, nullptr);
+  dds_delete_qos(q);
+  if (reader_ < 0) {
+    error = fmt::format("DDS reader {}: {}", spec.name, error_text(reader_));
+    reader_ = 0;
+  }
+}
+
+Reader::~Reader() {
+  if (reader_ > 0) dds_delete(reader_);
+}
+
+int Reader::matched() const {
+  dds_subscription_matched_status_t st{};
+  if (dds_get_subscription_matched_status(reader_, &st) < 0) return 0;
+  return static_cast<int>(st.current_count);
+}
+
+}  // namespace moura::dds

@@ -1,0 +1,153 @@
+// moura's DDS topics between processes on loopback: a writer in the test, `moura monitor` as the
+// subscriber (a real Cyclone DDS participant in another process), and the reverse for late joiners.
+#include "service/dds/dds.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstring>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "service/dds/sample_json.hpp"
+#include "test_support.hpp"
+
+namespace moura::test {
+namespace {
+
+std::vector<nlohmann::json> json_lines(const std::string& s) {
+  std::vector<nlohmann::json> out;
+  std::istringstream in(s);
+  for (std::string l; std::getline(in, l);)
+    if (!l.empty()) out.push_back(nlohmann::json::parse(l));
+  return out;
+}
+
+std::unique_ptr<dds::Participant> participant(int domain) {
+  dds::DdsConfig c;
+  c.domain_id = domain;
+  std::string error;
+  auto p = dds::Participant::create(c, error);
+  EXPECT_TRUE(p) << error;
+  return p;
+}
+
+bool wait_for(const std::function<bool()>& cond, double seconds) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < end) {
+    if (cond()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return cond();
+}
+
+TEST(Dds, CalibratedSamplesReachAMonitorInAnotherProcessWithTheirValues) {
+  TempDir dir;
+  const int domain = test_domain_id();
+  Background monitor({"monitor", "--domain", std::to_string(domain), "--topic", "CalibratedSample", "--count",
+                      "5", "--json", "--duration", "30"},
+                     dir / "out.txt", dir / "err.txt");
+  auto p = participant(domain);
+  ASSERT_TRUE(p);
+  std::string error;
+  dds::Writer w(*p, *dds::find_topic("CalibratedSample"), error);
+  ASSERT_TRUE(w.ok()) << error;
+  ASSERT_TRUE(wait_for([&] { return w.matched() > 0; }, 15))
+      << "the monitor never matched: " << read_all(dir / "err.txt");
+  char station[] = "TEST";
+  for (unsigned i = 0; i < 5; ++i) {
+    moura_CalibratedSample s{};
+    s.station = station;
+    s.time_ns = 1'361'404'800'000'000'000LL + static_cast<long long>(i) * 1'000'000'000LL;
+    s.seq = i;
+    s.b1[0] = 26123.4 + i;
+    s.b1[1] = -1089.5;
+    s.b1[2] = 34981.25;
+    s.b2[0] = NAN;  // a suppressed axis leaves its sensor empty
+    s.tmp1 = 5.5;
+    s.flags = 0x10u;
+    ASSERT_EQ(w.write(&s), DDS_RETCODE_OK);
+  }
+  ASSERT_EQ(monitor.wait(20), 0) << read_all(dir / "err.txt");
+  const auto got = json_lines(read_all(dir / "out.txt"));
+  ASSERT_EQ(got.size(), 5u);
+  for (unsigned i = 0; i < 5; ++i) {
+    EXPECT_EQ(got[i]["station"], "TEST");
+    EXPECT_EQ(got[i]["seq"], i);
+    EXPECT_DOUBLE_EQ(got[i]["b1"][0].get<double>(), 26123.4 + i);
+    EXPECT_DOUBLE_EQ(got[i]["b1"][2].get<double>(), 34981.25);
+    EXPECT_TRUE(got[i]["b2"][0].is_null());
+    EXPECT_EQ(got[i]["flags"], 16);
+  }
+  EXPECT_EQ(got[0]["time"], "2013-02-21T00:00:00Z");
+}
+
+TEST(Dds, ALateJoinerGetsTheLatestEstimatePerAxis) {
+  TempDir dir;
+  const int domain = test_domain_id();
+  auto p = participant(domain);
+  ASSERT_TRUE(p);
+  std::string error;
+  dds::Writer w(*p, *dds::find_topic("OffsetDriftEstimate"), error);
+  ASSERT_TRUE(w.ok()) << error;
+  char station[] = "TEST", ok[] = "ok";
+  const char* axes[] = {"X1", "Y1", "Z1", "X2", "Y2", "Z2"};
+  for (int round = 0; round < 2; ++round) {
+    for (int a = 0; a < 6; ++a) {
+      moura_OffsetDriftEstimate e{};
+      e.station = station;
+      e.axis = const_cast<char*>(axes[a]);
+      e.time_ns = 1'361'404'800'000'000'000LL + round;
+      e.per_c = -0.001 * (a + 1) - round;  // the second round is the latest
+      e.status = ok;
+      ASSERT_EQ(w.write(&e), DDS_RETCODE_OK);
+    }
+  }
+  // Joins after everything was written.
+  Background monitor({"monitor", "--domain", std::to_string(domain), "--topic", "OffsetDriftEstimate",
+                      "--count", "6", "--json", "--duration", "30"},
+                     dir / "out.txt", dir / "err.txt");
+  ASSERT_EQ(monitor.wait(30), 0) << read_all(dir / "err.txt");
+  const auto got = json_lines(read_all(dir / "out.txt"));
+  ASSERT_EQ(got.size(), 6u);
+  std::map<std::string, double> by_axis;
+  for (const auto& j : got)
+    by_axis[j["axis"].get<std::string>()] = j["per_c"].get<double>();
+  ASSERT_EQ(by_axis.size(), 6u);
+  EXPECT_DOUBLE_EQ(by_axis["X1"], -0.001 - 1);
+  EXPECT_DOUBLE_EQ(by_axis["Z2"], -0.006 - 1);
+}
+
+TEST(Dds, MonitorListsParticipantsAndTheirTopics) {
+  TempDir dir;
+  const int domain = test_domain_id();
+  auto p = participant(domain);
+  ASSERT_TRUE(p);
+  std::string error;
+  dds::Writer w(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(w.ok()) << error;
+  const RunResult r = run_moura("monitor --list --duration 2 --domain " + std::to_string(domain), dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.out.find("writer  Health"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("moura::Health"), std::string::npos) << r.out;
+}
+
+TEST(Dds, MonitorRefusesAnUnknownTopic) {
+  TempDir dir;
+  const RunResult r =
+      run_moura("monitor --topic Nope --count 1 --domain " + std::to_string(test_domain_id()), dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("CalibratedSample"), std::string::npos);
+}
+
+TEST(Dds, TheDefaultConfigurationIsLoopbackOnly) {
+  // The project's default names the loopback interface and no multicast; nothing else.
+  const std::string c = dds::kLoopbackConfig;
+  EXPECT_NE(c.find("<NetworkInterface name=\"lo\"/>"), std::string::npos);
+  EXPECT_NE(c.find("<AllowMulticast>false</AllowMulticast>"), std::string::npos);
+  EXPECT_NE(c.find("<Peer Address=\"127.0.0.1\"/>"), std::string::npos);
+  EXPECT_EQ(dds::DdsConfig{}.config, c);
+}
+
+}  // namespace
+}  // namespace moura::test
