@@ -1,0 +1,542 @@
+#include "service/store.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include <fmt/format.h>
+
+namespace moura {
+
+namespace {
+
+// Migration i takes a database from version i to i + 1 (PRAGMA user_version).
+const char* const kMigrations[] = {
+    // 0 -> 1
+    R"sql(
+CREATE TABLE minutes(
+  station TEXT NOT NULL, time_ns INTEGER NOT NULL,
+  b1_n REAL, b1_e REAL, b1_d REAL, b2_n REAL, b2_e REAL, b2_d REAL,
+  tmp1 REAL, tmp2 REAL, coverage REAL,
+  PRIMARY KEY(station, time_ns)) WITHOUT ROWID;
+CREATE TABLE reference_minutes(
+  observatory TEXT NOT NULL, time_ns INTEGER NOT NULL,
+  x REAL, y REAL, z REAL, f REAL, data_type TEXT NOT NULL, rank INTEGER NOT NULL,
+  PRIMARY KEY(observatory, time_ns)) WITHOUT ROWID;
+CREATE TABLE comparisons(
+  station TEXT NOT NULL, time_ns INTEGER NOT NULL,
+  ref_x REAL, ref_y REAL, ref_z REAL, s1_x REAL, s1_y REAL, s1_z REAL, s2_x REAL, s2_y REAL, s2_z REAL,
+  r_x1 REAL, r_y1 REAL, r_z1 REAL, r_x2 REAL, r_y2 REAL, r_z2 REAL, tmp1 REAL, tmp2 REAL,
+  PRIMARY KEY(station, time_ns)) WITHOUT ROWID;
+CREATE TABLE estimates(
+  station TEXT NOT NULL, axis TEXT NOT NULL, time_ns INTEGER NOT NULL,
+  eq22_ppm_per_c REAL, per_c REAL, stderr_per_c REAL, bias_nt REAL, temperature_span_c REAL,
+  n INTEGER, status TEXT NOT NULL,
+  PRIMARY KEY(station, axis, time_ns)) WITHOUT ROWID;
+CREATE TABLE storm_events(
+  station TEXT NOT NULL, source TEXT NOT NULL, onset_ns INTEGER NOT NULL,
+  minimum_time_ns INTEGER, end_ns INTEGER, delta_h_nt REAL, class TEXT, sc_ns INTEGER, sc_nt REAL,
+  PRIMARY KEY(station, source, onset_ns)) WITHOUT ROWID;
+CREATE TABLE fetch_days(
+  observatory TEXT NOT NULL, day INTEGER NOT NULL, minutes INTEGER NOT NULL, data_type TEXT,
+  fetched_ns INTEGER, modified TEXT,
+  PRIMARY KEY(observatory, day)) WITHOUT ROWID;
+CREATE TABLE fetch_log(
+  id INTEGER PRIMARY KEY, time_ns INTEGER NOT NULL, url TEXT, status INTEGER, outcome TEXT, seconds REAL);
+CREATE INDEX fetch_log_time ON fetch_log(time_ns);
+CREATE TABLE suppressions(
+  station TEXT NOT NULL, day INTEGER NOT NULL, axis TEXT NOT NULL, reason TEXT NOT NULL, count INTEGER NOT NULL,
+  PRIMARY KEY(station, day, axis, reason)) WITHOUT ROWID;
+CREATE TABLE state(name TEXT PRIMARY KEY, value TEXT NOT NULL) WITHOUT ROWID;
+CREATE TABLE samples(
+  station TEXT NOT NULL, time_ns INTEGER NOT NULL, seq INTEGER,
+  b1_n REAL, b1_e REAL, b1_d REAL, b2_n REAL, b2_e REAL, b2_d REAL, flags INTEGER,
+  PRIMARY KEY(station, time_ns)) WITHOUT ROWID;
+)sql",
+};
+static_assert(std::size(kMigrations) == kSchemaVersion);
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+double column_double(sqlite3_stmt* s, int i) {
+  return sqlite3_column_type(s, i) == SQLITE_NULL ? kNaN : sqlite3_column_double(s, i);
+}
+std::string column_text(sqlite3_stmt* s, int i) {
+  const unsigned char* t = sqlite3_column_text(s, i);
+  return t ? reinterpret_cast<const char*>(t) : "";
+}
+
+// Binds in order: a small helper so that every statement is bound, never formatted.
+class Bind {
+ public:
+  explicit Bind(sqlite3_stmt* s) : s_(s) {
+    sqlite3_reset(s_);
+    sqlite3_clear_bindings(s_);
+  }
+  Bind& operator()(const std::string& v) {
+    sqlite3_bind_text(s_, ++i_, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+    return *this;
+  }
+  Bind& operator()(double v) {
+    if (std::isfinite(v))
+      sqlite3_bind_double(s_, ++i_, v);
+    else
+      sqlite3_bind_null(s_, ++i_);
+    return *this;
+  }
+  Bind& operator()(std::int64_t v) {
+    sqlite3_bind_int64(s_, ++i_, v);
+    return *this;
+  }
+  Bind& operator()(int v) { return (*this)(static_cast<std::int64_t>(v)); }
+  int step() {
+    const int rc = sqlite3_step(s_);
+    if (rc != SQLITE_ROW) sqlite3_reset(s_);
+    return rc;
+  }
+
+ private:
+  sqlite3_stmt* s_;
+  int i_ = 0;
+};
+
+int done(int rc) {
+  return rc == SQLITE_DONE ? SQLITE_OK : rc;
+}
+
+}  // namespace
+
+int data_type_rank(const std::string& t) {
+  if (t == "definitive") return 4;
+  if (t == "quasi-definitive") return 3;
+  if (t == "provisional") return 2;
+  if (t == "variation") return 1;
+  return 0;
+}
+
+std::unique_ptr<Store> Store::open(const std::string& path, std::string& error, bool read_only) {
+  std::unique_ptr<Store> s(new Store);
+  s->path_ = path;
+  const int flags = read_only ? SQLITE_OPEN_READONLY : (SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE);
+  if (sqlite3_open_v2(path.c_str(), &s->db_, flags | SQLITE_OPEN_NOMUTEX, nullptr) != SQLITE_OK) {
+    error = fmt::format("{}: {}", path, s->db_ ? sqlite3_errmsg(s->db_) : "cannot open");
+    return nullptr;
+  }
+  sqlite3_busy_timeout(s->db_, 2000);
+  if (!read_only) {
+    // WAL: readers never block the writer; FULL: a committed minute survives a power cut too.
+    char* msg = nullptr;
+    if (sqlite3_exec(s->db_, "PRAGMA journal_mode=WAL; PRAGMA synchronous=FULL;", nullptr, nullptr, &msg) !=
+        SQLITE_OK) {
+      error = fmt::format("{}: {}", path, msg ? msg : sqlite3_errmsg(s->db_));
+      sqlite3_free(msg);
+      return nullptr;
+    }
+  }
+  if (!s->migrate(error)) return nullptr;
+  return s;
+}
+
+Store::~Store() {
+  for (auto& [sql, st] : statements_)
+    sqlite3_finalize(st);
+  if (db_) sqlite3_close(db_);
+}
+
+std::string Store::last_error() const {
+  return db_ ? sqlite3_errmsg(db_) : "no database";
+}
+
+int Store::schema_version() {
+  sqlite3_stmt* s = prepare("PRAGMA user_version");
+  Bind b(s);
+  const int v = b.step() == SQLITE_ROW ? sqlite3_column_int(s, 0) : -1;
+  sqlite3_reset(s);
+  return v;
+}
+
+bool Store::migrate(std::string& error) {
+  const int v = schema_version();
+  if (v > kSchemaVersion) {
+    error = fmt::format("{}: schema version {} is newer than this moura's ({}); refusing to touch it", path_,
+                        v, kSchemaVersion);
+    return false;
+  }
+  for (int i = v; i < kSchemaVersion; ++i) {
+    const std::string sql = std::string("BEGIN IMMEDIATE;") + kMigrations[i] +
+                            fmt::format("PRAGMA user_version={}; COMMIT;", i + 1);
+    char* msg = nullptr;
+    if (sqlite3_exec(db_, sql.c_str(), nullptr, nullptr, &msg) != SQLITE_OK) {
+      error = fmt::format("{}: migration to schema {} failed: {}", path_, i + 1, msg ? msg : "");
+      sqlite3_free(msg);
+      sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+      return false;
+    }
+  }
+  return true;
+}
+
+sqlite3_stmt* Store::prepare(const char* sql) {
+  for (auto& [k, st] : statements_)
+    if (k == sql) return st;
+  sqlite3_stmt* st = nullptr;
+  if (sqlite3_prepare_v3(db_, sql, -1, SQLITE_PREPARE_PERSISTENT, &st, nullptr) != SQLITE_OK) return nullptr;
+  statements_.emplace_back(sql, st);
+  return st;
+}
+
+int Store::begin() {
+  return sqlite3_exec(db_, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr);
+}
+int Store::commit() {
+  return sqlite3_exec(db_, "COMMIT", nullptr, nullptr, nullptr);
+}
+int Store::rollback() {
+  return sqlite3_exec(db_, "ROLLBACK", nullptr, nullptr, nullptr);
+}
+
+int Store::put_minute(const MinuteRow& r) {
+  static const char* sql = "INSERT OR REPLACE INTO minutes VALUES(?,?,?,?,?,?,?,?,?,?,?)";
+  return done(Bind(prepare(sql))(r.station)(r.time)(r.b1[0])(r.b1[1])(r.b1[2])(r.b2[0])(r.b2[1])(r.b2[2])(
+                  r.tmp1)(r.tmp2)(r.coverage)
+                  .step());
+}
+
+int Store::put_reference(const ReferenceRow& r) {
+  static const char* sql =
+      "INSERT INTO reference_minutes VALUES(?,?,?,?,?,?,?,?) ON CONFLICT(observatory, time_ns) DO UPDATE SET "
+      "x=excluded.x, y=excluded.y, z=excluded.z, f=excluded.f, data_type=excluded.data_type, "
+      "rank=excluded.rank "
+      "WHERE excluded.rank >= reference_minutes.rank";
+  return done(
+      Bind(prepare(sql))(r.observatory)(r.time)(r.x)(r.y)(r.z)(r.f)(r.data_type)(data_type_rank(r.data_type))
+          .step());
+}
+
+int Store::put_comparison(const ComparisonRow& r) {
+  static const char* sql = "INSERT OR REPLACE INTO comparisons VALUES(?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)";
+  Bind b(prepare(sql));
+  b(r.station)(r.time);
+  for (double v : r.reference)
+    b(v);
+  for (double v : r.sensor1)
+    b(v);
+  for (double v : r.sensor2)
+    b(v);
+  for (double v : r.residual)
+    b(v);
+  b(r.temperature1)(r.temperature2);
+  return done(b.step());
+}
+
+int Store::put_estimate(const EstimateRow& r) {
+  static const char* sql = "INSERT OR REPLACE INTO estimates VALUES(?,?,?,?,?,?,?,?,?,?)";
+  return done(Bind(prepare(sql))(r.station)(r.axis)(r.time)(r.eq22_ppm_per_c)(r.per_c)(r.stderr_per_c)(
+                  r.bias_nt)(r.temperature_span_c)(r.n)(r.status)
+                  .step());
+}
+
+int Store::put_storm(const StormRow& r) {
+  static const char* sql = "INSERT OR REPLACE INTO storm_events VALUES(?,?,?,?,?,?,?,?,?)";
+  return done(Bind(prepare(sql))(r.station)(r.source)(r.onset)(r.minimum_time)(r.end)(r.delta_h_nt)(
+                  r.storm_class)(r.sudden_commencement)(r.sudden_commencement_nt)
+                  .step());
+}
+
+int Store::put_fetch_day(const FetchDayRow& r) {
+  static const char* sql = "INSERT OR REPLACE INTO fetch_days VALUES(?,?,?,?,?,?)";
+  return done(Bind(prepare(sql))(r.observatory)(r.day)(r.minutes)(r.data_type)(r.fetched)(r.modified).step());
+}
+
+int Store::log_fetch(const FetchLogRow& r) {
+  static const char* sql = "INSERT INTO fetch_log(time_ns, url, status, outcome, seconds) VALUES(?,?,?,?,?)";
+  return done(Bind(prepare(sql))(r.time)(r.url)(r.status)(r.outcome)(r.seconds).step());
+}
+
+int Store::add_suppressions(const std::string& station, std::int64_t day, const std::string& axis,
+                            const std::string& reason, std::int64_t count) {
+  static const char* sql =
+      "INSERT INTO suppressions VALUES(?,?,?,?,?) ON CONFLICT(station, day, axis, reason) DO UPDATE SET "
+      "count = count + excluded.count";
+  return done(Bind(prepare(sql))(station)(day)(axis)(reason)(count).step());
+}
+
+int Store::put_state(const std::string& name, const std::string& value) {
+  static const char* sql = "INSERT OR REPLACE INTO state VALUES(?,?)";
+  return done(Bind(prepare(sql))(name)(value).step());
+}
+
+std::int64_t Store::prune(TimeNs before) {
+  std::int64_t n = 0;
+  for (const char* sql :
+       {"DELETE FROM minutes WHERE time_ns < ?", "DELETE FROM comparisons WHERE time_ns < ?",
+        "DELETE FROM fetch_log WHERE time_ns < ?", "DELETE FROM samples WHERE time_ns < ?"}) {
+    if (Bind(prepare(sql))(static_cast<std::int64_t>(before)).step() == SQLITE_DONE)
+      n += sqlite3_changes(db_);
+  }
+  return n;
+}
+
+std::vector<MinuteRow> Store::minutes(const std::string& station, TimeNs from, TimeNs to) {
+  static const char* sql =
+      "SELECT * FROM minutes WHERE station=? AND time_ns>=? AND time_ns<? ORDER BY time_ns";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(station)(static_cast<std::int64_t>(from))(static_cast<std::int64_t>(to));
+  std::vector<MinuteRow> out;
+  while (b.step() == SQLITE_ROW) {
+    MinuteRow r;
+    r.station = column_text(s, 0);
+    r.time = sqlite3_column_int64(s, 1);
+    for (int k = 0; k < 3; ++k)
+      r.b1[static_cast<std::size_t>(k)] = column_double(s, 2 + k);
+    for (int k = 0; k < 3; ++k)
+      r.b2[static_cast<std::size_t>(k)] = column_double(s, 5 + k);
+    r.tmp1 = column_double(s, 8);
+    r.tmp2 = column_double(s, 9);
+    r.coverage = column_double(s, 10);
+    out.push_back(r);
+  }
+  return out;
+}
+
+std::optional<TimeNs> Store::last_minute(const std::string& station) {
+  static const char* sql = "SELECT max(time_ns) FROM minutes WHERE station=?";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(station);
+  std::optional<TimeNs> out;
+  if (b.step() == SQLITE_ROW && sqlite3_column_type(s, 0) != SQLITE_NULL) out = sqlite3_column_int64(s, 0);
+  sqlite3_reset(s);
+  return out;
+}
+
+std::vector<ReferenceRow> Store::reference_minutes(const std::string& obs, TimeNs from, TimeNs to) {
+  static const char* sql =
+      "SELECT * FROM reference_minutes WHERE observatory=? AND time_ns>=? AND time_ns<? ORDER BY time_ns";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(obs)(static_cast<std::int64_t>(from))(static_cast<std::int64_t>(to));
+  std::vector<ReferenceRow> out;
+  while (b.step() == SQLITE_ROW)
+    out.push_back({column_text(s, 0), sqlite3_column_int64(s, 1), column_double(s, 2), column_double(s, 3),
+                   column_double(s, 4), column_double(s, 5), column_text(s, 6)});
+  return out;
+}
+
+std::vector<ComparisonRow> Store::comparisons(const std::string& station, TimeNs from, TimeNs to) {
+  static const char* sql =
+      "SELECT * FROM comparisons WHERE station=? AND time_ns>=? AND time_ns<? ORDER BY time_ns";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(station)(static_cast<std::int64_t>(from))(static_cast<std::int64_t>(to));
+  std::vector<ComparisonRow> out;
+  while (b.step() == SQLITE_ROW) {
+    ComparisonRow r;
+    r.station = column_text(s, 0);
+    r.time = sqlite3_column_int64(s, 1);
+    for (std::size_t k = 0; k < 3; ++k)
+      r.reference[k] = column_double(s, 2 + static_cast<int>(k));
+    for (std::size_t k = 0; k < 3; ++k)
+      r.sensor1[k] = column_double(s, 5 + static_cast<int>(k));
+    for (std::size_t k = 0; k < 3; ++k)
+      r.sensor2[k] = column_double(s, 8 + static_cast<int>(k));
+    for (std::size_t k = 0; k < 6; ++k)
+      r.residual[k] = column_double(s, 11 + static_cast<int>(k));
+    r.temperature1 = column_double(s, 17);
+    r.temperature2 = column_double(s, 18);
+    out.push_back(r);
+  }
+  return out;
+}
+
+std::vector<EstimateRow> Store::estimates(const std::string& station, TimeNs from, TimeNs to) {
+  static const char* sql =
+      "SELECT * FROM estimates WHERE station=? AND time_ns>=? AND time_ns<? ORDER BY time_ns, axis";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(station)(static_cast<std::int64_t>(from))(static_cast<std::int64_t>(to));
+  std::vector<EstimateRow> out;
+  while (b.step() == SQLITE_ROW)
+    out.push_back({column_text(s, 0), column_text(s, 1), sqlite3_column_int64(s, 2), column_double(s, 3),
+                   column_double(s, 4), column_double(s, 5), column_double(s, 6), column_double(s, 7),
+                   sqlite3_column_int64(s, 8), column_text(s, 9)});
+  return out;
+}
+
+std::vector<StormRow> Store::storms(const std::string& station, TimeNs from, TimeNs to) {
+  // Storms that overlap [from, to): begun before `to` and not ended before `from`.
+  static const char* sql =
+      "SELECT * FROM storm_events WHERE station=? AND onset_ns<? AND (end_ns=0 OR end_ns>=?) ORDER BY "
+      "onset_ns, source";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(station)(static_cast<std::int64_t>(to))(static_cast<std::int64_t>(from));
+  std::vector<StormRow> out;
+  while (b.step() == SQLITE_ROW)
+    out.push_back({column_text(s, 0), column_text(s, 1), sqlite3_column_int64(s, 2),
+                   sqlite3_column_int64(s, 3), sqlite3_column_int64(s, 4), column_double(s, 5),
+                   column_text(s, 6), sqlite3_column_int64(s, 7), column_double(s, 8)});
+  return out;
+}
+
+std::vector<FetchDayRow> Store::fetch_days(const std::string& obs) {
+  static const char* sql = "SELECT * FROM fetch_days WHERE observatory=? ORDER BY day";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(obs);
+  std::vector<FetchDayRow> out;
+  while (b.step() == SQLITE_ROW)
+    out.push_back({column_text(s, 0), sqlite3_column_int64(s, 1), sqlite3_column_int(s, 2), column_text(s, 3),
+                   sqlite3_column_int64(s, 4), column_text(s, 5)});
+  return out;
+}
+
+std::vector<FetchLogRow> Store::fetch_log(TimeNs from, TimeNs to) {
+  static const char* sql =
+      "SELECT time_ns, url, status, outcome, seconds FROM fetch_log WHERE time_ns>=? AND time_ns<? ORDER BY "
+      "id";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(static_cast<std::int64_t>(from))(static_cast<std::int64_t>(to));
+  std::vector<FetchLogRow> out;
+  while (b.step() == SQLITE_ROW)
+    out.push_back({sqlite3_column_int64(s, 0), column_text(s, 1),
+                   static_cast<long>(sqlite3_column_int64(s, 2)), column_text(s, 3), column_double(s, 4)});
+  return out;
+}
+
+std::optional<std::string> Store::state(const std::string& name) {
+  static const char* sql = "SELECT value FROM state WHERE name=?";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(name);
+  std::optional<std::string> out;
+  if (b.step() == SQLITE_ROW) out = column_text(s, 0);
+  sqlite3_reset(s);
+  return out;
+}
+
+std::vector<std::tuple<std::string, std::string, std::int64_t>> Store::suppressions(
+    const std::string& station, std::int64_t first_day, std::int64_t last_day) {
+  static const char* sql =
+      "SELECT axis, reason, sum(count) FROM suppressions WHERE station=? AND day>=? AND day<=? GROUP BY "
+      "axis, reason "
+      "ORDER BY axis, reason";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(station)(first_day)(last_day);
+  std::vector<std::tuple<std::string, std::string, std::int64_t>> out;
+  while (b.step() == SQLITE_ROW)
+    out.emplace_back(column_text(s, 0), column_text(s, 1), sqlite3_column_int64(s, 2));
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+
+namespace {
+
+std::string state_of(int rc, const std::string& detail) {
+  switch (rc & 0xff) {
+    case SQLITE_FULL:
+      return "disk full";
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+      return "locked";
+    case SQLITE_IOERR:
+      return "I/O error: " + detail;
+    case SQLITE_READONLY:
+      return "read-only: " + detail;
+    default:
+      return std::string(sqlite3_errstr(rc)) + ": " + detail;
+  }
+}
+
+}  // namespace
+
+StoreWriter::StoreWriter(std::unique_ptr<Store> store, std::size_t max_queue, double retry_s)
+    : store_(std::move(store)), max_queue_(max_queue), retry_s_(retry_s), thread_([this] { run(); }) {}
+
+StoreWriter::~StoreWriter() {
+  flush(5.0);
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  thread_.join();
+}
+
+void StoreWriter::push(Work w) {
+  {
+    std::lock_guard<std::mutex> l(mu_);
+    queue_.push_back(std::move(w));
+    while (queue_.size() > max_queue_) {
+      queue_.pop_front();
+      ++dropped_;
+    }
+  }
+  cv_.notify_one();
+}
+
+bool StoreWriter::flush(double seconds) {
+  std::unique_lock<std::mutex> l(mu_);
+  cv_.notify_one();
+  return done_cv_.wait_for(l, std::chrono::duration<double>(seconds),
+                           [this] { return queue_.empty() && in_flight_ == 0; });
+}
+
+std::string StoreWriter::state() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return state_;
+}
+std::size_t StoreWriter::backlog() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return queue_.size() + in_flight_;
+}
+std::uint64_t StoreWriter::dropped() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return dropped_;
+}
+
+void StoreWriter::run() {
+  constexpr std::size_t kMaxBatch = 20'000;
+  std::vector<Work> batch;
+  for (;;) {
+    {
+      std::unique_lock<std::mutex> l(mu_);
+      cv_.wait(l, [this] { return stop_ || !queue_.empty(); });
+      if (queue_.empty() && stop_) return;
+      const std::size_t n = std::min(queue_.size(), kMaxBatch);
+      batch.clear();
+      for (std::size_t i = 0; i < n; ++i) {
+        batch.push_back(std::move(queue_.front()));
+        queue_.pop_front();
+      }
+      in_flight_ = batch.size();
+    }
+    int rc = store_->begin();
+    for (std::size_t i = 0; rc == SQLITE_OK && i < batch.size(); ++i)
+      rc = batch[i](*store_);
+    if (rc == SQLITE_OK) rc = store_->commit();
+    std::unique_lock<std::mutex> l(mu_);
+    if (rc == SQLITE_OK) {
+      state_ = "ok";
+      in_flight_ = 0;
+      done_cv_.notify_all();
+      continue;
+    }
+    // Keep the batch, in order, ahead of what came since; say why; try again later.
+    const std::string detail = store_->last_error();
+    store_->rollback();
+    state_ = state_of(rc, detail);
+    for (auto it = batch.rbegin(); it != batch.rend(); ++it)
+      queue_.push_front(std::move(*it));
+    in_flight_ = 0;
+    if (stop_) return;
+    cv_.wait_for(l, std::chrono::duration<double>(retry_s_), [this] { return stop_; });
+    if (stop_) return;
+  }
+}
+
+}  // namespace moura
