@@ -9,6 +9,8 @@
 #include <sys/resource.h>
 #include <sys/wait.h>
 
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -54,8 +56,15 @@ bool generate(const moura::Config& c, const std::string& path, std::uint64_t fra
   return out.close();
 }
 
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 struct Spawned {
   double seconds = 0;
+  double cpu_seconds = 0;  // user + system of the child
   long max_rss_kb = 0;
   int status = -1;
 };
@@ -74,6 +83,8 @@ Spawned spawn(const std::vector<std::string>& args) {
   wait4(pid, &status, 0, &ru);
   s.seconds = seconds_since(t0);
   s.max_rss_kb = ru.ru_maxrss;
+  s.cpu_seconds = static_cast<double>(ru.ru_utime.tv_sec + ru.ru_stime.tv_sec) +
+                  1e-6 * static_cast<double>(ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
   s.status = status;
   return s;
 }
@@ -147,7 +158,7 @@ int main(int argc, char** argv) {
   }
 
   // 2 and 3, interleaved.
-  std::vector<double> read_s, cal_s;
+  std::vector<double> read_s, cal_s, read_cpu, cal_cpu, one_s, one_cpu;
   long rss_30d = 0;
   for (int r = 0; r < repeat; ++r) {
     std::uint64_t seqs = 0, bad = 0;
@@ -155,7 +166,9 @@ int main(int argc, char** argv) {
     count.on_frame = [&](const moura::RawFrame& f) { seqs += f.seq; };
     count.on_bad_line = [&](const moura::Error&, bool) { ++bad; };
     const auto t0 = Clock::now();
+    const double c0 = thread_cpu_seconds();
     const auto res = moura::read_raw_frames(file, count);
+    read_cpu.push_back(thread_cpu_seconds() - c0);
     read_s.push_back(seconds_since(t0));
     if (!res) {
       fmt::print(stderr, "{}\n", res.error->to_string());
@@ -168,6 +181,12 @@ int main(int argc, char** argv) {
       return 1;
     }
     cal_s.push_back(s.seconds);
+    cal_cpu.push_back(s.cpu_seconds);
+    const Spawned one = spawn({moura, "calibrate", "--config", config_path, "--in", file, "--out", "/dev/null",
+                               "--threads", "1"});
+    if (one.status != 0) return 1;
+    one_s.push_back(one.seconds);
+    one_cpu.push_back(one.cpu_seconds);
     rss_30d = std::max(rss_30d, s.max_rss_kb);
   }
   const Spawned day = spawn({moura, "calibrate", "--config", config_path, "--in", day_file, "--out", "/dev/null"});
@@ -176,10 +195,13 @@ int main(int argc, char** argv) {
   fmt::print("calibration arithmetic: median {:.2f} M frames/s (goal >= 2), {} runs of 2.6 M frames\n",
              median(arith) / 1e6, repeat);
   fmt::print("frame check alone:      median {:.2f} M frames/s\n", median(check) / 1e6);
-  fmt::print("read + parse only:      median {:.2f} s ({:.0f} MB/s, {:.2f} M frames/s)\n", median(read_s),
-             mb / median(read_s), static_cast<double>(kFrames) / median(read_s) / 1e6);
-  fmt::print("moura calibrate:        median {:.2f} s (output to /dev/null)\n", median(cal_s));
-  fmt::print("ratio calibrate / read+parse: {:.2f} (goal <= 2)\n", median(cal_s) / median(read_s));
+  fmt::print("read + parse only:      median {:.2f} s wall, {:.2f} s CPU ({:.0f} MB/s, {:.2f} M frames/s)\n",
+             median(read_s), median(read_cpu), mb / median(read_s), static_cast<double>(kFrames) / median(read_s) / 1e6);
+  fmt::print("moura calibrate:        median {:.2f} s wall, {:.2f} s CPU (2 threads; output to /dev/null)\n",
+             median(cal_s), median(cal_cpu));
+  fmt::print("moura calibrate --threads 1: median {:.2f} s wall, {:.2f} s CPU\n", median(one_s), median(one_cpu));
+  fmt::print("ratio calibrate / read+parse: {:.2f} wall (2 threads), {:.2f} wall and {:.2f} CPU (1 thread); goal <= 2\n",
+             median(cal_s) / median(read_s), median(one_s) / median(read_s), median(one_cpu) / median(read_cpu));
   fmt::print("peak RSS of moura calibrate: {} kB on 30 days, {} kB on 1 day\n", rss_30d, day.max_rss_kb);
   if (sink == 0.123456) fmt::print(" ");  // keeps the loops from being optimised away
   return 0;

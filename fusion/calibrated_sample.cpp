@@ -8,9 +8,10 @@ namespace moura {
 
 namespace {
 
-char* put(char* p, double v, int decimals) {
+template <int D>
+char* put(char* p, double v) {
   *p++ = ',';
-  return std::isfinite(v) ? write_fixed(p, v, decimals, false) : p;
+  return std::isfinite(v) ? write_fixed<D>(p, v, false) : p;
 }
 
 }  // namespace
@@ -25,18 +26,18 @@ void append_calibrated_csv(std::string& out, const CalibratedSample& s) {
   p = std::to_chars(p, p + 12, s.seq).ptr;
   for (const Vector3& b : s.b)
     for (double v : b)
-      p = put(p, v, 3);
+      p = put<3>(p, v);
   for (double v : s.gradient)
-    p = put(p, v, 3);
-  p = put(p, s.h1, 3);
-  p = put(p, s.f1, 3);
-  p = put(p, s.h2, 3);
-  p = put(p, s.f2, 3);
-  p = put(p, s.tmp1, 3);
-  p = put(p, s.tmp2, 3);
-  p = put(p, s.alpha_deg, 4);
-  p = put(p, s.beta_deg, 4);
-  p = put(p, s.g, 5);
+    p = put<3>(p, v);
+  p = put<3>(p, s.h1);
+  p = put<3>(p, s.f1);
+  p = put<3>(p, s.h2);
+  p = put<3>(p, s.f2);
+  p = put<3>(p, s.tmp1);
+  p = put<3>(p, s.tmp2);
+  p = put<4>(p, s.alpha_deg);
+  p = put<4>(p, s.beta_deg);
+  p = put<5>(p, s.g);
   *p++ = ',';
   p = std::to_chars(p, p + 12, s.flags).ptr;
   *p++ = '\n';

@@ -32,20 +32,23 @@ inline char* put_digits(char* p, std::uint64_t v, int width) {  // exactly `widt
 
 }  // namespace detail
 
-// Writes v in fixed notation with `decimals` (0..9) digits at p (room for 40 characters) and returns
-// the end; `trim` drops trailing zeros and a bare point. No "-0". One multiplication, a rounding and an
-// integer division: an order of magnitude faster than to_chars with a precision. Values too large
-// for that (|v|·10^decimals ≥ 9·10^15) go through to_chars' shortest form.
-inline char* write_fixed(char* p, double v, int decimals, bool trim) {
-  const double scaled = v * detail::kPow10[decimals];
+// Writes v in fixed notation with D (0..9) digits at p (room for 40 characters) and returns the end;
+// `trim` drops trailing zeros and a bare point. No "-0". One multiplication, a rounding and integer
+// divisions by constants: an order of magnitude faster than to_chars with a precision. Values too
+// large for that (|v|·10^D ≥ 9·10^15) go through to_chars' shortest form.
+template <int D>
+inline char* write_fixed(char* p, double v, bool trim) {
+  static_assert(D >= 0 && D <= 9);
+  constexpr std::uint64_t kScale = detail::kPow10Int[D];
+  const double scaled = v * static_cast<double>(kScale);
   if (!(std::abs(scaled) < 9.0e15)) return std::to_chars(p, p + 40, v).ptr;
   // Round half away from zero, as printf does for the values these formats hold.
   const auto n = static_cast<std::int64_t>(scaled < 0 ? scaled - 0.5 : scaled + 0.5);
   const std::uint64_t u = static_cast<std::uint64_t>(n < 0 ? -n : n);
-  std::uint64_t whole = u / detail::kPow10Int[decimals], fraction = u % detail::kPow10Int[decimals];
+  std::uint64_t fraction = u % kScale;
   if (n < 0) *p++ = '-';
-  p = std::to_chars(p, p + 24, whole).ptr;
-  int width = decimals;
+  p = std::to_chars(p, p + 24, u / kScale).ptr;
+  int width = D;
   if (trim)
     while (width > 0 && fraction % 10 == 0) {
       fraction /= 10;
@@ -56,6 +59,21 @@ inline char* write_fixed(char* p, double v, int decimals, bool trim) {
     p = detail::put_digits(p, fraction, width);
   }
   return p;
+}
+
+inline char* write_fixed(char* p, double v, int decimals, bool trim) {
+  switch (decimals) {
+    case 0: return write_fixed<0>(p, v, trim);
+    case 1: return write_fixed<1>(p, v, trim);
+    case 2: return write_fixed<2>(p, v, trim);
+    case 3: return write_fixed<3>(p, v, trim);
+    case 4: return write_fixed<4>(p, v, trim);
+    case 5: return write_fixed<5>(p, v, trim);
+    case 6: return write_fixed<6>(p, v, trim);
+    case 7: return write_fixed<7>(p, v, trim);
+    case 8: return write_fixed<8>(p, v, trim);
+    default: return write_fixed<9>(p, v, trim);
+  }
 }
 
 // Fixed notation with at most `decimals` (≤ 9) digits after the point, trailing zeros dropped ("12", "0.5").

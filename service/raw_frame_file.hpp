@@ -30,6 +30,11 @@ struct RawFrameReadResult {
 // `path` "-" reads standard input.
 RawFrameReadResult read_raw_frames(const std::string& path, const RawFrameSink& sink);
 
+// The same, with the reading and parsing on a second thread, so that they overlap with whatever the
+// sink does: the sink's callbacks still run on the calling thread, in file order. Memory stays bounded
+// (at most a few batches of 4096 frames in flight).
+RawFrameReadResult read_raw_frames_threaded(const std::string& path, const RawFrameSink& sink);
+
 // Buffered output to a file ("-" for standard output); `close()` reports whether all was written.
 class BufferedOutput {
  public:

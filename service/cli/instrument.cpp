@@ -258,7 +258,8 @@ void print_stats(std::FILE* to, const FrameCheckStats& s) {
              s.lines, s.malformed, s.crc, s.repeat, s.time_backwards, s.gaps, s.frames_missing);
 }
 
-int run_calibrate(const std::string& config_path, const std::string& in, const std::string& out_path, bool stats) {
+int run_calibrate(const std::string& config_path, const std::string& in, const std::string& out_path, bool stats,
+                  int threads) {
   Config config;
   if (!load(config_path, config)) return kBadInput;
   const Calibrator calibrator(config.instrument);
@@ -289,7 +290,8 @@ int run_calibrate(const std::string& config_path, const std::string& in, const s
     checker.reject_line(crc);
     if (++bad_lines <= kShownBadLines) fmt::print(stderr, "{} (frame dropped)\n", e.to_string());
   };
-  const RawFrameReadResult r = read_raw_frames(in, sink);
+  // Two threads: the file is read and parsed while the frames before are checked, calibrated, written.
+  const RawFrameReadResult r = threads > 1 ? read_raw_frames_threaded(in, sink) : read_raw_frames(in, sink);
   if (bad_lines > kShownBadLines) fmt::print(stderr, "... and {} more bad lines\n", bad_lines - kShownBadLines);
   if (!r) {
     fmt::print(stderr, "{}\n", r.error->to_string());
@@ -335,6 +337,7 @@ void add_instrument_commands(CLI::App& app, int& exit_code) {
   struct CalibrateOptions {
     std::string config, in, out;
     bool stats = false;
+    int threads = 2;
   };
   auto co = std::make_shared<CalibrateOptions>();
   CLI::App* cal = app.add_subcommand("calibrate", "raw frames (CSV v1) to calibrated samples (CSV)");
@@ -342,7 +345,9 @@ void add_instrument_commands(CLI::App& app, int& exit_code) {
   cal->add_option("--in", co->in, "raw frame CSV v1 ('-' for stdin)")->required();
   cal->add_option("--out", co->out, "calibrated CSV ('-' for stdout)")->required();
   cal->add_flag("--stats", co->stats, "print the transmission errors found (Table 13 form)");
-  cal->callback([co, &exit_code] { exit_code = run_calibrate(co->config, co->in, co->out, co->stats); });
+  cal->add_option("--threads", co->threads, "1: all on one thread; 2 (default): reading and parsing on a second one")
+      ->check(CLI::Range(1, 2));
+  cal->callback([co, &exit_code] { exit_code = run_calibrate(co->config, co->in, co->out, co->stats, co->threads); });
 }
 
 }  // namespace moura::cli
