@@ -1,0 +1,385 @@
+#include "service/input.hpp"
+
+#include <arpa/inet.h>
+#include <fcntl.h>
+#include <netdb.h>
+#include <poll.h>
+#include <sys/socket.h>
+#include <sys/stat.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstring>
+#include <thread>
+
+#include <fmt/format.h>
+
+namespace moura::input {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+// Splits bytes into lines; keeps a partial last line for the next read.
+class LineBuffer {
+ public:
+  bool pop(std::string& line) {
+    const std::size_t nl = buf_.find('\n', scan_);
+    if (nl == std::string::npos) {
+      scan_ = buf_.size();
+      return false;
+    }
+    line.assign(buf_, 0, nl);
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    buf_.erase(0, nl + 1);
+    scan_ = 0;
+    return true;
+  }
+  void append(const char* p, std::size_t n) {
+    buf_.append(p, n);
+    // A "line" longer than any frame is garbage (a stuck stream): drop it rather than grow forever.
+    if (buf_.size() > (1u << 20) && buf_.find('\n') == std::string::npos) {
+      buf_.clear();
+      scan_ = 0;
+    }
+  }
+  bool empty() const { return buf_.empty(); }
+  void clear() {
+    buf_.clear();
+    scan_ = 0;
+  }
+  // At a plain file's end: the last line without a line end.
+  bool take_rest(std::string& line) {
+    if (buf_.empty()) return false;
+    line = buf_;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    clear();
+    return true;
+  }
+
+ private:
+  std::string buf_;
+  std::size_t scan_ = 0;
+};
+
+class FileSource : public LineSource {
+ public:
+  explicit FileSource(std::string path) : path_(std::move(path)) {
+    fd_ = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd_ < 0) error_ = fmt::format("{}: {}", path_, std::strerror(errno));
+  }
+  ~FileSource() override {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  Status next(std::string& line, double) override {
+    if (fd_ < 0) return Status::error;
+    for (;;) {
+      if (lines_.pop(line)) return Status::line;
+      char buf[65536];
+      const ssize_t n = ::read(fd_, buf, sizeof buf);
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) {
+        error_ = fmt::format("{}: {}", path_, std::strerror(errno));
+        return Status::error;
+      }
+      if (n == 0) return lines_.take_rest(line) ? Status::line : Status::end;
+      lines_.append(buf, static_cast<std::size_t>(n));
+    }
+  }
+  std::string error() const override { return error_; }
+  std::string name() const override { return path_; }
+
+ private:
+  std::string path_;
+  int fd_ = -1;
+  LineBuffer lines_;
+  std::string error_;
+};
+
+class FollowSource : public LineSource {
+ public:
+  FollowSource(std::string path, bool from_start) : path_(std::move(path)), from_start_(from_start) {
+    reopen(true);
+  }
+  ~FollowSource() override {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+  Status next(std::string& line, double timeout_s) override {
+    const auto start = Clock::now();
+    for (;;) {
+      if (lines_.pop(line)) return Status::line;
+      if (fd_ < 0) reopen(false);
+      if (fd_ >= 0) {
+        char buf[65536];
+        const ssize_t n = ::read(fd_, buf, sizeof buf);
+        if (n > 0) {
+          lines_.append(buf, static_cast<std::size_t>(n));
+          offset_ += n;
+          continue;
+        }
+        // At the end: has the file been rotated or truncated under us?
+        struct stat now {};
+        if (::stat(path_.c_str(), &now) != 0 || now.st_ino != inode_ || now.st_dev != device_ ||
+            now.st_size < offset_) {
+          // Read what the old file still holds, then switch to the new one from its start.
+          for (;;) {
+            const ssize_t m = ::read(fd_, buf, sizeof buf);
+            if (m <= 0) break;
+            lines_.append(buf, static_cast<std::size_t>(m));
+          }
+          if (lines_.pop(line)) return Status::line;
+          lines_.clear();  // a partial line of the old file never ends
+          ::close(fd_);
+          fd_ = -1;
+          reopen(true);
+          if (fd_ >= 0) continue;
+        }
+      }
+      if (since(start) >= timeout_s) return Status::timeout;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+  }
+  std::string error() const override { return error_; }
+  std::string name() const override { return path_; }
+
+ private:
+  // `rotated`: the first open or a rotation; a file that appears after it was missing is read whole.
+  // Only the very first open of a file that was there starts at its end (when not from_start).
+  void reopen(bool rotated) {
+    fd_ = ::open(path_.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd_ < 0) {
+      error_ = fmt::format("{}: {} (waiting for it)", path_, std::strerror(errno));
+      return;
+    }
+    error_.clear();
+    struct stat st {};
+    ::fstat(fd_, &st);
+    inode_ = st.st_ino;
+    device_ = st.st_dev;
+    offset_ = 0;
+    if (!from_start_ && !rotated_once_ && rotated) offset_ = ::lseek(fd_, 0, SEEK_END);
+    rotated_once_ = true;
+  }
+
+  std::string path_;
+  bool from_start_;
+  bool rotated_once_ = false;
+  int fd_ = -1;
+  ino_t inode_ = 0;
+  dev_t device_ = 0;
+  off_t offset_ = 0;
+  LineBuffer lines_;
+  std::string error_;
+};
+
+// Reads lines from a file descriptor with poll(); `reconnect` makes a new one after a failure.
+class FdLineSource : public LineSource {
+ public:
+  Status next(std::string& line, double timeout_s) override {
+    const auto start = Clock::now();
+    for (;;) {
+      if (lines_.pop(line)) return Status::line;
+      const double left = timeout_s - since(start);
+      if (left <= 0) return Status::timeout;
+      if (fd_ < 0) {
+        if (since(last_attempt_) < backoff_s_) {
+          std::this_thread::sleep_for(
+              std::chrono::milliseconds(std::min<int>(20, static_cast<int>(left * 1000) + 1)));
+          continue;
+        }
+        last_attempt_ = Clock::now();
+        fd_ = connect_fd(error_);
+        if (fd_ < 0) {
+          backoff_s_ = std::min(max_backoff_s_, std::max(0.1, backoff_s_ * 2));
+          return Status::error;
+        }
+        error_.clear();
+        backoff_s_ = 0.1;
+        lines_.clear();
+      }
+      pollfd p{fd_, POLLIN, 0};
+      const int pr = ::poll(&p, 1, static_cast<int>(std::min(left, 0.2) * 1000) + 1);
+      if (pr == 0) continue;
+      if (pr < 0 && errno == EINTR) continue;
+      char buf[65536];
+      const ssize_t n = pr > 0 ? ::read(fd_, buf, sizeof buf) : -1;
+      if (n > 0) {
+        lines_.append(buf, static_cast<std::size_t>(n));
+        continue;
+      }
+      if (n < 0 && (errno == EINTR || errno == EAGAIN)) continue;
+      error_ = n == 0 ? fmt::format("{}: closed by the other end", name())
+                      : fmt::format("{}: {}", name(), std::strerror(errno));
+      ::close(fd_);
+      fd_ = -1;
+      return Status::error;
+    }
+  }
+  std::string error() const override { return error_; }
+  ~FdLineSource() override {
+    if (fd_ >= 0) ::close(fd_);
+  }
+
+ protected:
+  virtual int connect_fd(std::string& error) = 0;
+  double max_backoff_s_ = 30;
+
+ private:
+  int fd_ = -1;
+  double backoff_s_ = 0;
+  Clock::time_point last_attempt_{};
+  LineBuffer lines_;
+  std::string error_;
+};
+
+class TcpSource : public FdLineSource {
+ public:
+  TcpSource(std::string host, int port, double max_backoff_s) : host_(std::move(host)), port_(port) {
+    max_backoff_s_ = max_backoff_s;
+  }
+  std::string name() const override { return fmt::format("{}:{}", host_, port_); }
+
+ protected:
+  int connect_fd(std::string& error) override {
+    addrinfo hints{};
+    hints.ai_family = AF_UNSPEC;
+    hints.ai_socktype = SOCK_STREAM;
+    addrinfo* res = nullptr;
+    const int gai = ::getaddrinfo(host_.c_str(), std::to_string(port_).c_str(), &hints, &res);
+    if (gai != 0) {
+      error = fmt::format("{}: {}", name(), gai_strerror(gai));
+      return -1;
+    }
+    int fd = -1;
+    for (addrinfo* a = res; a; a = a->ai_next) {
+      fd = ::socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC, a->ai_protocol);
+      if (fd < 0) continue;
+      if (::connect(fd, a->ai_addr, a->ai_addrlen) == 0) break;
+      error = fmt::format("{}: {}", name(), std::strerror(errno));
+      ::close(fd);
+      fd = -1;
+    }
+    ::freeaddrinfo(res);
+    if (fd >= 0) {
+      int one = 1;
+      ::setsockopt(fd, SOL_SOCKET, SO_KEEPALIVE, &one, sizeof one);
+    }
+    return fd;
+  }
+
+ private:
+  std::string host_;
+  int port_;
+};
+
+speed_t baud_constant(int baud) {
+  switch (baud) {
+    case 1200:
+      return B1200;
+    case 2400:
+      return B2400;
+    case 4800:
+      return B4800;
+    case 9600:
+      return B9600;
+    case 19200:
+      return B19200;
+    case 38400:
+      return B38400;
+    case 57600:
+      return B57600;
+    case 115200:
+      return B115200;
+    case 230400:
+      return B230400;
+    case 460800:
+      return B460800;
+    case 921600:
+      return B921600;
+    default:
+      return 0;
+  }
+}
+
+class SerialSource : public FdLineSource {
+ public:
+  SerialSource(std::string device, SerialSettings s) : device_(std::move(device)), s_(s) {
+    max_backoff_s_ = 5;
+  }
+  std::string name() const override { return device_; }
+
+ protected:
+  int connect_fd(std::string& error) override {
+    const int fd = ::open(device_.c_str(), O_RDWR | O_NOCTTY | O_CLOEXEC | O_NONBLOCK);
+    if (fd < 0) {
+      error = fmt::format("{}: {}", device_, std::strerror(errno));
+      return -1;
+    }
+    termios t{};
+    if (::tcgetattr(fd, &t) != 0) {
+      error = fmt::format("{}: not a terminal: {}", device_, std::strerror(errno));
+      ::close(fd);
+      return -1;
+    }
+    ::cfmakeraw(&t);
+    ::cfsetispeed(&t, baud_constant(s_.baud));
+    ::cfsetospeed(&t, baud_constant(s_.baud));
+    t.c_cflag &= ~static_cast<tcflag_t>(CSIZE | PARENB | PARODD | CSTOPB | CRTSCTS);
+    t.c_cflag |= CLOCAL | CREAD;
+    t.c_cflag |= s_.data_bits == 5 ? CS5 : s_.data_bits == 6 ? CS6 : s_.data_bits == 7 ? CS7 : CS8;
+    if (s_.parity == 'E') t.c_cflag |= PARENB;
+    if (s_.parity == 'O') t.c_cflag |= PARENB | PARODD;
+    if (s_.stop_bits == 2) t.c_cflag |= CSTOPB;
+    if (s_.rtscts) t.c_cflag |= CRTSCTS;
+    t.c_cc[VMIN] = 0;
+    t.c_cc[VTIME] = 0;
+    if (::tcsetattr(fd, TCSANOW, &t) != 0) {
+      error = fmt::format("{}: cannot set {} {}{}{}: {}", device_, s_.baud, s_.data_bits, s_.parity,
+                          s_.stop_bits, std::strerror(errno));
+      ::close(fd);
+      return -1;
+    }
+    return fd;
+  }
+
+ private:
+  std::string device_;
+  SerialSettings s_;
+};
+
+}  // namespace
+
+std::unique_ptr<LineSource> open_file(const std::string& path) {
+  return std::make_unique<FileSource>(path);
+}
+
+std::unique_ptr<LineSource> follow_file(const std::string& path, bool from_start) {
+  return std::make_unique<FollowSource>(path, from_start);
+}
+
+std::unique_ptr<LineSource> tcp_client(const std::string& host, int port, double max_backoff_s) {
+  return std::make_unique<TcpSource>(host, port, max_backoff_s);
+}
+
+std::string check_serial_settings(const SerialSettings& s) {
+  if (baud_constant(s.baud) == 0)
+    return fmt::format("baud {} is not a standard rate (1200 ... 921600)", s.baud);
+  if (s.data_bits < 5 || s.data_bits > 8) return fmt::format("data_bits {} is not 5, 6, 7 or 8", s.data_bits);
+  if (s.parity != 'N' && s.parity != 'E' && s.parity != 'O')
+    return fmt::format("parity '{}' is not N, E or O", s.parity);
+  if (s.stop_bits != 1 && s.stop_bits != 2) return fmt::format("stop_bits {} is not 1 or 2", s.stop_bits);
+  return {};
+}
+
+std::unique_ptr<LineSource> serial_port(const std::string& device, const SerialSettings& settings) {
+  return std::make_unique<SerialSource>(device, settings);
+}
+
+}  // namespace moura::input
