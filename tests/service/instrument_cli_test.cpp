@@ -143,6 +143,85 @@ TEST(InstrumentCli, BadLinesAreReportedAndSkippedBadHeaderStops) {
   EXPECT_NE(h.err.find("header.csv:1:1: time: expected column 'time_utc'"), std::string::npos) << h.err;
 }
 
+// The form of config the issue's check uses: explicit axis matrices, a fixed tilt, an explicit
+// box-to-station matrix; no accelerometer model. Simulated and calibrated with the same file.
+TEST(InstrumentCli, ExplicitMatrixFixedTiltConfigGivesTheFieldBack) {
+  test::TempDir dir;
+  const std::string config = R"(
+[instrument]
+name = "explicit"
+[sensor1]
+gain_reference_temperature_c = 25.9
+offset_reference_temperature_c = 18.13
+axes = [[-0.99187, -0.01124, -0.12672], [0.01117, 0.99994, -0.00733], [0.12717, -0.00733, 0.99188]]
+x = { gain = 0.910, gain_drift_per_c = -0.0037, offset_nt = 764, offset_drift_per_c = -0.0037 }
+y = { gain = 0.902, gain_drift_per_c = -0.00382, offset_nt = -1130, offset_drift_per_c = -0.0045 }
+z = { gain = 0.832, gain_drift_per_c = -0.00384, offset_nt = 1582, offset_drift_per_c = -0.00352 }
+[sensor2]
+gain_reference_temperature_c = 25.6
+offset_reference_temperature_c = 19.21
+axes = [[0.99526, -0.03066, 0.09226], [0.03094, -0.99981, -0.01955], [-0.09229, -0.01954, 0.99554]]
+x = { gain = 0.815, gain_drift_per_c = -0.00591, offset_nt = 1107, offset_drift_per_c = -0.002 }
+y = { gain = 0.807, gain_drift_per_c = -0.00621, offset_nt = -538, offset_drift_per_c = -0.00794 }
+z = { gain = 0.783, gain_drift_per_c = -0.00616, offset_nt = 1427, offset_drift_per_c = -0.0379 }
+[tilt]
+mode = "fixed"
+alpha_deg = 2.0
+beta_deg = -1.0
+[orientation]
+box_to_station = [[0.906308, -0.422618, 0.0], [0.422618, 0.906308, 0.0], [0.0, 0.0, 1.0]]
+[simulator]
+axis_error_rate = [0.01, 0.01, 0.01, 0.01, 0.01, 0.01]
+[simulator.temperature]
+amplitude_c = 15.0
+)";
+  test::write_all(dir / "explicit.toml", config);
+  const std::string cfg = (dir / "explicit.toml").string();
+  ASSERT_EQ(test::run_moura("simulate --config '" + cfg + "' --out '" + (dir / "raw.csv").string() + "' --truth '" +
+                                (dir / "truth.csv").string() + "' --duration 21600 --rate 0.5",
+                            dir)
+                .exit_code,
+            0);
+  const auto cal = test::run_moura("calibrate --config '" + cfg + "' --in '" + (dir / "raw.csv").string() +
+                                       "' --out '" + (dir / "cal.csv").string() + "' --stats",
+                                   dir);
+  ASSERT_EQ(cal.exit_code, 0) << cal.err;
+  const auto truth = read_csv(dir / "truth.csv"), out = read_csv(dir / "cal.csv");
+  std::map<std::string, std::size_t> by_seq;
+  for (std::size_t i = 1; i < truth.size(); ++i)
+    by_seq[truth[i][1]] = i;
+  std::size_t corrupted = 0, caught = 0;
+  for (std::size_t i = 1; i < truth.size(); ++i)
+    corrupted += std::stoul(truth[i][5]) != 0;
+  double sum2[2] = {0, 0};
+  std::size_t n[2] = {0, 0};
+  for (std::size_t i = 1; i < out.size(); ++i) {
+    const auto& row = out[i];
+    const auto& t = truth[by_seq.at(row[1])];
+    const unsigned injected = static_cast<unsigned>(std::stoul(t[5])), flags = static_cast<unsigned>(std::stoul(row[20]));
+    bool all = injected != 0;  // every injected axis flagged suppressed (bit i) or saturated (bit 6 + i)
+    for (unsigned a = 0; a < 6; ++a)
+      if ((injected >> a) & 1u) all = all && (((flags >> a) & 1u) || ((flags >> (6 + a)) & 1u));
+    if (all) ++caught;
+    for (int s = 0; s < 2; ++s) {
+      if (row[static_cast<std::size_t>(2 + 3 * s)].empty()) continue;
+      for (int k = 0; k < 3; ++k) {
+        const double d = std::stod(row[static_cast<std::size_t>(2 + 3 * s + k)]) - std::stod(t[static_cast<std::size_t>(2 + k)]);
+        sum2[s] += d * d;
+        ++n[s];
+      }
+    }
+  }
+  for (int s = 0; s < 2; ++s) {
+    const double rms = std::sqrt(sum2[s] / static_cast<double>(n[s]));
+    std::printf("explicit matrices, fixed tilt: sensor %d rms %.2f nT over %zu components\n", s + 1, rms, n[s]);
+    EXPECT_LT(rms, 1.6);  // Table 2's noise at 0.5 Hz (0.6 nT) and the ADC count, through gains ≈ 0.8
+  }
+  std::printf("explicit matrices, fixed tilt: %zu of %zu frames with injected errors caught on every axis\n",
+              caught, corrupted);
+  EXPECT_GE(static_cast<double>(caught), 0.99 * static_cast<double>(corrupted));
+}
+
 TEST(InstrumentCli, SimulateFromAnObservatoryFile) {
   MOURA_REQUIRE_SHARED();
   test::TempDir dir;
