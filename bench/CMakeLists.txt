@@ -15,3 +15,8 @@ add_dependencies(bench_instrument moura)
 add_executable(bench_comparison comparison_bench.cpp)
 target_link_libraries(bench_comparison PRIVATE moura_fusion)
 set_target_properties(bench_comparison PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
+
+# The comparison stages after calibration (issue 4): minute filter and per-minute estimators, 90 days at 1 Hz.
+add_executable(bench_comparison comparison_bench.cpp)
+target_link_libraries(bench_comparison PRIVATE moura_fusion)
+set_target_properties(bench_comparison PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)

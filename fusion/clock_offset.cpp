@@ -101,17 +101,21 @@ ClockOffsetResult ClockOffsetEstimator::result() const {
   if (o_.interpolation == PeakInterpolation::phase) {
     // S(f) = Σ_m C(ℓ* + m) e^{−i2πfm} over lags symmetric about the peak; a peak at ℓ* + s of a
     // symmetric shape has arg S(f) = −2πfs. Weighted least squares through the origin, weights |S|,
-    // at frequencies up to 0.4 cycles per sample (the top of the band is aliased in minute data).
+    // at ten frequencies from phase_min_frequency to phase_max_frequency.
     const int m_max = std::min(static_cast<int>(best), static_cast<int>(width_ - 1 - best));
     double num = 0, den = 0;
-    for (int j = 1; j <= 10; ++j) {
-      const double f = o_.phase_max_frequency * j / 10;
+    for (int j = 0; j < 10; ++j) {
+      const double f = o_.phase_min_frequency + (o_.phase_max_frequency - o_.phase_min_frequency) * j / 9;
       double re = 0, im = 0;
       for (int m = -m_max; m <= m_max; ++m) {
         const double c = r.correlation[static_cast<std::size_t>(static_cast<int>(best) + m)];
         re += c * std::cos(2 * std::numbers::pi * f * m);
         im -= c * std::sin(2 * std::numbers::pi * f * m);
       }
+      // A truncated correlation's spectrum can be negative at some frequencies (the rectangular
+      // window's side lobes): the phase is taken modulo π, safe because |2πfs| ≤ 0.2π here. (A
+      // Bartlett taper would keep it positive but pulls s toward the integer lag: tried, 2× worse.)
+      if (re < 0) re = -re, im = -im;
       const double w = std::hypot(re, im), phi = std::atan2(im, re);
       num += w * phi * f;
       den += w * f * f;

@@ -28,11 +28,15 @@ enum class PeakInterpolation { phase, parabolic, gaussian };
 
 struct ClockOffsetOptions {
   TimeNs step = kNsPerMinute;  // the grid
-  int max_lag = 10;            // samples each way; the phase fit needs the width (5 was too few at minutes)
+  int max_lag = 20;            // samples each way; the phase fit needs the width (5 was too few at minutes)
   double forgetting_samples = 0;  // e-folding memory in samples; 0 = everything
   PeakInterpolation interpolation = PeakInterpolation::phase;
   double min_peak_correlation = 0.3;
-  double phase_max_frequency = 0.1;  // cycles per sample: the top of the phase fit
+  // The phase fit's band, cycles per sample. Below ≈ 1/(2·max_lag) the truncated correlation does
+  // not resolve the spectrum; above ≈ 0.2 the minute data are aliased (the INTERMAGNET filter
+  // passes 70 % at the Nyquist frequency) and a delay of minute values made by interpolation is
+  // no delay at all. Measured trade-off in docs/comparison.md.
+  double phase_min_frequency = 0.02, phase_max_frequency = 0.2;
 };
 
 struct ClockOffsetResult {

@@ -61,10 +61,10 @@ struct StormEvent {
 };
 
 struct StormDetectorOptions {
-  std::string source;
-  StormThresholds thresholds;
+  std::string source{};
+  StormThresholds thresholds{};
   bool latitude_scaling = true;
-  std::optional<double> geomagnetic_latitude_deg;  // default: the dipole latitude from the data
+  std::optional<double> geomagnetic_latitude_deg{};  // default: the dipole latitude from the data
   double max_abs_latitude_deg = 50;
   double onset_nt = -10;         // the onset: when ΔH last left this level before the flag
   double quiet_nt = 25;          // |ΔH| below this: the sample teaches the baseline

@@ -27,7 +27,7 @@ struct SyntheticFieldOptions {
   double sq_day_to_day = 0.15;                      // relative change of the Sq amplitude from day to day
   double noise_nt = 0.3;                            // white noise per sample
   double walk_nt_per_sqrt_h = 1.0;                  // slow random walk (pulsations, irregular activity)
-  std::vector<SyntheticStorm> storms;
+  std::vector<SyntheticStorm> storms{};
   std::uint64_t seed = 1;
 };
 

@@ -9,6 +9,7 @@
 #include <random>
 
 #include "fusion/minute_filter.hpp"
+#include "fusion/synthetic_field.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "test_support.hpp"
 
@@ -120,6 +121,18 @@ TEST(ClockOffset, ThroughTheMinuteFilterOnAQuietDay) {
     ASSERT_TRUE(r.valid);
     EXPECT_LT(std::abs(r.offset_s - injected), 1.0);
   }
+}
+
+TEST(ClockOffset, IdenticalSeriesGiveZero) {
+  // A truncated correlation's spectrum has negative side lobes: their phase (π) must not be read
+  // as a delay (a bug the benchmark found: −10 s on identical series).
+  SyntheticField f(SyntheticFieldOptions{});
+  ClockOffsetEstimator e(ClockOffsetOptions{});
+  for (const FieldSample& s : f.generate(0, kNsPerMinute, 3 * 1440))
+    e.push(s.time, s.x, s.x);
+  const ClockOffsetResult r = e.result();
+  ASSERT_TRUE(r.valid) << r.reason;
+  EXPECT_NEAR(r.offset_s, 0.0, 1e-6);
 }
 
 TEST(ClockOffset, UnrelatedSeriesGiveNoPeak) {

@@ -69,8 +69,9 @@ TEST(StormDetector, FlagsTheHalloween2003StormAtEskdalemuir) {
   const TimeNs sc = *parse_iso8601("2003-10-29T06:11:00Z");
   EXPECT_GE(events.front().onset, sc - 10 * kNsPerMinute);
   EXPECT_LE(events.front().onset, sc + 30 * kNsPerMinute);
-  if (events.front().sudden_commencement)
+  if (events.front().sudden_commencement) {
     EXPECT_LE(std::llabs(events.front().sudden_commencement->time - sc), 10 * kNsPerMinute);
+  }
   // Three days, the two Dst minima (−353 nT on 30 Oct ≈ 01 UT, −383 nT on 30 Oct ≈ 23 UT) inside
   // flagged events.
   for (const char* dst_min : {"2003-10-30T01:00:00Z", "2003-10-30T23:00:00Z"}) {
