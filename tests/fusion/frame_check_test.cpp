@@ -61,9 +61,17 @@ TEST(FrameCheck, Table13RatesAreFoundAndCounted) {
   FrameCheckStats stats;
   const Detection d = run(base(), 86400, &stats);  // one day at 1 Hz, Table 13's rates
   const double detection = d.rate(d.found, d.injected), false_rate = d.rate(d.false_suppressed, d.clean);
-  std::printf("Table 13 rates, 1 day at 1 Hz: %llu errors injected, detection %.4f, false suppression %.6f\n",
-              static_cast<unsigned long long>(d.injected[0] + d.injected[2] + d.injected[4] + d.injected[5]), detection,
-              false_rate);
+  std::uint64_t injected = 0, found = 0, false_count = 0, clean = 0;
+  for (int i = 0; i < kAxisCount; ++i) {
+    injected += d.injected[static_cast<std::size_t>(i)];
+    found += d.found[static_cast<std::size_t>(i)];
+    false_count += d.false_suppressed[static_cast<std::size_t>(i)];
+    clean += d.clean[static_cast<std::size_t>(i)];
+  }
+  std::printf("Table 13 rates, 1 day at 1 Hz: %llu of %llu injected errors found (%.4f), %llu of %llu clean "
+              "axis-frames suppressed\n",
+              static_cast<unsigned long long>(found), static_cast<unsigned long long>(injected), detection,
+              static_cast<unsigned long long>(false_count), static_cast<unsigned long long>(clean));
   EXPECT_GT(detection, 0.995);
   EXPECT_LT(false_rate, 1e-4);
   // The Table 13-like counts come out near the rates that were put in (0.20, 0, 0.35, 0, 4.2, 4.2 %).
