@@ -17,7 +17,7 @@
 // from the drift: a crustal difference of b nT moves it by b·GAIN/(OFFSET·(T_SPT − T_OFFSET)).
 // (b) Regression of r on x with a bias, over a sliding window of hourly blocks (bounded memory):
 // Huber weights (k = 1.345 scales) against the fit of the previous block once that fit is valid;
-// cluster-robust (sandwich) standard errors with clusters of 6 h, because minute residuals are far
+// cluster-robust (sandwich) standard errors with clusters of 12 h, because minute residuals are far
 // from independent (a lag-one AR(1) inflation was tried and still left errors of 13σ on a
 // residual with 6 h memory); the temperature span of the window. It declines, saying why, while the span or
 // the sample count is too small to separate the bias from the coefficient.

@@ -128,7 +128,7 @@ class StormDetector {
   // Trailing hour of scaled ΔH.
   std::deque<Point> hour_;
   double hour_sum_ = 0;
-  // Last hour of H for a baseline reset, and 10 minutes for SC detection.
+  // Last hour of H for a baseline reset, and 5 minutes for SC detection.
   std::deque<Point> recent_h_;
   struct ScPoint {
     TimeNs t;
