@@ -19,8 +19,8 @@
 // Huber weights (k = 1.345 scales) against the fit of the previous block once that fit is valid;
 // cluster-robust (sandwich) standard errors with clusters of 12 h, because minute residuals are far
 // from independent (a lag-one AR(1) inflation was tried and still left errors of 13σ on a
-// residual with 6 h memory); the temperature span of the window. It declines, saying why, while the span or
-// the sample count is too small to separate the bias from the coefficient.
+// residual with 6 h memory); the temperature span of the window. It declines, saying why, while
+// the span, the sample count or the clusters are too few to separate bias and coefficient.
 #pragma once
 
 #include <cstddef>
