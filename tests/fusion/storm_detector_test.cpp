@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <numbers>
 
 #include "fusion/synthetic_field.hpp"
 #include "intermagnet/frame.hpp"
@@ -183,6 +184,18 @@ TEST(StormDetector, SpikesAndGapsDoNotMakeStorms) {
   const auto events = run(d2, storm);
   ASSERT_EQ(events.size(), 1u);
   EXPECT_EQ(events[0].storm_class, StormClass::intense);
+}
+
+TEST(StormDetector, ASubstormBayIsNotAStorm) {
+  // A negative bay of −150 nT for 50 minutes (an electrojet): the hourly mean dips below −30 nT but
+  // comes back within the two hours a storm needs.
+  auto field = simulate(13, 5);
+  for (FieldSample& s : field) {
+    const double min = static_cast<double>(s.time - (kStart + 3 * kDay)) / kNsPerMinute;
+    if (min >= 0 && min < 50) s.x -= 150 * std::sin(std::numbers::pi * min / 50);
+  }
+  StormDetector d({.source = "SIM", .latitude_scaling = false});
+  EXPECT_TRUE(run(d, field).empty());
 }
 
 TEST(StormDetector, AgreementPairsTheSameStormInTwoStreams) {

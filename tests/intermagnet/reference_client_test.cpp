@@ -7,14 +7,14 @@
 #include <chrono>
 #include <cmath>
 
-#include "support/http_server.hpp"
+#include "service/http_server.hpp"
 #include "test_support.hpp"
 
 namespace moura::intermagnet {
 namespace {
 
-using test::HttpReply;
-using test::HttpServer;
+using moura::HttpReply;
+using moura::HttpServer;
 
 std::int64_t day_of(const char* iso) {
   return *parse_iso8601(iso) / kNsPerDay;

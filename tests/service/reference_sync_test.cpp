@@ -8,14 +8,14 @@
 #include <algorithm>
 #include <atomic>
 
-#include "support/http_server.hpp"
+#include "service/http_server.hpp"
 #include "test_support.hpp"
 
 namespace moura {
 namespace {
 
-using test::HttpReply;
-using test::HttpServer;
+using moura::HttpReply;
+using moura::HttpServer;
 using test::TempDir;
 
 TimeNs t(const char* iso) {

@@ -1,6 +1,7 @@
-// A real HTTP/1.1 server for tests, on 127.0.0.1 only (an ephemeral port), that can also misbehave
-// the way real servers do: error statuses, HTML pages served with 200, bodies cut short, stalls,
-// slow answers, connections closed without a word. One connection at a time; it stops with the object.
+// A small HTTP/1.1 server on 127.0.0.1 only (an ephemeral port): `moura demo` serves its reference
+// IAGA-2002 from it, and the tests use it to misbehave the way real servers do (error statuses, HTML
+// pages served with 200, bodies cut short, stalls, slow answers, connections closed without a word).
+// One connection at a time; it stops with the object.
 #pragma once
 
 #include <arpa/inet.h>
@@ -18,7 +19,7 @@
 #include <thread>
 #include <vector>
 
-namespace moura::test {
+namespace moura {
 
 struct HttpReply {
   enum class Mode { normal, truncate, stall, close_silently };
@@ -132,4 +133,4 @@ class HttpServer {
   std::thread thread_;
 };
 
-}  // namespace moura::test
+}  // namespace moura
