@@ -207,10 +207,22 @@ void StormDetector::process(TimeNs t, double h) {
         sc_candidate_.reset();
       }
       open_ = e;
+      confirmed_ = false;
+      opened_at_ = t;
     } else if (quiet) {
       learn(t, h, dt_s);
     }
     if (dh_eq >= o_.onset_nt) last_above_onset_ = t;
+  }
+  // A storm is hours long: the hourly mean must stay below the weak threshold for confirm_h, or
+  // the event was a substorm bay (frequent poleward of ≈ 50°) and is dropped.
+  if (open_ && !confirmed_) {
+    if (hour_valid && hour_mean >= o_.thresholds.weak) {
+      if (open_->sudden_commencement) sc_candidate_ = open_->sudden_commencement;
+      open_.reset();
+    } else if (seconds(t - opened_at_) >= o_.confirm_h * 3600) {
+      confirmed_ = true;
+    }
   }
   if (open_) {
     if (hour_valid && hour_mean < open_->delta_h_nt) {
@@ -229,9 +241,9 @@ void StormDetector::process(TimeNs t, double h) {
     } else if (hour_valid) {
       recovered_since_.reset();
     }
-    if (recovered_since_ && seconds(t - *recovered_since_) >= o_.recovery_hold_h * 3600) {
+    if (confirmed_ && recovered_since_ && seconds(t - *recovered_since_) >= o_.recovery_hold_h * 3600) {
       close_event(*recovered_since_, false);
-    } else if (seconds(t - open_->onset) > o_.max_event_days * kSecPerDay) {
+    } else if (confirmed_ && seconds(t - open_->onset) > o_.max_event_days * kSecPerDay) {
       // Too long for a storm: take the last hour as the new quiet level.
       std::vector<double> v;
       for (const Point& p : recent_h_)

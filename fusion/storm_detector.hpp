@@ -9,8 +9,8 @@
 // stands out against the held value. A stream that starts inside a storm gets a wrong level.
 //
 // Classes follow Dst (Loewe & Prölss 1997 style thresholds), applied to the trailing one-hour mean
-// of ΔH — Dst is an hourly index, and the hour keeps substorm bays of minutes from being called
-// storms. With latitude scaling, ΔH is divided by cos λ (the ring current's field is along the
+// of ΔH — Dst is an hourly index — and only once it has stayed below the weak threshold for
+// confirm_h (2 h), which keeps substorm bays from being called storms. With latitude scaling, ΔH is divided by cos λ (the ring current's field is along the
 // dipole axis, so a station sees Dst·cos λ), λ being the dipole latitude from the stream's own mean
 // inclination (tan I = 2 tan λ) or configured, clamped to |λ| ≤ 50°: poleward of that the auroral
 // electrojets, not the ring current, dominate ΔH and a larger factor would only inflate them.
@@ -68,6 +68,7 @@ struct StormDetectorOptions {
   double max_abs_latitude_deg = 50;
   double onset_nt = -10;         // the onset: when ΔH last left this level before the flag
   double quiet_nt = 25;          // |ΔH| below this: the sample teaches the baseline
+  double confirm_h = 2;          // the hourly mean below the weak threshold this long makes a storm
   double recovery_hold_h = 6;    // the hourly mean above weak/2 this long ends a storm
   double sc_min_nt = 15;         // a rise of H this large within 5 min, from quiet, is an SC
   double sc_quiet_before_h = 3;  // ... after this long without a disturbed sample
@@ -85,8 +86,8 @@ class StormDetector {
   void push(TimeNs time, double x, double y, double z);
   // Closed events, in order.
   std::optional<StormEvent> pop();
-  // The event in progress, if any.
-  const std::optional<StormEvent>& open_event() const { return open_; }
+  // The event in progress, once confirmed (confirm_h below the weak threshold).
+  const std::optional<StormEvent>& open_event() const { return confirmed_ ? open_ : none_; }
 
   // Diagnostics of the latest processed sample.
   bool warmed_up() const { return warmed_; }
@@ -140,6 +141,9 @@ class StormDetector {
   TimeNs last_above_onset_ = 0;
   std::optional<StormEvent> open_;
   std::optional<TimeNs> recovered_since_;
+  bool confirmed_ = false;
+  TimeNs opened_at_ = 0;
+  std::optional<StormEvent> none_;
   TimeNs last_disturbed_ = INT64_MIN / 2;
   std::deque<StormEvent> closed_;
   std::size_t gaps_ = 0;
