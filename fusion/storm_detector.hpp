@@ -10,10 +10,11 @@
 //
 // Classes follow Dst (Loewe & Prölss 1997 style thresholds), applied to the trailing one-hour mean
 // of ΔH — Dst is an hourly index — and only once it has stayed below the weak threshold for
-// confirm_h (2 h), which keeps substorm bays from being called storms. With latitude scaling, ΔH is divided by cos λ (the ring current's field is along the
-// dipole axis, so a station sees Dst·cos λ), λ being the dipole latitude from the stream's own mean
-// inclination (tan I = 2 tan λ) or configured, clamped to |λ| ≤ 50°: poleward of that the auroral
-// electrojets, not the ring current, dominate ΔH and a larger factor would only inflate them.
+// confirm_h (2 h), which keeps substorm bays from being called storms. With latitude scaling, ΔH
+// is divided by cos λ (the ring current's field is along the dipole axis, so a station sees
+// Dst·cos λ), λ being the dipole latitude from the stream's own mean inclination (tan I = 2 tan λ)
+// or configured, clamped to |λ| ≤ 50°: poleward of that the auroral electrojets, not the ring
+// current, dominate ΔH and a larger factor would only inflate them.
 //
 // Spikes: a running median of 5 samples (2 samples of latency; times are those of the centre
 // sample). Gaps: no baseline update across them; windows are by time. One detector per stream.
