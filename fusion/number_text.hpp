@@ -6,6 +6,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <string>
 
 namespace moura {
@@ -44,21 +45,54 @@ inline char* write_fixed(char* p, double v, bool trim) {
   if (!(std::abs(scaled) < 9.0e15)) return std::to_chars(p, p + 40, v).ptr;
   // Round half away from zero, as printf does for the values these formats hold.
   const auto n = static_cast<std::int64_t>(scaled < 0 ? scaled - 0.5 : scaled + 0.5);
-  const std::uint64_t u = static_cast<std::uint64_t>(n < 0 ? -n : n);
-  std::uint64_t fraction = u % kScale;
+  std::uint64_t u = static_cast<std::uint64_t>(n < 0 ? -n : n);
   if (n < 0) *p++ = '-';
-  p = std::to_chars(p, p + 24, u / kScale).ptr;
+  // All digits right to left into a small buffer, two at a time, the point D digits from the end.
+  static constexpr char kPairs[] =
+      "00010203040506070809101112131415161718192021222324252627282930313233343536373839"
+      "40414243444546474849505152535455565758596061626364656667686970717273747576777879"
+      "8081828384858687888990919293949596979899";
+  // The digits end at tmp + 24 and a fixed 24 bytes are copied (a constant-size copy is a few moves;
+  // a variable one is a call): at most 17 characters are digits and the point.
+  char tmp[48];
+  char* const end = tmp + 24;
+  char* q = end;
+  int frac = D;
   int width = D;
   if (trim)
-    while (width > 0 && fraction % 10 == 0) {
-      fraction /= 10;
+    while (width > 0 && u % 10 == 0 && frac > 0) {
+      u /= 10;
+      --frac;
       --width;
     }
-  if (width > 0) {
-    *p++ = '.';
-    p = detail::put_digits(p, fraction, width);
+  for (; frac >= 2; frac -= 2) {
+    const auto r = static_cast<unsigned>(u % 100);
+    u /= 100;
+    q -= 2;
+    q[0] = kPairs[2 * r];
+    q[1] = kPairs[2 * r + 1];
   }
-  return p;
+  if (frac == 1) {
+    *--q = static_cast<char>('0' + u % 10);
+    u /= 10;
+  }
+  if (width > 0) *--q = '.';
+  while (u >= 100) {
+    const auto r = static_cast<unsigned>(u % 100);
+    u /= 100;
+    q -= 2;
+    q[0] = kPairs[2 * r];
+    q[1] = kPairs[2 * r + 1];
+  }
+  if (u >= 10) {
+    q -= 2;
+    q[0] = kPairs[2 * u];
+    q[1] = kPairs[2 * u + 1];
+  } else {
+    *--q = static_cast<char>('0' + u);
+  }
+  std::memcpy(p, q, 24);
+  return p + (end - q);
 }
 
 inline char* write_fixed(char* p, double v, int decimals, bool trim) {
