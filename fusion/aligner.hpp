@@ -88,6 +88,13 @@ class MinuteAligner {
       return;
     }
     if (!reference_.emplace(m, std::move(value)).second) ++counts_.duplicate;
+    // Before the first MOURA minute there is no watermark to bound the wait: keep the newest
+    // 2·horizon of reference minutes, the most a MOURA stream could still come back for.
+    const auto cap = static_cast<std::size_t>(2 * horizon_ / kNsPerMinute + 2);
+    while (reference_.size() > cap) {
+      reference_.erase(reference_.begin());
+      ++counts_.late_reference;
+    }
   }
 
   // Moves the watermark (never back) and releases what it can.

@@ -123,6 +123,17 @@ TEST(Aligner, MemoryIsBoundedByTheHorizonOverAMonthWithRandomLateness) {
       a.counts().matched, a.counts().unmatched, never, max_held, max_ref);
 }
 
+TEST(Aligner, ReferenceBeforeAnyMouraMinuteIsBounded) {
+  Aligner a(kHour);
+  for (int m = 0; m < 10000; ++m)
+    a.push_reference(m * kMin, m);
+  EXPECT_LE(a.held_reference(), 122u);
+  a.push_moura(9999 * kMin, 1);
+  const auto out = drain(a);
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_EQ(*out[0].reference, 9999);
+}
+
 TEST(Aligner, DuplicatesAndDisorderAreCounted) {
   Aligner a(kHour);
   a.push_moura(5 * kMin, 1);
