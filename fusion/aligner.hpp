@@ -7,7 +7,8 @@
 // on a clock tick in the service). Memory is bounded by the horizon: MOURA minutes within it, and
 // reference minutes from watermark − horizon to watermark + horizon; a reference minute older than
 // that can match nothing any more and is counted late, one beyond it is counted early and dropped
-// (the batch driver feeds both streams merged in time).
+// (the batch driver feeds both streams merged in time); before the first MOURA minute, the newest
+// 2·horizon of reference minutes are kept.
 #pragma once
 
 #include <algorithm>
