@@ -5,6 +5,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include "fusion/time.hpp"
@@ -19,12 +20,12 @@ inline constexpr std::array<const char*, kAxisCount> kAxisNames{"X1", "Y1", "Z1"
 
 // One axis of a sensor: Table 5 (gain, offset and their drifts) and Table 11/12 (its offset coil).
 struct AxisCalibration {
-  double gain = 1;                // GAIN_i at T_G (Table 5), dimensionless
-  double gain_drift_per_c = 0;    // ΔGAIN_i (Table 5), 1/°C, referred to T_G
-  double offset_nt = 0;           // OFFSET_i at T_OFFSET (Table 5), nT
-  double offset_drift_per_c = 0;  // ΔOFFSET_i (Table 5), 1/°C, referred to T_OFFSET
-  double coil_constant = 1;       // C_i at the coil reference temperature (Table 11 fit), nT/nT
-  double coil_constant_per_c = 0; // dC_i/dT (Table 11 fit, erratum 3), (nT/nT)/°C
+  double gain = 1;                 // GAIN_i at T_G (Table 5), dimensionless
+  double gain_drift_per_c = 0;     // ΔGAIN_i (Table 5), 1/°C, referred to T_G
+  double offset_nt = 0;            // OFFSET_i at T_OFFSET (Table 5), nT
+  double offset_drift_per_c = 0;   // ΔOFFSET_i (Table 5), 1/°C, referred to T_OFFSET
+  double coil_constant = 1;        // C_i at the coil reference temperature (Table 11 fit), nT/nT
+  double coil_constant_per_c = 0;  // dC_i/dT (Table 11 fit, erratum 3), (nT/nT)/°C
 
   bool operator==(const AxisCalibration&) const = default;
 };
@@ -40,7 +41,7 @@ struct PlaneAlignment {
 // Directions u_i of a sensor's three axes in the box frame.
 struct AxisGeometry {
   enum class Kind { table7, matrix } kind = Kind::matrix;
-  PlaneAlignment xy, xz, yz;                  // kind == table7
+  PlaneAlignment xy, xz, yz;                        // kind == table7
   Matrix3 axes{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};  // kind == matrix: row k = u of component k
 
   bool operator==(const AxisGeometry&) const = default;
@@ -69,8 +70,8 @@ struct TiltConfig {
   enum class Mode { accelerometer, fixed } mode = Mode::fixed;
   enum class Fit { linear, polynomial } fit = Fit::linear;
   Matrix3 acc_to_box{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};  // B_exp (Eq. 9): MOU = B_exp · ACC
-  TiltFit alpha_linear, beta_linear;          // Eqs. 14, 15
-  TiltFit alpha_polynomial, beta_polynomial;  // Eqs. 16, 17
+  TiltFit alpha_linear, beta_linear;                      // Eqs. 14, 15
+  TiltFit alpha_polynomial, beta_polynomial;              // Eqs. 16, 17
   // Gravity modulus: g = |ACC| / (k0 + k1·α + k2·α² + k3·β + k4·β²), α and β in degrees.
   std::array<double, 5> gravity_correction{1, 0, 0, 0, 0};
   // Time constant of an exponential average of the accelerometer before the tilt is computed (0: none).
@@ -93,12 +94,12 @@ struct OrientationConfig {
 
 // Transmission-error detection (DESIGN.md §3; Table 13 counts what it finds).
 struct FrameCheckConfig {
-  int window = 9;                      // frames of each axis's recent history (median and MAD)
-  int warmup = 5;                      // accepted frames needed before spikes are judged
-  double spike_threshold_mad = 8;      // |value − median| > this · 1.4826 · MAD is a spike ...
-  double spike_floor_nt = 15;          // ... and more than this (nT, in the axis's projection p_i)
-  double symmetry_floor_counts = 20;   // the same floor for the SET/RESET common mode (counts)
-  int reseed_frames = 3;               // this many consistent rejected frames in a row: a real step
+  int window = 9;                     // frames of each axis's recent history (median and MAD)
+  int warmup = 5;                     // accepted frames needed before spikes are judged
+  double spike_threshold_mad = 8;     // |value − median| > this · 1.4826 · MAD is a spike ...
+  double spike_floor_nt = 15;         // ... and more than this (nT, in the axis's projection p_i)
+  double symmetry_floor_counts = 20;  // the same floor for the SET/RESET common mode (counts)
+  int reseed_frames = 3;              // this many consistent rejected frames in a row: a real step
 
   bool operator==(const FrameCheckConfig&) const = default;
 };
@@ -123,18 +124,18 @@ struct SyntheticFieldConfig {
   double sq_amplitude_nt = 35;                // daily variation amplitude of X (paper Sect. 4: ±35 nT)
   double sq_peak_hour_utc = 13;               // X highest around 12–14 UTC (paper Sect. 4)
   bool storm = false;
-  TimeNs storm_onset = 0;                     // sudden commencement
-  double storm_commencement_nt = 40;          // H jump at the onset
-  double storm_main_phase_nt = -150;          // H drop at the end of the main phase (Sect. 4: 100–200 nT)
+  TimeNs storm_onset = 0;             // sudden commencement
+  double storm_commencement_nt = 40;  // H jump at the onset
+  double storm_main_phase_nt = -150;  // H drop at the end of the main phase (Sect. 4: 100–200 nT)
   double storm_main_phase_h = 6;
-  double storm_recovery_h = 24;               // e-folding time of the recovery
+  double storm_recovery_h = 24;  // e-folding time of the recovery
 
   bool operator==(const SyntheticFieldConfig&) const = default;
 };
 
 struct TemperatureModelConfig {
-  double mean_c = 5;                  // paper Sect. 4: about 5 °C at SPT in February
-  double amplitude_c = 5;             // half the peak-to-peak daily swing
+  double mean_c = 5;       // paper Sect. 4: about 5 °C at SPT in February
+  double amplitude_c = 5;  // half the peak-to-peak daily swing
   double peak_hour_utc = 14;
   double sensor2_minus_sensor1_c = 0.3;
   double noise_c = 0.01;
@@ -152,25 +153,44 @@ struct SimulatorConfig {
   double vreg_v = 5;                           // Table 2, V_dd typical
   double vreg_noise_v = 0.0005;
   std::array<double, kAxisCount> bridge_offset_counts{};  // SET/RESET common mode of each axis
-  double alpha_deg = 0;                        // true tilt (used with an azimuth orientation)
+  double alpha_deg = 0;                                   // true tilt (used with an azimuth orientation)
   double beta_deg = 0;
   double accelerometer_noise_g = 0.0005;
-  double coil_step_nt = 65000;                 // coil commands are multiples of this (Table 2 range)
-  double nominal_range_nt = 65000;             // above this an axis would saturate: the coil is engaged
+  double coil_step_nt = 65000;      // coil commands are multiples of this (Table 2 range)
+  double nominal_range_nt = 65000;  // above this an axis would saturate: the coil is engaged
   // Transmission errors per axis (Table 13, 21–25 Feb 2013), fraction of frames.
   std::array<double, kAxisCount> axis_error_rate{0.0020, 0.0, 0.0035, 0.0, 0.042, 0.042};
-  double frame_crc_error_rate = 0;             // frames whose bytes are damaged after the CRC
-  double frame_repeat_rate = 0;                // frames sent twice
-  double frame_loss_rate = 0;                  // frames lost (a sequence gap)
+  double frame_crc_error_rate = 0;  // frames whose bytes are damaged after the CRC
+  double frame_repeat_rate = 0;     // frames sent twice
+  double frame_loss_rate = 0;       // frames lost (a sequence gap)
   SyntheticFieldConfig field;
   TemperatureModelConfig temperature;
 
   bool operator==(const SimulatorConfig&) const = default;
 };
 
+// The comparison with an observatory (issue 4; fusion/comparison.hpp, docs/comparison.md): `[comparison]`.
+struct ComparisonConfig {
+  double horizon_s = 86400;    // a MOURA minute waits this long for its (late) reference minute
+  double clock_offset_s = 0;   // a known offset of MOURA's clock (> 0: ahead), subtracted from frame times
+  bool correct_clock = false;  // batch: estimate the offset first, then run again corrected by it
+  int clock_max_lag_min = 20;  // the cross-correlation's lags, minutes each way
+  double rotation_gravity_sigma_deg = 0.5;  // the accelerometer's alignment uncertainty
+  double rotation_warn_sigma_deg = 0.5;     // warn when the rotation is less certain than this
+  double drift_block_s = 3600;              // the offset-drift regression's blocks
+  double drift_window_days = 14;            // its sliding window
+  double eq22_window_h = 24;                // Eq. 22's window
+  double drift_min_span_c = 3;              // temperature span the regression needs
+  bool storm_latitude_scaling = true;
+  std::optional<double> storm_geomagnetic_latitude_deg;  // default: the dipole latitude from the data
+
+  bool operator==(const ComparisonConfig&) const = default;
+};
+
 struct Config {
   InstrumentConfig instrument;
   SimulatorConfig simulator;
+  ComparisonConfig comparison;
 
   bool operator==(const Config&) const = default;
 };

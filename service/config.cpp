@@ -30,7 +30,9 @@ class Section {
   [[noreturn]] void fail(const toml::node* node, std::string_view key, const std::string& reason) const {
     Error e;
     e.file = file_;
-    const toml::source_region& where = node ? node->source() : table_ ? table_->source() : toml::source_region{};
+    const toml::source_region& where = node     ? node->source()
+                                       : table_ ? table_->source()
+                                                : toml::source_region{};
     e.line = where.begin.line;
     e.column = where.begin.column;
     e.field = key.empty() ? path_ : (path_.empty() ? std::string(key) : path_ + "." + std::string(key));
@@ -136,7 +138,8 @@ class Section {
   }
 
   template <std::size_t N>
-  std::array<double, N> numbers(std::string_view key, std::optional<std::array<double, N>> fallback = std::nullopt) {
+  std::array<double, N> numbers(std::string_view key,
+                                std::optional<std::array<double, N>> fallback = std::nullopt) {
     const toml::node* n = take(key);
     if (!n) {
       if (fallback) return *fallback;
@@ -169,7 +172,8 @@ class Section {
     Matrix3 m{};
     for (std::size_t r = 0; r < 3; ++r) {
       const toml::array* row = a->get(r)->as_array();
-      if (!row || row->size() != 3) fail(a->get(r), key, fmt::format("row {} must be an array of 3 numbers", r + 1));
+      if (!row || row->size() != 3)
+        fail(a->get(r), key, fmt::format("row {} must be an array of 3 numbers", r + 1));
       for (std::size_t c = 0; c < 3; ++c) {
         const toml::node& e = *row->get(c);
         if (auto i = e.value_exact<std::int64_t>())
@@ -248,8 +252,9 @@ void read_sensor(Section& root, int index, SensorConfig& out) {
   }
   const bool has_axes = s.has("axes"), has_table7 = s.has("table7");
   if (has_axes == has_table7)
-    s.fail(nullptr, "", "give the axis directions either as `axes` (a 3×3 matrix) or as `table7` (δ and P per plane), "
-                        "exactly one of them");
+    s.fail(nullptr, "",
+           "give the axis directions either as `axes` (a 3×3 matrix) or as `table7` (δ and P per plane), "
+           "exactly one of them");
   if (has_axes) {
     out.geometry.kind = AxisGeometry::Kind::matrix;
     out.geometry.axes = s.matrix("axes");
@@ -257,18 +262,21 @@ void read_sensor(Section& root, int index, SensorConfig& out) {
       const auto& row = out.geometry.axes[r];
       const double norm = std::sqrt(row[0] * row[0] + row[1] * row[1] + row[2] * row[2]);
       if (std::abs(norm - 1) > 0.01)
-        s.fail(s.node("axes"), "axes", fmt::format("row {} (axis {}) must be a unit vector; its norm is {:.6g}", r + 1,
-                                                   kComponents[r], norm));
+        s.fail(s.node("axes"), "axes",
+               fmt::format("row {} (axis {}) must be a unit vector; its norm is {:.6g}", r + 1,
+                           kComponents[r], norm));
     }
     if (std::abs(to_eigen(out.geometry.axes).determinant()) < 1e-3)
-      s.fail(s.node("axes"), "axes", "the three directions are (nearly) coplanar: the matrix cannot be inverted");
+      s.fail(s.node("axes"), "axes",
+             "the three directions are (nearly) coplanar: the matrix cannot be inverted");
   } else {
     out.geometry.kind = AxisGeometry::Kind::table7;
     Section t = s.section("table7", true);
     read_plane(t, "xy", out.geometry.xy);
     read_plane(t, "xz", out.geometry.xz);
     read_plane(t, "yz", out.geometry.yz);
-    const bool consistent = (out.geometry.xy.slope < 0) == ((out.geometry.xz.slope < 0) != (out.geometry.yz.slope < 0));
+    const bool consistent =
+        (out.geometry.xy.slope < 0) == ((out.geometry.xz.slope < 0) != (out.geometry.yz.slope < 0));
     if (!consistent)
       t.fail(t.node("xy"), "xy",
              "the signs of P contradict each other: P_xy must have the sign of P_xz · P_yz (reversed axes)");
@@ -292,10 +300,10 @@ TiltFit read_fit(Section& parent, std::string_view key, bool quadratic, bool req
 void read_tilt(Section& root, TiltConfig& out) {
   Section s = root.section("tilt", true);
   out.mode = s.choice("mode", {"accelerometer", "fixed"}) == "fixed" ? TiltConfig::Mode::fixed
-                                                                    : TiltConfig::Mode::accelerometer;
+                                                                     : TiltConfig::Mode::accelerometer;
   const bool acc = out.mode == TiltConfig::Mode::accelerometer;
   out.fit = s.choice("fit", {"linear", "polynomial"}, "linear") == "polynomial" ? TiltConfig::Fit::polynomial
-                                                                               : TiltConfig::Fit::linear;
+                                                                                : TiltConfig::Fit::linear;
   if (acc || s.has("acc_to_box")) {
     out.acc_to_box = s.matrix("acc_to_box");
     if (std::abs(to_eigen(out.acc_to_box).determinant()) < 1e-3)
@@ -313,7 +321,8 @@ void read_tilt(Section& root, TiltConfig& out) {
     s.fail(s.node("gravity_correction"), "gravity_correction", "its first coefficient (k0) must be positive");
   if (acc) {
     if (s.has("alpha_deg") || s.has("beta_deg"))
-      s.fail(s.node(s.has("alpha_deg") ? "alpha_deg" : "beta_deg"), s.has("alpha_deg") ? "alpha_deg" : "beta_deg",
+      s.fail(s.node(s.has("alpha_deg") ? "alpha_deg" : "beta_deg"),
+             s.has("alpha_deg") ? "alpha_deg" : "beta_deg",
              "a fixed tilt is only read with mode = \"fixed\"");
   } else {
     out.alpha_deg = s.number("alpha_deg");
@@ -328,7 +337,8 @@ void read_orientation(Section& root, OrientationConfig& out) {
   Section s = root.section("orientation", true);
   const bool az = s.has("azimuth_deg"), mat = s.has("box_to_station");
   if (az == mat)
-    s.fail(nullptr, "", "give either `azimuth_deg` (with the tilt) or `box_to_station` (a 3×3 matrix), exactly one");
+    s.fail(nullptr, "",
+           "give either `azimuth_deg` (with the tilt) or `box_to_station` (a 3×3 matrix), exactly one");
   if (az) {
     out.kind = OrientationConfig::Kind::azimuth;
     out.azimuth_deg = s.number("azimuth_deg");
@@ -419,6 +429,35 @@ void read_simulator(Section& root, SimulatorConfig& out) {
   s.finish();
 }
 
+void read_comparison(Section& root, ComparisonConfig& out) {
+  Section s = root.section("comparison", false);
+  const ComparisonConfig d;
+  out.horizon_s = s.positive("horizon_s", d.horizon_s);
+  out.clock_offset_s = s.number("clock_offset_s", d.clock_offset_s);
+  if (std::abs(out.clock_offset_s) > 3600)
+    s.fail(s.node("clock_offset_s"), "clock_offset_s",
+           "must be within ±3600 s (a clock that far off is not an offset)");
+  out.correct_clock = s.boolean("correct_clock", d.correct_clock);
+  out.clock_max_lag_min = static_cast<int>(s.integer("clock_max_lag_min", d.clock_max_lag_min, 2, 120));
+  out.rotation_gravity_sigma_deg = s.positive("rotation_gravity_sigma_deg", d.rotation_gravity_sigma_deg);
+  out.rotation_warn_sigma_deg = s.positive("rotation_warn_sigma_deg", d.rotation_warn_sigma_deg);
+  out.drift_block_s = s.positive("drift_block_s", d.drift_block_s);
+  if (out.drift_block_s < 60)
+    s.fail(s.node("drift_block_s"), "drift_block_s", "must be at least one minute (60 s)");
+  out.drift_window_days = s.positive("drift_window_days", d.drift_window_days);
+  out.eq22_window_h = s.positive("eq22_window_h", d.eq22_window_h);
+  out.drift_min_span_c = s.positive("drift_min_span_c", d.drift_min_span_c);
+  out.storm_latitude_scaling = s.boolean("storm_latitude_scaling", d.storm_latitude_scaling);
+  if (s.has("storm_geomagnetic_latitude_deg")) {
+    const double lat = s.number("storm_geomagnetic_latitude_deg");
+    if (std::abs(lat) > 90)
+      s.fail(s.node("storm_geomagnetic_latitude_deg"), "storm_geomagnetic_latitude_deg",
+             "must be within ±90°");
+    out.storm_geomagnetic_latitude_deg = lat;
+  }
+  s.finish();
+}
+
 }  // namespace
 
 ConfigResult parse_config(std::string_view text, const std::string& name, Config& out) {
@@ -445,6 +484,7 @@ ConfigResult parse_config(std::string_view text, const std::string& name, Config
     read_orientation(s, c.instrument.orientation);
     read_frame_check(s, c.instrument.frame_check);
     read_simulator(s, c.simulator);
+    read_comparison(s, c.comparison);
     s.finish();
     out = c;
   } catch (const ConfigFailure& f) {
@@ -515,7 +555,9 @@ std::string to_toml(const Config& c) {
     if (sc.geometry.kind == AxisGeometry::Kind::matrix) {
       t.insert("axes", to_array(sc.geometry.axes));
     } else {
-      auto plane = [](const PlaneAlignment& p) { return toml::table{{"delta_deg", p.delta_deg}, {"p", p.slope}}; };
+      auto plane = [](const PlaneAlignment& p) {
+        return toml::table{{"delta_deg", p.delta_deg}, {"p", p.slope}};
+      };
       t.insert("table7", toml::table{{"xy", plane(sc.geometry.xy)},
                                      {"xz", plane(sc.geometry.xz)},
                                      {"yz", plane(sc.geometry.yz)}});
@@ -584,6 +626,21 @@ std::string to_toml(const Config& c) {
                                                       {"peak_hour_utc", t.peak_hour_utc},
                                                       {"sensor2_minus_sensor1_c", t.sensor2_minus_sensor1_c},
                                                       {"noise_c", t.noise_c}}}});
+  const ComparisonConfig& cc = c.comparison;
+  toml::table comparison{{"horizon_s", cc.horizon_s},
+                         {"clock_offset_s", cc.clock_offset_s},
+                         {"correct_clock", cc.correct_clock},
+                         {"clock_max_lag_min", cc.clock_max_lag_min},
+                         {"rotation_gravity_sigma_deg", cc.rotation_gravity_sigma_deg},
+                         {"rotation_warn_sigma_deg", cc.rotation_warn_sigma_deg},
+                         {"drift_block_s", cc.drift_block_s},
+                         {"drift_window_days", cc.drift_window_days},
+                         {"eq22_window_h", cc.eq22_window_h},
+                         {"drift_min_span_c", cc.drift_min_span_c},
+                         {"storm_latitude_scaling", cc.storm_latitude_scaling}};
+  if (cc.storm_geomagnetic_latitude_deg)
+    comparison.insert("storm_geomagnetic_latitude_deg", *cc.storm_geomagnetic_latitude_deg);
+  root.insert("comparison", std::move(comparison));
   std::ostringstream out;
   out << root << '\n';
   return out.str();

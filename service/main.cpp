@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   int exit_code = moura::cli::kOk;
   moura::cli::add_iaga_commands(app, exit_code);
   moura::cli::add_comparison_commands(app, exit_code);
+  moura::cli::add_compare_command(app, exit_code);
   moura::cli::add_instrument_commands(app, exit_code);
   moura::cli::add_fetch_command(app, exit_code);
   moura::cli::add_monitor_command(app, exit_code);

@@ -10,6 +10,7 @@ enum Exit : int { kOk = 0, kFailure = 1, kBadInput = 2 };
 
 void add_iaga_commands(CLI::App& app, int& exit_code);
 void add_comparison_commands(CLI::App& app, int& exit_code);  // filter, storms
+void add_compare_command(CLI::App& app, int& exit_code);      // compare (batch comparison)
 void add_instrument_commands(CLI::App& app, int& exit_code);  // config check, simulate, calibrate
 void add_fetch_command(CLI::App& app, int& exit_code);        // fetch (INTERMAGNET)
 void add_monitor_command(CLI::App& app, int& exit_code);      // monitor (DDS)

@@ -1,0 +1,411 @@
+#include "fusion/comparison.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <utility>
+
+#include "fusion/instrument_model.hpp"
+
+namespace moura {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kDeg = std::numbers::pi / 180;
+constexpr std::size_t kChannels = 11;  // p_i ×6, TMP1, TMP2, accelerometer ×3
+constexpr std::size_t kTmp1 = 6, kTmp2 = 7, kAcc = 8;
+
+StormDetectorOptions storm_options(const ComparisonConfig& c, std::string source) {
+  StormDetectorOptions o;
+  o.source = std::move(source);
+  o.latitude_scaling = c.storm_latitude_scaling;
+  o.geomagnetic_latitude_deg = c.storm_geomagnetic_latitude_deg;
+  return o;
+}
+
+ClockOffsetOptions clock_options(const ComparisonConfig& c) {
+  ClockOffsetOptions o;
+  o.max_lag = c.clock_max_lag_min;
+  return o;
+}
+
+AxisOffsetModel axis_model(const InstrumentConfig& in, int i) {
+  const SensorConfig& s = in.sensor[static_cast<std::size_t>(i / 3)];
+  const AxisCalibration& a = s.axis[static_cast<std::size_t>(i % 3)];
+  AxisOffsetModel m;
+  m.axis = kAxisNames[static_cast<std::size_t>(i)];
+  m.gain = a.gain;
+  m.gain_drift_per_c = a.gain_drift_per_c;
+  m.gain_reference_c = s.gain_reference_temperature_c;
+  m.offset_nt = a.offset_nt;
+  m.offset_reference_c = s.offset_reference_temperature_c;
+  m.applied_offset_drift_per_c = a.offset_drift_per_c;
+  return m;
+}
+
+OffsetDriftOptions drift_options(const ComparisonConfig& c) {
+  OffsetDriftOptions o;
+  o.block = static_cast<TimeNs>(std::llround(c.drift_block_s * 1e9));
+  o.window_blocks = std::max<std::size_t>(
+      1, static_cast<std::size_t>(std::llround(c.drift_window_days * 86400 / c.drift_block_s)));
+  o.eq22_blocks = std::max<std::size_t>(
+      1, static_cast<std::size_t>(std::llround(c.eq22_window_h * 3600 / c.drift_block_s)));
+  o.min_span_c = c.drift_min_span_c;
+  return o;
+}
+
+bool finite(const Vector3& v) {
+  return std::isfinite(v[0]) && std::isfinite(v[1]) && std::isfinite(v[2]);
+}
+
+Vector3 to_vector3(const Eigen::Vector3d& v) {
+  return {v.x(), v.y(), v.z()};
+}
+
+// The mean of the two sensors where both are there, else the one that is.
+bool sensor_mean(const std::array<Vector3, 2>& b, Eigen::Vector3d& out) {
+  const bool a = finite(b[0]), c = finite(b[1]);
+  if (!a && !c) return false;
+  out.setZero();
+  for (std::size_t s = 0; s < 2; ++s)
+    if (finite(b[s])) out += Eigen::Vector3d(b[s][0], b[s][1], b[s][2]);
+  out /= (a && c) ? 2.0 : 1.0;
+  return true;
+}
+
+ResidualSummary summary(double n, double r, double rr, double mean_shift, double after_sq) {
+  ResidualSummary s;
+  s.n = static_cast<std::size_t>(n);
+  if (!(n > 0)) return s;
+  s.mean_before_nt = r / n;
+  s.rms_before_nt = std::sqrt(std::max(0.0, rr / n - s.mean_before_nt * s.mean_before_nt));
+  s.mean_after_nt = (r - mean_shift) / n;
+  s.rms_after_nt = std::sqrt(std::max(0.0, after_sq / n - s.mean_after_nt * s.mean_after_nt));
+  return s;
+}
+
+}  // namespace
+
+Comparison::Comparison(const Config& config, std::string reference_source, ComparisonOutputs outputs)
+    : config_(config),
+      reference_source_(std::move(reference_source)),
+      outputs_(outputs),
+      clock_correction_ns_(static_cast<TimeNs>(std::llround(config.comparison.clock_offset_s * 1e9))),
+      checker_(config.instrument),
+      calibrator_(config.instrument),
+      smoother_(config.instrument.tilt.mode == TiltConfig::Mode::accelerometer
+                    ? config.instrument.tilt.smoothing_s
+                    : 0.0),
+      acc_to_box_(to_eigen(config.instrument.tilt.acc_to_box)),
+      filter_(kChannels),
+      aligner_(static_cast<TimeNs>(std::llround(config.comparison.horizon_s * 1e9))),
+      clock_{ClockOffsetEstimator(clock_options(config.comparison)),
+             ClockOffsetEstimator(clock_options(config.comparison)),
+             ClockOffsetEstimator(clock_options(config.comparison))},
+      rotation_(RotationOptions{config.comparison.rotation_gravity_sigma_deg,
+                                config.comparison.rotation_warn_sigma_deg, 30}),
+      storm_{StormDetector(storm_options(config.comparison, "sensor1")),
+             StormDetector(storm_options(config.comparison, "sensor2")),
+             StormDetector(storm_options(config.comparison, reference_source_))} {
+  for (std::size_t s = 0; s < 2; ++s) {
+    axes_[s] = sensor_axes(config_.instrument.sensor[s].geometry);
+    axes_inverse_[s] = axes_[s].inverse();
+  }
+  for (int i = 0; i < kAxisCount; ++i)
+    drift_.emplace_back(axis_model(config_.instrument, i), drift_options(config_.comparison));
+  storms_[0].source = "sensor1";
+  storms_[1].source = "sensor2";
+  storms_[2].source = reference_source_;
+}
+
+void Comparison::reject_line(bool crc) {
+  checker_.reject_line(crc);
+}
+
+void Comparison::push_frame(const RawFrame& frame) {
+  RawFrame f = frame;
+  f.time -= clock_correction_ns_;  // MOURA's clock ahead by the offset: its stamps are late
+  const FrameVerdict v = checker_.push(f);
+  if (v.drop != FrameDrop::none) return;
+  if (frames_ == 0) first_frame_ = f.time;
+  last_frame_ = f.time;
+  ++frames_;
+  // The calibrator's tilt reads the smoothed accelerometer (as `moura calibrate` does).
+  f.acc = smoother_.push(f.time, f.acc);
+  const std::uint32_t unusable = v.suppressed | v.saturated;
+  if (outputs_.samples) samples_.push_back(calibrator_.calibrate(f, unusable, v.flags));
+  const std::array<double, kAxisCount> p = calibrator_.projections(f);
+  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
+    channels_[i] = (unusable >> i) & 1u ? kNaN : p[i];
+  channels_[kTmp1] = f.tmp1;
+  channels_[kTmp2] = f.tmp2;
+  for (std::size_t k = 0; k < 3; ++k)
+    channels_[kAcc + k] = f.acc[k];
+  filter_.push(f.time, channels_);
+  drain_filter();
+}
+
+void Comparison::push_reference(TimeNs time, double x, double y, double z, double f) {
+  ++reference_minutes_;
+  aligner_.push_reference(time, ReferenceMinute{x, y, z, f});
+  drain_aligner();
+}
+
+void Comparison::drain_filter() {
+  while (auto m = filter_.pop())
+    on_minute(*m);
+}
+
+void Comparison::on_minute(const MinuteValue& v) {
+  MouraMinute m;
+  m.time = v.time;
+  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
+    m.projection[i] = v.value[i];
+  m.tmp1 = v.value[kTmp1];
+  m.tmp2 = v.value[kTmp2];
+  const Vector3 acc{v.value[kAcc], v.value[kAcc + 1], v.value[kAcc + 2]};
+  const Eigen::Vector3d mou = acc_to_box_ * Eigen::Vector3d(acc[0], acc[1], acc[2]);
+  // The accelerometer measures the upward specific force (instrument_model.cpp): down is its opposite.
+  m.down_box = mou.norm() > 0 ? to_vector3(-mou.normalized()) : Vector3{kNaN, kNaN, kNaN};
+
+  const InstrumentConfig& in = config_.instrument;
+  if (in.orientation.kind == OrientationConfig::Kind::matrix || in.tilt.mode == TiltConfig::Mode::fixed) {
+    m.box_to_station = box_to_station(in.orientation, in.tilt.alpha_deg * kDeg, in.tilt.beta_deg * kDeg);
+  } else {
+    const Tilt tilt =
+        finite(acc) ? tilt_from_accelerometer(in.tilt, acc_to_box_, acc) : Tilt{kNaN, kNaN, kNaN, false};
+    if (tilt.valid)
+      m.box_to_station = box_to_station(in.orientation, tilt.alpha, tilt.beta);
+    else
+      m.box_to_station.setConstant(kNaN);
+  }
+  for (std::size_t s = 0; s < 2; ++s) {
+    const Eigen::Vector3d p(m.projection[3 * s], m.projection[3 * s + 1], m.projection[3 * s + 2]);
+    const Eigen::Vector3d box = axes_inverse_[s] * p;  // NaN when an axis has no minute
+    m.b_box[s] = to_vector3(box);
+    m.b[s] = to_vector3(m.box_to_station * box);
+  }
+  ++moura_minutes_;
+  for (int s = 0; s < 2; ++s) {
+    const Vector3& b = m.b[static_cast<std::size_t>(s)];
+    storm_[static_cast<std::size_t>(s)].push(m.time, b[0], b[1], b[2]);
+    ++storms_[static_cast<std::size_t>(s)].minutes;
+    drain_storms(s);
+  }
+  if (outputs_.minutes) minutes_.push_back(m);
+  aligner_.push_moura(m.time, std::move(m));
+  drain_aligner();
+}
+
+void Comparison::drain_aligner() {
+  while (auto a = aligner_.pop())
+    on_aligned(*a);
+}
+
+void Comparison::drain_storms(int stream) {
+  const auto s = static_cast<std::size_t>(stream);
+  while (auto e = storm_[s].pop()) {
+    storms_[s].events.push_back(*e);
+    if (outputs_.storms) storm_out_.push_back(std::move(*e));
+  }
+}
+
+void Comparison::on_aligned(AlignedMinute<MouraMinute, ReferenceMinute>& a) {
+  ComparisonMinute c;
+  c.time = a.minute;
+  c.moura = std::move(a.moura);
+  c.reference = a.reference;
+  c.reference_projection.fill(kNaN);
+  c.residual.fill(kNaN);
+  for (auto& r : c.station_residual)
+    r = {kNaN, kNaN, kNaN};
+
+  // Offset-drift estimates go out when a block is complete (the estimators close theirs on the
+  // first sample of the next one).
+  const std::int64_t block = floor_div(c.time, drift_options(config_.comparison).block);
+  if (have_drift_block_ && block != drift_block_ && outputs_.offset_drift)
+    for (const OffsetDriftEstimator& d : drift_)
+      drift_out_.push_back(d.result());
+  drift_block_ = block;
+  have_drift_block_ = true;
+
+  if (c.reference) {
+    const ReferenceMinute& r = *c.reference;
+    const Eigen::Vector3d ref(r.x, r.y, r.z);
+    const MouraMinute& m = c.moura;
+    storm_[2].push(c.time, r.x, r.y, r.z);
+    ++storms_[2].minutes;
+    drain_storms(2);
+
+    // The reference in the box frame through the CONFIGURED orientation, then on each axis u_i.
+    const Eigen::Matrix3d& big_m = m.box_to_station;
+    const Eigen::Vector3d ref_box = big_m.inverse() * ref;
+    std::array<double, kAxisCount> x{};
+    for (int i = 0; i < kAxisCount; ++i) {
+      const auto ui = static_cast<std::size_t>(i);
+      const std::size_t s = ui / 3;
+      const double q = axes_[s].row(static_cast<Eigen::Index>(ui % 3)).dot(ref_box);
+      c.reference_projection[ui] = q;
+      c.residual[ui] = m.projection[ui] - q;
+      const double temp = s == 0 ? m.tmp1 : m.tmp2;
+      x[ui] = std::isfinite(temp) ? drift_[ui].regressor(temp) : kNaN;
+      if (!std::isfinite(c.residual[ui]) || !std::isfinite(temp)) continue;
+      drift_[ui].push(c.time, temp, c.residual[ui]);
+      AxisSums& t = axis_sums_[ui];
+      t.n += 1, t.r += c.residual[ui], t.rr += c.residual[ui] * c.residual[ui];
+      t.x += x[ui], t.xx += x[ui] * x[ui], t.rx += c.residual[ui] * x[ui];
+    }
+    for (std::size_t s = 0; s < 2; ++s) {
+      if (!finite(m.b[s])) continue;
+      const Eigen::Matrix3d a_m = big_m * axes_inverse_[s];  // δp (box axes) → δb (station)
+      for (std::size_t k = 0; k < 3; ++k) {
+        const double rk = m.b[s][k] - ref(static_cast<Eigen::Index>(k));
+        c.station_residual[s][k] = rk;
+        if (!std::isfinite(rk)) continue;
+        StationSums& t = station_sums_[s][k];
+        std::array<double, 3> ai{};
+        for (std::size_t j = 0; j < 3; ++j)
+          ai[j] = a_m(static_cast<Eigen::Index>(k), static_cast<Eigen::Index>(j)) * x[3 * s + j];
+        if (!std::isfinite(ai[0] + ai[1] + ai[2])) continue;
+        t.n += 1, t.r += rk, t.rr += rk * rk;
+        for (std::size_t j = 0; j < 3; ++j) {
+          t.a[j] += ai[j];
+          t.ra[j] += rk * ai[j];
+          for (std::size_t l = 0; l < 3; ++l)
+            t.aa[j][l] += ai[j] * ai[l];
+        }
+      }
+    }
+
+    Eigen::Vector3d b_station, b_box;
+    if (sensor_mean(m.b, b_station))
+      for (std::size_t k = 0; k < 3; ++k)
+        clock_[k].push(c.time, b_station(static_cast<Eigen::Index>(k)), ref(static_cast<Eigen::Index>(k)));
+    if (sensor_mean(m.b_box, b_box) && ref.allFinite()) {
+      rotation_.push_field(b_box, ref);
+      if (finite(m.down_box))
+        rotation_.push_gravity(Eigen::Vector3d(m.down_box[0], m.down_box[1], m.down_box[2]));
+      if (big_m.allFinite()) {
+        configured_sum_ += big_m;
+        ++configured_n_;
+      }
+    }
+  }
+  if (outputs_.comparisons) comparisons_.push_back(std::move(c));
+}
+
+void Comparison::finish() {
+  filter_.finish();
+  drain_filter();
+  aligner_.finish();
+  drain_aligner();
+  if (outputs_.offset_drift && have_drift_block_)
+    for (const OffsetDriftEstimator& d : drift_)
+      drift_out_.push_back(d.result());
+  for (int s = 0; s < 3; ++s)
+    drain_storms(s);
+}
+
+double Comparison::new_coefficient(int axis, std::string* source) const {
+  const OffsetDriftEstimate e = drift_[static_cast<std::size_t>(axis)].result();
+  const double applied = config_.instrument.sensor[static_cast<std::size_t>(axis / 3)]
+                             .axis[static_cast<std::size_t>(axis % 3)]
+                             .offset_drift_per_c;
+  if (e.regression.valid) {
+    if (source) *source = "regression";
+    return e.regression.per_c;
+  }
+  if (e.eq22.valid) {
+    if (source) *source = "eq22";
+    return e.eq22.per_c;
+  }
+  if (source) *source = "applied";
+  return applied;
+}
+
+ComparisonResult Comparison::result() const {
+  ComparisonResult out;
+  out.instrument = config_.instrument.name;
+  out.reference_source = reference_source_;
+  out.frames = frames_;
+  out.first_frame = first_frame_;
+  out.last_frame = last_frame_;
+  out.moura_minutes = moura_minutes_;
+  out.reference_minutes = reference_minutes_;
+  out.alignment = aligner_.counts();
+  out.frame_check = checker_.stats();
+
+  // Clock offset: the component whose differenced series correlates best.
+  ClockOffsetSummary& co = out.clock_offset;
+  co.applied_s = static_cast<double>(clock_correction_ns_) * 1e-9;
+  co.reason = "no component gave a correlation peak";
+  double best = -1;
+  for (std::size_t k = 0; k < 3; ++k) {
+    co.per_component[k] = clock_[k].result();
+    const ClockOffsetResult& r = co.per_component[k];
+    if (r.valid && r.peak_correlation > best) {
+      best = r.peak_correlation;
+      co.valid = true;
+      co.reason.clear();
+      co.offset_s = r.offset_s;
+      co.component = std::string(1, "xyz"[k]);
+    }
+  }
+  if (!co.valid && !co.per_component[0].reason.empty()) co.reason = co.per_component[0].reason;
+
+  RotationSummary& rs = out.rotation;
+  rs.estimate = rotation_.result();
+  if (configured_n_ > 0) {
+    // The mean of the minutes' M, projected back onto a rotation.
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(configured_sum_ / static_cast<double>(configured_n_),
+                                                Eigen::ComputeFullU | Eigen::ComputeFullV);
+    rs.configured = svd.matrixU() * svd.matrixV().transpose();
+  }
+  if (rs.estimate.valid) {
+    const Eigen::Matrix3d d = rs.estimate.box_to_station * rs.configured.transpose();
+    rs.difference_deg = std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) / kDeg;
+  }
+
+  std::array<double, kAxisCount> delta{};
+  for (int i = 0; i < kAxisCount; ++i) {
+    const auto ui = static_cast<std::size_t>(i);
+    AxisComparison& a = out.axes[ui];
+    a.axis = kAxisNames[ui];
+    a.applied_per_c = config_.instrument.sensor[ui / 3].axis[ui % 3].offset_drift_per_c;
+    a.new_per_c = new_coefficient(i, &a.new_source);
+    a.estimate = drift_[ui].result();
+    delta[ui] = a.new_per_c - a.applied_per_c;
+    const AxisSums& t = axis_sums_[ui];
+    const double d = delta[ui];
+    a.residual = summary(t.n, t.r, t.rr, d * t.x, t.rr - 2 * d * t.rx + d * d * t.xx);
+  }
+  for (std::size_t s = 0; s < 2; ++s)
+    for (std::size_t k = 0; k < 3; ++k) {
+      const StationSums& t = station_sums_[s][k];
+      double shift = 0, sq = t.rr;
+      for (std::size_t j = 0; j < 3; ++j) {
+        const double dj = delta[3 * s + j];
+        shift += dj * t.a[j];
+        sq -= 2 * dj * t.ra[j];
+        for (std::size_t l = 0; l < 3; ++l)
+          sq += dj * delta[3 * s + l] * t.aa[j][l];
+      }
+      out.station_residual[s][k] = summary(t.n, t.r, t.rr, shift, sq);
+    }
+
+  for (std::size_t s = 0; s < 3; ++s) {
+    out.storms[s] = storms_[s];
+    if (const auto& open = storm_[s].open_event()) out.storms[s].events.push_back(*open);
+    out.storms[s].latitude_deg = storm_[s].latitude_deg();
+    out.storms[s].latitude_scale = storm_[s].latitude_scale();
+  }
+  const std::array<std::pair<std::size_t, std::size_t>, 3> pairs{{{0, 1}, {0, 2}, {1, 2}}};
+  for (const auto& [i, j] : pairs)
+    out.agreement.push_back(
+        {out.storms[i].source, out.storms[j].source, agree(out.storms[i].events, out.storms[j].events)});
+  return out;
+}
+
+}  // namespace moura

@@ -1,0 +1,230 @@
+// The comparison of MOURA with an observatory (DESIGN.md §1, issue 4): the one object that both
+// `moura compare` (batch) and `moura serve` (live) run. Raw frames in, reference minutes in, streams
+// out; pure and deterministic (no I/O, clocks or threads: time comes with the data).
+//
+//   frame ─► frame check ─► projections p_i (Eq. 18 inverted, coil removed) ──► minute filter (p_i,
+//   TMP1, TMP2, accelerometer: INTERMAGNET 91 taps, each channel with its own 90 % rule) ─► MOURA
+//   minute ─► aligner (waits up to `horizon_s` for the reference minute) ─► per matched minute:
+//     reference X Y Z (station) → box: B_box = Mᵀ·B_ref, M the CONFIGURED box-to-station matrix at
+//     the minute's tilt; u_i·B_box per axis; residual r_i = p_i − u_i·B_box (nT) ─► offset drift
+//     (axis i, the sensor's minute temperature) · clock offset (station field of the sensors against
+//     X, Y, Z) · rotation (B_box from the sensors against B_ref, and gravity from the accelerometer)
+//   MOURA minutes (station frame, both sensors) and reference minutes ─► a storm detector each.
+//
+// Why the projections are filtered and not the calibrated vectors: the filter is linear, so the
+// minute of p_i carried through U_s⁻¹ and M equals the minute of the vectors when nothing is missing;
+// when one axis of a frame is suppressed, the sensor's vector is lost for that frame but the other
+// axes' seconds still count. The minute's M comes from the filtered (smoothed) accelerometer.
+//
+// Contract: push_frame()/reject_line() in the frames' order; push_reference() in any order (late by
+// up to the horizon); pop_*() drain the streams (each one enabled in ComparisonOutputs; a stream that is
+// enabled must be drained, a disabled one costs nothing). finish() at the end of a batch releases
+// what is held. Memory is bounded by the horizon (held minutes) and the estimators' windows, not by
+// the campaign; the list of storm events in result() grows by one per storm.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <deque>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+
+#include "fusion/aligner.hpp"
+#include "fusion/calibrated_sample.hpp"
+#include "fusion/calibrator.hpp"
+#include "fusion/clock_offset.hpp"
+#include "fusion/frame_check.hpp"
+#include "fusion/instrument_config.hpp"
+#include "fusion/minute_filter.hpp"
+#include "fusion/offset_drift.hpp"
+#include "fusion/raw_frame.hpp"
+#include "fusion/rotation.hpp"
+#include "fusion/storm_detector.hpp"
+#include "fusion/tilt_smoother.hpp"
+#include "fusion/time.hpp"
+
+namespace moura {
+
+// Which streams are queued for pop_*(). Batch runs leave the per-frame and per-minute ones off.
+struct ComparisonOutputs {
+  bool samples = false;      // CalibratedSample per frame
+  bool minutes = false;      // MouraMinute per minute
+  bool comparisons = false;  // ComparisonMinute per released minute
+  bool offset_drift = true;  // an estimate per axis at the end of each drift block
+  bool storms = true;        // StormEvent when an event closes
+};
+
+// One MOURA minute (INTERMAGNET filter of the frames around it).
+struct MouraMinute {
+  TimeNs time = 0;
+  std::array<double, kAxisCount> projection{};  // p_i (nT), NaN when < 90 % of its weight was present
+  std::array<Vector3, 2> b{};                   // sensors 1, 2 in the station frame (nT), configured M
+  std::array<Vector3, 2> b_box{};               // sensors 1, 2 in the box frame (nT)
+  double tmp1 = 0, tmp2 = 0;                    // °C
+  Vector3 down_box{};                           // gravity direction in the box (unit), NaN without tilt
+  Eigen::Matrix3d box_to_station = Eigen::Matrix3d::Identity();  // M at this minute (configured)
+};
+
+struct ReferenceMinute {
+  double x = 0, y = 0, z = 0, f = 0;  // north, east, down, total (nT); NaN where absent
+};
+
+// One released minute: the MOURA minute, the reference when it came in time, the residuals.
+struct ComparisonMinute {
+  TimeNs time = 0;
+  MouraMinute moura;
+  std::optional<ReferenceMinute> reference;
+  std::array<double, kAxisCount> reference_projection{};  // u_i · Mᵀ · B_ref (nT)
+  std::array<double, kAxisCount> residual{};              // p_i − u_i · Mᵀ · B_ref (nT); NaN unmatched
+  std::array<Vector3, 2> station_residual{};              // b_s − B_ref (nT)
+};
+
+// Residual statistics over the whole run, before and after the re-estimated coefficient, as sums
+// (O(1) memory). "after" subtracts δ·x with δ = new − applied ΔOFFSET (offset_drift.hpp).
+struct ResidualSummary {
+  std::size_t n = 0;
+  double mean_before_nt = 0, rms_before_nt = 0;  // rms: about the mean (the mean is the site's bias)
+  double mean_after_nt = 0, rms_after_nt = 0;
+};
+
+struct AxisComparison {
+  std::string axis;
+  double applied_per_c = 0;  // ΔOFFSET the calibrator applied (config)
+  double new_per_c = 0;      // the regression's when valid, else Eq. 22's when valid, else applied
+  std::string new_source;    // "regression", "eq22" or "applied"
+  OffsetDriftEstimate estimate;
+  ResidualSummary residual;
+};
+
+struct ClockOffsetSummary {
+  bool valid = false;
+  std::string reason;
+  double offset_s = 0;    // estimated, on the times as corrected by applied_s
+  double applied_s = 0;   // subtracted from frame times in this run
+  std::string component;  // "x", "y" or "z": the one with the highest peak correlation
+  std::array<ClockOffsetResult, 3> per_component{};
+};
+
+struct RotationSummary {
+  RotationResult estimate;
+  Eigen::Matrix3d configured = Eigen::Matrix3d::Identity();  // M, mean over the matched minutes
+  double difference_deg = 0;                                 // angle of estimate · configuredᵀ
+};
+
+struct StreamStorms {
+  std::string source;
+  std::vector<StormEvent> events;  // closed and, after finish(), the open one
+  double latitude_deg = 0, latitude_scale = 1;
+  std::size_t minutes = 0;
+};
+
+struct StormAgreementSummary {
+  std::string a, b;
+  StormAgreement agreement;
+};
+
+struct ComparisonResult {
+  std::string instrument, reference_source;
+  std::uint64_t frames = 0;
+  TimeNs first_frame = 0, last_frame = 0;
+  std::size_t moura_minutes = 0, reference_minutes = 0;
+  AlignerCounts alignment;
+  FrameCheckStats frame_check;
+  ClockOffsetSummary clock_offset;
+  RotationSummary rotation;
+  std::array<AxisComparison, kAxisCount> axes;
+  std::array<std::array<ResidualSummary, 3>, 2> station_residual{};  // [sensor][n, e, d]
+  std::array<StreamStorms, 3> storms;                                // sensor 1, sensor 2, reference
+  std::vector<StormAgreementSummary> agreement;                      // 1/2, 1/ref, 2/ref
+};
+
+class Comparison {
+ public:
+  Comparison(const Config& config, std::string reference_source = "REF", ComparisonOutputs outputs = {});
+
+  // A data line that did not parse (its CRC failed when `crc`).
+  void reject_line(bool crc);
+  void push_frame(const RawFrame& frame);
+  // A reference minute (station frame, nT; NaN where absent), in any order within the horizon.
+  void push_reference(TimeNs time, double x, double y, double z, double f);
+  // The end of a batch: flushes the filter and the aligner, closes nothing that is open (the open
+  // storm goes into result() only).
+  void finish();
+
+  std::optional<CalibratedSample> pop_sample() { return pop(samples_); }
+  std::optional<MouraMinute> pop_minute() { return pop(minutes_); }
+  std::optional<ComparisonMinute> pop_comparison() { return pop(comparisons_); }
+  std::optional<OffsetDriftEstimate> pop_offset_drift() { return pop(drift_out_); }
+  std::optional<StormEvent> pop_storm() { return pop(storm_out_); }
+
+  ComparisonResult result() const;
+
+  // For tests and the live service's health.
+  std::size_t held_minutes() const { return aligner_.held() + aligner_.held_reference(); }
+
+ private:
+  template <class T>
+  static std::optional<T> pop(std::deque<T>& q) {
+    if (q.empty()) return std::nullopt;
+    T v = std::move(q.front());
+    q.pop_front();
+    return v;
+  }
+  void drain_filter();
+  void on_minute(const MinuteValue& m);
+  void drain_aligner();
+  void on_aligned(AlignedMinute<MouraMinute, ReferenceMinute>& a);
+  void drain_storms(int stream);
+  double new_coefficient(int axis, std::string* source) const;
+
+  Config config_;
+  std::string reference_source_;
+  ComparisonOutputs outputs_;
+  TimeNs clock_correction_ns_ = 0;
+  FrameChecker checker_;
+  Calibrator calibrator_;
+  TiltSmoother smoother_;
+  std::array<Eigen::Matrix3d, 2> axes_, axes_inverse_;  // U_s, U_s⁻¹
+  Eigen::Matrix3d acc_to_box_;
+  MinuteFilter filter_;
+  MinuteAligner<MouraMinute, ReferenceMinute> aligner_;
+  std::vector<OffsetDriftEstimator> drift_;
+  std::int64_t drift_block_ = 0;
+  bool have_drift_block_ = false;
+  std::array<ClockOffsetEstimator, 3> clock_;
+  RotationEstimator rotation_;
+  Eigen::Matrix3d configured_sum_ = Eigen::Matrix3d::Zero();
+  std::size_t configured_n_ = 0;
+  std::array<StormDetector, 3> storm_;
+  std::array<StreamStorms, 3> storms_;
+
+  // Residual sums per axis: r, r², x, x², r·x (x the drift regressor).
+  struct AxisSums {
+    double n = 0, r = 0, rr = 0, x = 0, xx = 0, rx = 0;
+  };
+  std::array<AxisSums, kAxisCount> axis_sums_{};
+  // Station residual sums per sensor and component: r, r², a_i = (M·U⁻¹)_ki·x_i, r·a_i, a_i·a_j.
+  struct StationSums {
+    double n = 0, r = 0, rr = 0;
+    std::array<double, 3> a{}, ra{};
+    std::array<std::array<double, 3>, 3> aa{};
+  };
+  std::array<std::array<StationSums, 3>, 2> station_sums_{};
+
+  std::uint64_t frames_ = 0;
+  TimeNs first_frame_ = 0, last_frame_ = 0;
+  std::size_t moura_minutes_ = 0, reference_minutes_ = 0;
+  std::array<double, 11> channels_{};  // filter input: p_i, TMP1, TMP2, accelerometer
+
+  std::deque<CalibratedSample> samples_;
+  std::deque<MouraMinute> minutes_;
+  std::deque<ComparisonMinute> comparisons_;
+  std::deque<OffsetDriftEstimate> drift_out_;
+  std::deque<StormEvent> storm_out_;
+};
+
+}  // namespace moura

@@ -1,0 +1,438 @@
+// `moura compare`: the whole comparison of issue 4 in batch (DESIGN.md §2). It wires files to the
+// very object the live service runs (fusion/comparison.hpp): raw frames (CSV v1) from
+// service/raw_frame_file, reference minutes from IAGA-2002 files (X Y Z in the station frame), the
+// config from service/config. The two inputs are merged in time, as they would arrive live with no
+// delay; the result is JSON (docs/comparison.md, "moura compare").
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "fusion/comparison.hpp"
+#include "fusion/minute_filter.hpp"
+#include "intermagnet/frame.hpp"
+#include "intermagnet/iaga2002.hpp"
+#include "service/cli/command.hpp"
+#include "service/config.hpp"
+#include "service/raw_frame_file.hpp"
+
+namespace moura::cli {
+
+namespace {
+
+using Json = nlohmann::ordered_json;
+
+struct ReferencePoint {
+  TimeNs time;
+  double x, y, z, f;
+};
+
+struct Reference {
+  std::string code;
+  std::vector<ReferencePoint> minutes;  // in time order
+};
+
+// IAGA-2002 files of one observatory → minutes in X Y Z F; second data go through the minute filter.
+bool load_reference(const std::vector<std::string>& paths, Reference& out) {
+  std::vector<iaga::File> files(paths.size());
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    const iaga::ReadResult r = iaga::read_file(paths[i], files[i]);
+    if (!r) {
+      fmt::print(stderr, "{}\n", r.error->to_string());
+      return false;
+    }
+  }
+  iaga::Joined joined;
+  if (auto e = iaga::join_in_time_order(files, joined)) {
+    fmt::print(stderr, "{}\n", e->to_string());
+    return false;
+  }
+  for (const std::string& n : joined.notes)
+    fmt::print(stderr, "note: {}\n", n);
+  if (!joined.first || joined.records.empty()) {
+    fmt::print(stderr, "{}: no data records\n", paths.front());
+    return false;
+  }
+  out.code = joined.first->header.iaga_code();
+  std::transform(out.code.begin(), out.code.end(), out.code.begin(),
+                 [](unsigned char c) { return std::toupper(c); });
+  if (out.code.empty()) out.code = "REF";
+  iaga::XyzConverter conv;
+  if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path,
+                                        conv)) {
+    fmt::print(stderr, "{}\n", e->to_string());
+    return false;
+  }
+  const double interval = joined.first->interval_s();
+  const bool seconds = interval > 0 && interval < 60;
+  MinuteFilter filter(4);
+  const auto take_minutes = [&] {
+    while (auto m = filter.pop())
+      out.minutes.push_back({m->time, m->value[0], m->value[1], m->value[2], m->value[3]});
+  };
+  for (const iaga::Record& r : joined.records) {
+    const iaga::XyzSample x = conv.convert(r);
+    if (!seconds) {
+      out.minutes.push_back({x.time, x.x, x.y, x.z, x.s});
+      continue;
+    }
+    const std::array<double, 4> v{x.x, x.y, x.z, x.s};
+    filter.push(x.time, v);
+    take_minutes();
+  }
+  if (seconds) {
+    filter.finish();
+    take_minutes();
+  }
+  return true;
+}
+
+struct RunStats {
+  std::uint64_t bad_lines = 0;
+  std::uint64_t lines = 0;
+};
+
+// One pass over the raw file through a Comparison. nullopt (reported) when the file cannot be read.
+std::optional<ComparisonResult> run_pass(const Config& config, const std::string& raw, const Reference& ref,
+                                         bool report_bad_lines, RunStats& stats) {
+  Comparison comparison(config, ref.code);
+  std::size_t next_ref = 0;
+  constexpr std::uint64_t kShownBadLines = 20;
+  RawFrameSink sink;
+  sink.on_frame = [&](const RawFrame& f) {
+    // The reference as if it arrived on time: every minute up to the frame's time first.
+    while (next_ref < ref.minutes.size() && ref.minutes[next_ref].time <= f.time) {
+      const ReferencePoint& p = ref.minutes[next_ref++];
+      comparison.push_reference(p.time, p.x, p.y, p.z, p.f);
+    }
+    comparison.push_frame(f);
+    while (comparison.pop_offset_drift()) {
+    }
+    while (comparison.pop_storm()) {
+    }
+  };
+  sink.on_bad_line = [&](const Error& e, bool crc) {
+    comparison.reject_line(crc);
+    if (++stats.bad_lines <= kShownBadLines && report_bad_lines)
+      fmt::print(stderr, "{} (frame dropped)\n", e.to_string());
+  };
+  const RawFrameReadResult r = read_raw_frames_threaded(raw, sink);
+  if (report_bad_lines && stats.bad_lines > kShownBadLines)
+    fmt::print(stderr, "... and {} more bad lines\n", stats.bad_lines - kShownBadLines);
+  if (!r) {
+    fmt::print(stderr, "{}\n", r.error->to_string());
+    return std::nullopt;
+  }
+  stats.lines = r.lines;
+  for (; next_ref < ref.minutes.size(); ++next_ref) {
+    const ReferencePoint& p = ref.minutes[next_ref];
+    comparison.push_reference(p.time, p.x, p.y, p.z, p.f);
+  }
+  comparison.finish();
+  return comparison.result();
+}
+
+// Numbers rounded to a fixed count of decimals (the JSON stays readable and byte-stable); NaN → null.
+Json num(double v, int decimals) {
+  if (!std::isfinite(v)) return Json(nullptr);
+  const double scale = std::pow(10.0, decimals);
+  const double r = std::round(v * scale) / scale;
+  return Json(r == 0 ? 0.0 : r);
+}
+Json maybe_time(bool valid, TimeNs t) {
+  return valid ? Json(format_iso8601(t)) : Json(nullptr);
+}
+
+Json matrix_json(const Eigen::Matrix3d& m) {
+  Json a = Json::array();
+  for (int r = 0; r < 3; ++r)
+    a.push_back(Json::array({num(m(r, 0), 9), num(m(r, 1), 9), num(m(r, 2), 9)}));
+  return a;
+}
+
+Json storm_json(const StormEvent& e, const StreamStorms& s) {
+  Json j;
+  j["source"] = e.source;
+  j["onset"] = format_iso8601(e.onset);
+  j["minimum_time"] = format_iso8601(e.minimum_time);
+  j["delta_h_nt"] = num(e.delta_h_nt, 1);
+  j["class"] = std::string(to_string(e.storm_class));
+  j["end"] = e.end ? Json(format_iso8601(*e.end)) : Json(nullptr);
+  j["sudden_commencement"] = e.sudden_commencement
+                                 ? Json{{"time", format_iso8601(e.sudden_commencement->time)},
+                                        {"amplitude_nt", num(e.sudden_commencement->amplitude_nt, 1)}}
+                                 : Json(nullptr);
+  j["delta_h_min_1min_nt"] = num(e.delta_h_min_1min_nt, 1);
+  j["delta_h_min_1min_time"] = format_iso8601(e.delta_h_min_1min_time);
+  j["latitude_scale"] = num(s.latitude_scale, 3);
+  return j;
+}
+
+Json residual_json(const ResidualSummary& r) {
+  return Json{{"n", r.n},
+              {"mean_before_nt", num(r.mean_before_nt, 3)},
+              {"rms_before_nt", num(r.rms_before_nt, 3)},
+              {"mean_after_nt", num(r.mean_after_nt, 3)},
+              {"rms_after_nt", num(r.rms_after_nt, 3)}};
+}
+
+Json result_json(const ComparisonResult& r, const RunStats& stats, double first_pass_offset_s,
+                 bool two_pass) {
+  Json j;
+  j["schema"] = "moura-compare/1";
+  j["instrument"] = r.instrument;
+  j["reference"] = r.reference_source;
+  j["frames"] = Json{{"lines", stats.lines},
+                     {"checked", r.frames},
+                     {"first", maybe_time(r.frames > 0, r.first_frame)},
+                     {"last", maybe_time(r.frames > 0, r.last_frame)}};
+  j["minutes"] = Json{{"moura", r.moura_minutes},
+                      {"reference", r.reference_minutes},
+                      {"matched", r.alignment.matched},
+                      {"unmatched", r.alignment.unmatched},
+                      {"late_reference", r.alignment.late_reference},
+                      {"early_reference", r.alignment.early_reference},
+                      {"duplicate", r.alignment.duplicate},
+                      {"out_of_order", r.alignment.out_of_order}};
+
+  const ClockOffsetSummary& co = r.clock_offset;
+  // The offset of the raw stamps: what was corrected in this run plus what is still found.
+  j["clock_offset_s"] = co.valid ? num(co.applied_s + co.offset_s, 3) : Json(nullptr);
+  Json per = Json::object();
+  for (std::size_t k = 0; k < 3; ++k) {
+    const ClockOffsetResult& c = co.per_component[k];
+    per[std::string(1, "xyz"[k])] =
+        Json{{"valid", c.valid},
+             {"offset_s", c.valid ? num(co.applied_s + c.offset_s, 3) : Json(nullptr)},
+             {"peak_correlation", num(c.peak_correlation, 4)},
+             {"n", c.n},
+             {"reason", c.reason}};
+  }
+  j["clock"] = Json{{"valid", co.valid},
+                    {"reason", co.reason},
+                    {"component", co.component},
+                    {"applied_s", num(co.applied_s, 3)},
+                    {"remaining_s", co.valid ? num(co.offset_s, 3) : Json(nullptr)},
+                    {"two_pass", two_pass},
+                    {"first_pass_s", two_pass ? num(first_pass_offset_s, 3) : Json(nullptr)},
+                    {"per_component", per}};
+
+  const RotationResult& rot = r.rotation.estimate;
+  j["rotation"] = Json{
+      {"valid", rot.valid},
+      {"reason", rot.reason},
+      {"matrix", matrix_json(rot.box_to_station)},
+      {"angles_deg",
+       Json{{"roll", num(rot.roll_deg, 4)}, {"pitch", num(rot.pitch_deg, 4)}, {"yaw", num(rot.yaw_deg, 4)}}},
+      {"uncertainty_deg", Json{{"north", num(rot.sigma_deg.x(), 4)},
+                               {"east", num(rot.sigma_deg.y(), 4)},
+                               {"down", num(rot.sigma_deg.z(), 4)}}},
+      {"residual_rms_nt", num(rot.residual_rms_nt, 3)},
+      {"used_gravity", rot.used_gravity},
+      {"ill_conditioned", rot.ill_conditioned},
+      {"warning", rot.warning},
+      {"n", rot.n},
+      {"configured_matrix", matrix_json(r.rotation.configured)},
+      {"difference_from_configured_deg", rot.valid ? num(r.rotation.difference_deg, 4) : Json(nullptr)}};
+
+  Json drift = Json::object();
+  for (const AxisComparison& a : r.axes) {
+    const Eq22Estimate& e = a.estimate.eq22;
+    const RegressionEstimate& g = a.estimate.regression;
+    drift[a.axis] =
+        Json{{"applied_per_c", num(a.applied_per_c, 7)},
+             {"eq22_ppm_per_c", e.valid ? num(e.ppm_per_c, 1) : Json(nullptr)},
+             {"eq22", Json{{"valid", e.valid},
+                           {"reason", e.reason},
+                           {"per_c", e.valid ? num(e.per_c, 7) : Json(nullptr)},
+                           {"mean_difference_nt", num(e.mean_difference_nt, 3)},
+                           {"temperature_c", num(e.temperature_c, 3)},
+                           {"n", e.n}}},
+             {"regression", Json{{"valid", g.valid},
+                                 {"reason", g.reason},
+                                 {"per_c", g.valid ? num(g.per_c, 7) : Json(nullptr)},
+                                 {"ppm_per_c", g.valid ? num(g.ppm_per_c, 1) : Json(nullptr)},
+                                 {"stderr_per_c", g.valid ? num(g.stderr_per_c, 7) : Json(nullptr)},
+                                 {"stderr_ppm_per_c", g.valid ? num(g.stderr_ppm_per_c, 1) : Json(nullptr)},
+                                 {"bias_nt", g.valid ? num(g.bias_nt, 3) : Json(nullptr)},
+                                 {"stderr_bias_nt", g.valid ? num(g.stderr_bias_nt, 3) : Json(nullptr)},
+                                 {"temperature_span_c", num(g.temperature_span_c, 3)},
+                                 {"temperature_min_c", num(g.temperature_min_c, 3)},
+                                 {"temperature_max_c", num(g.temperature_max_c, 3)},
+                                 {"n", g.n},
+                                 {"clusters", g.clusters}}},
+             {"new_per_c", num(a.new_per_c, 7)},
+             {"new_source", a.new_source}};
+  }
+  j["offset_drift"] = drift;
+
+  Json before = Json::object(), after = Json::object(), detail = Json::object();
+  for (const AxisComparison& a : r.axes) {
+    before[a.axis] = num(a.residual.rms_before_nt, 3);
+    after[a.axis] = num(a.residual.rms_after_nt, 3);
+    detail[a.axis] = residual_json(a.residual);
+  }
+  constexpr std::array<const char*, 3> kNed{"n", "e", "d"};
+  for (std::size_t s = 0; s < 2; ++s) {
+    Json b = Json::object(), a = Json::object(), d = Json::object();
+    for (std::size_t k = 0; k < 3; ++k) {
+      b[kNed[k]] = num(r.station_residual[s][k].rms_before_nt, 3);
+      a[kNed[k]] = num(r.station_residual[s][k].rms_after_nt, 3);
+      d[kNed[k]] = residual_json(r.station_residual[s][k]);
+    }
+    const std::string name = fmt::format("sensor{}", s + 1);
+    before[name] = b;
+    after[name] = a;
+    detail[name] = d;
+  }
+  j["residual_rms_nt"] = Json{{"before", before}, {"after", after}, {"detail", detail}};
+
+  Json storms = Json::array();
+  for (const StreamStorms& s : r.storms)
+    for (const StormEvent& e : s.events)
+      storms.push_back(storm_json(e, s));
+  j["storms"] = storms;
+  Json streams = Json::array();
+  for (const StreamStorms& s : r.storms)
+    streams.push_back(Json{{"source", s.source},
+                           {"minutes", s.minutes},
+                           {"events", s.events.size()},
+                           {"latitude_deg", num(s.latitude_deg, 2)},
+                           {"latitude_scale", num(s.latitude_scale, 3)}});
+  j["storm_streams"] = streams;
+  Json agreement = Json::array();
+  for (const StormAgreementSummary& g : r.agreement) {
+    Json matched = Json::array();
+    for (const StormMatch& m : g.agreement.matched)
+      matched.push_back(Json{{"a", m.a},
+                             {"b", m.b},
+                             {"onset_difference_s", num(m.onset_difference_s, 0)},
+                             {"minimum_difference_s", num(m.minimum_difference_s, 0)},
+                             {"delta_h_ratio", num(m.delta_h_ratio, 3)},
+                             {"same_class", m.same_class}});
+    agreement.push_back(Json{{"a", g.a},
+                             {"b", g.b},
+                             {"matched", matched},
+                             {"only_a", g.agreement.only_a},
+                             {"only_b", g.agreement.only_b},
+                             {"score", num(g.agreement.score, 3)}});
+  }
+  j["storm_agreement"] = agreement;
+
+  const FrameCheckStats& fc = r.frame_check;
+  Json suppressed = Json::object();
+  for (int i = 0; i < kAxisCount; ++i) {
+    const auto ui = static_cast<std::size_t>(i);
+    Json a{{"transmission_errors", fc.transmission_errors(i)}};
+    for (int k = 0; k < kAxisReasonCount; ++k)
+      a[std::string(to_string(static_cast<AxisReason>(k)))] = fc.axis[ui][static_cast<std::size_t>(k)];
+    suppressed[kAxisNames[ui]] = a;
+  }
+  j["suppressed_frames"] = suppressed;
+  j["frame_check"] = Json{{"lines", fc.lines},         {"frames", fc.frames},
+                          {"malformed", fc.malformed}, {"crc", fc.crc},
+                          {"repeat", fc.repeat},       {"time_backwards", fc.time_backwards},
+                          {"gaps", fc.gaps},           {"frames_missing", fc.frames_missing}};
+  return j;
+}
+
+int write_atomically(const std::string& path, const std::string& text) {
+  if (path == "-") {
+    std::fwrite(text.data(), 1, text.size(), stdout);
+    return std::fflush(stdout) == 0 ? kOk : kFailure;
+  }
+  const std::string tmp = path + ".part";
+  {
+    std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
+    os.write(text.data(), static_cast<std::streamsize>(text.size()));
+    os.close();
+    if (!os) {
+      fmt::print(stderr, "{}: cannot write\n", path);
+      std::error_code ec;
+      std::filesystem::remove(tmp, ec);
+      return kFailure;
+    }
+  }
+  std::error_code ec;
+  std::filesystem::rename(tmp, path, ec);
+  if (ec) {
+    fmt::print(stderr, "{}: {}\n", path, ec.message());
+    return kFailure;
+  }
+  return kOk;
+}
+
+struct CompareOptions {
+  std::string config, raw, out;
+  std::vector<std::string> reference;
+};
+
+int run_compare(const CompareOptions& o) {
+  Config config;
+  if (const ConfigResult c = load_config(o.config, config); !c) {
+    fmt::print(stderr, "{}\n", c.error->to_string());
+    return kBadInput;
+  }
+  if (config.comparison.correct_clock && o.raw == "-") {
+    fmt::print(stderr, "--raw -: comparison.correct_clock needs two passes over the frames, so a file\n");
+    return kBadInput;
+  }
+  Reference ref;
+  if (!load_reference(o.reference, ref)) return kBadInput;
+  RunStats stats;
+  std::optional<ComparisonResult> result = run_pass(config, o.raw, ref, true, stats);
+  if (!result) return kBadInput;
+  if (result->frames == 0) {
+    fmt::print(stderr, "{}: no frame passed the checks (of {} data lines)\n", o.raw, stats.lines);
+    return kBadInput;
+  }
+  // Correcting by the estimate needs it before the minutes are made: a second pass with the
+  // frames' times corrected by what the first found (the live service applies the stored estimate).
+  double first_pass_s = 0;
+  bool two_pass = false;
+  if (config.comparison.correct_clock && result->clock_offset.valid) {
+    first_pass_s = result->clock_offset.applied_s + result->clock_offset.offset_s;
+    Config corrected = config;
+    corrected.comparison.clock_offset_s = first_pass_s;
+    RunStats again;
+    result = run_pass(corrected, o.raw, ref, false, again);
+    if (!result) return kFailure;  // the file was readable a moment ago
+    two_pass = true;
+  }
+  if (result->alignment.matched == 0)
+    fmt::print(stderr, "note: no MOURA minute found its reference minute ({} MOURA, {} reference minutes)\n",
+               result->moura_minutes, result->reference_minutes);
+  return write_atomically(o.out, result_json(*result, stats, first_pass_s, two_pass).dump(2) + "\n");
+}
+
+}  // namespace
+
+void add_compare_command(CLI::App& app, int& exit_code) {
+  auto o = std::make_shared<CompareOptions>();
+  CLI::App* cmd =
+      app.add_subcommand("compare",
+                         "the whole comparison with an observatory in batch: clock offset, rotation, ΔOFFSET "
+                         "per axis (Eq. 22 and a "
+                         "regression), residuals before and after, storms (JSON, docs/comparison.md)");
+  cmd->add_option("--config", o->config, "the instrument's calibration and [comparison] settings (TOML)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--raw", o->raw, "raw frames, CSV v1 ('-' for stdin)")->required();
+  cmd->add_option("--reference", o->reference, "IAGA-2002 files of one observatory (minutes, or seconds)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--out", o->out, "result JSON ('-' for stdout)")->required();
+  cmd->callback([o, &exit_code] { exit_code = run_compare(*o); });
+}
+
+}  // namespace moura::cli
