@@ -175,33 +175,39 @@ int main(int argc, char** argv) {
       return 1;
     }
     sink += static_cast<double>(seqs + bad);
-    const Spawned s = spawn({moura, "calibrate", "--config", config_path, "--in", file, "--out", "/dev/null"});
+    const Spawned s =
+        spawn({moura, "calibrate", "--config", config_path, "--in", file, "--out", "/dev/null"});
     if (s.status != 0) {
       fmt::print(stderr, "moura calibrate failed (status {})\n", s.status);
       return 1;
     }
     cal_s.push_back(s.seconds);
     cal_cpu.push_back(s.cpu_seconds);
-    const Spawned one = spawn({moura, "calibrate", "--config", config_path, "--in", file, "--out", "/dev/null",
-                               "--threads", "1"});
+    const Spawned one = spawn(
+        {moura, "calibrate", "--config", config_path, "--in", file, "--out", "/dev/null", "--threads", "1"});
     if (one.status != 0) return 1;
     one_s.push_back(one.seconds);
     one_cpu.push_back(one.cpu_seconds);
     rss_30d = std::max(rss_30d, s.max_rss_kb);
   }
-  const Spawned day = spawn({moura, "calibrate", "--config", config_path, "--in", day_file, "--out", "/dev/null"});
+  const Spawned day =
+      spawn({moura, "calibrate", "--config", config_path, "--in", day_file, "--out", "/dev/null"});
 
   fmt::print("file: {} ({:.0f} MB, {} frames at 1 Hz over 30 days)\n", file, mb, kFrames);
   fmt::print("calibration arithmetic: median {:.2f} M frames/s (goal >= 2), {} runs of 2.6 M frames\n",
              median(arith) / 1e6, repeat);
   fmt::print("frame check alone:      median {:.2f} M frames/s\n", median(check) / 1e6);
   fmt::print("read + parse only:      median {:.2f} s wall, {:.2f} s CPU ({:.0f} MB/s, {:.2f} M frames/s)\n",
-             median(read_s), median(read_cpu), mb / median(read_s), static_cast<double>(kFrames) / median(read_s) / 1e6);
+             median(read_s), median(read_cpu), mb / median(read_s),
+             static_cast<double>(kFrames) / median(read_s) / 1e6);
   fmt::print("moura calibrate:        median {:.2f} s wall, {:.2f} s CPU (2 threads; output to /dev/null)\n",
              median(cal_s), median(cal_cpu));
-  fmt::print("moura calibrate --threads 1: median {:.2f} s wall, {:.2f} s CPU\n", median(one_s), median(one_cpu));
-  fmt::print("ratio calibrate / read+parse: {:.2f} wall (2 threads), {:.2f} wall and {:.2f} CPU (1 thread); goal <= 2\n",
-             median(cal_s) / median(read_s), median(one_s) / median(read_s), median(one_cpu) / median(read_cpu));
+  fmt::print("moura calibrate --threads 1: median {:.2f} s wall, {:.2f} s CPU\n", median(one_s),
+             median(one_cpu));
+  fmt::print(
+      "ratio calibrate / read+parse: {:.2f} wall (2 threads), {:.2f} wall and {:.2f} CPU (1 thread); goal <= "
+      "2\n",
+      median(cal_s) / median(read_s), median(one_s) / median(read_s), median(one_cpu) / median(read_cpu));
   fmt::print("peak RSS of moura calibrate: {} kB on 30 days, {} kB on 1 day\n", rss_30d, day.max_rss_kb);
   if (sink == 0.123456) fmt::print(" ");  // keeps the loops from being optimised away
   return 0;

@@ -15,14 +15,20 @@ namespace moura {
 
 // `flags`, a bit set written in decimal.
 namespace sample_flag {
-inline constexpr std::uint32_t kSuppressedShift = 0;   // bits 0–5: axis X1..Z2 suppressed (transmission error)
+inline constexpr std::uint32_t kSuppressedShift = 0;  // bits 0–5: axis X1..Z2 suppressed (transmission error)
 inline constexpr std::uint32_t kSaturatedShift = 6;    // bits 6–11: axis X1..Z2 saturated (ADC at its rail)
 inline constexpr std::uint32_t kCoilActiveShift = 12;  // bits 12–17: offset coil of X1..Z2 commanded (≠ 0)
 inline constexpr std::uint32_t kSequenceGap = 1u << 18;  // frames were lost just before this one
 inline constexpr std::uint32_t kTiltInvalid = 1u << 19;  // no tilt from the accelerometer (zero reading)
-inline constexpr std::uint32_t suppressed(int axis) { return 1u << (kSuppressedShift + static_cast<unsigned>(axis)); }
-inline constexpr std::uint32_t saturated(int axis) { return 1u << (kSaturatedShift + static_cast<unsigned>(axis)); }
-inline constexpr std::uint32_t coil_active(int axis) { return 1u << (kCoilActiveShift + static_cast<unsigned>(axis)); }
+inline constexpr std::uint32_t suppressed(int axis) {
+  return 1u << (kSuppressedShift + static_cast<unsigned>(axis));
+}
+inline constexpr std::uint32_t saturated(int axis) {
+  return 1u << (kSaturatedShift + static_cast<unsigned>(axis));
+}
+inline constexpr std::uint32_t coil_active(int axis) {
+  return 1u << (kCoilActiveShift + static_cast<unsigned>(axis));
+}
 }  // namespace sample_flag
 
 struct CalibratedSample {
@@ -37,7 +43,8 @@ struct CalibratedSample {
 };
 
 inline constexpr std::string_view kCalibratedHeader =
-    "time_utc,seq,b1_n,b1_e,b1_d,b2_n,b2_e,b2_d,grad_n,grad_e,grad_d,h1,f1,h2,f2,tmp1,tmp2,alpha_deg,beta_deg,g,"
+    "time_utc,seq,b1_n,b1_e,b1_d,b2_n,b2_e,b2_d,grad_n,grad_e,grad_d,h1,f1,h2,f2,tmp1,tmp2,alpha_deg,beta_"
+    "deg,g,"
     "flags";
 
 // Appends one CSV line with its '\n'.

@@ -30,7 +30,7 @@ class Calibrator {
  private:
   InstrumentConfig config_;
   std::array<Eigen::Matrix3d, 2> axes_inverse_;  // U_s⁻¹
-  Eigen::Matrix3d fixed_box_to_station_;          // used when the tilt is fixed or M explicit
+  Eigen::Matrix3d fixed_box_to_station_;         // used when the tilt is fixed or M explicit
   bool fixed_orientation_ = false;
   Eigen::Matrix3d acc_to_box_;  // B_exp (Eq. 9)
   double cos_azimuth_ = 1, sin_azimuth_ = 0;

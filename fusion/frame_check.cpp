@@ -11,29 +11,38 @@ namespace moura {
 
 std::string_view to_string(AxisReason r) {
   switch (r) {
-    case AxisReason::adc_range: return "adc_range";
-    case AxisReason::saturated: return "saturated";
-    case AxisReason::symmetry: return "symmetry";
-    case AxisReason::spike: return "spike";
+    case AxisReason::adc_range:
+      return "adc_range";
+    case AxisReason::saturated:
+      return "saturated";
+    case AxisReason::symmetry:
+      return "symmetry";
+    case AxisReason::spike:
+      return "spike";
   }
   return "?";
 }
 
 std::string_view to_string(FrameDrop d) {
   switch (d) {
-    case FrameDrop::none: return "none";
-    case FrameDrop::malformed: return "malformed";
-    case FrameDrop::crc: return "crc";
-    case FrameDrop::repeat: return "repeat";
-    case FrameDrop::time_backwards: return "time_backwards";
+    case FrameDrop::none:
+      return "none";
+    case FrameDrop::malformed:
+      return "malformed";
+    case FrameDrop::crc:
+      return "crc";
+    case FrameDrop::repeat:
+      return "repeat";
+    case FrameDrop::time_backwards:
+      return "time_backwards";
   }
   return "?";
 }
 
 std::uint64_t FrameCheckStats::transmission_errors(int a) const {
   const auto& r = axis[static_cast<std::size_t>(a)];
-  return r[static_cast<std::size_t>(AxisReason::adc_range)] + r[static_cast<std::size_t>(AxisReason::symmetry)] +
-         r[static_cast<std::size_t>(AxisReason::spike)];
+  return r[static_cast<std::size_t>(AxisReason::adc_range)] +
+         r[static_cast<std::size_t>(AxisReason::symmetry)] + r[static_cast<std::size_t>(AxisReason::spike)];
 }
 
 RollingMedian::RollingMedian(int capacity)
@@ -201,7 +210,8 @@ FrameVerdict FrameChecker::push(const RawFrame& f) {
         bad = false;
       }
       if (bad) {
-        if (std::isfinite(output)) bad = !reseed(s, output, common);  // re-seeding puts this frame in the window too
+        if (std::isfinite(output))
+          bad = !reseed(s, output, common);  // re-seeding puts this frame in the window too
       } else {
         s.output.push(output);
         s.common_mode.push(common);

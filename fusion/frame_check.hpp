@@ -3,8 +3,9 @@
 //  frame counter, time not increasing. A sequence gap is counted and flagged; the frame is kept.
 //  One axis alone: a value beyond the ADC's range, a saturated ADC, a broken SET/RESET symmetry (the
 //  common mode (SET + RESET)/2 off its recent median), a spike (the axis's projection p_i, Eq. 18
-//  inverted with its coil removed, off its recent median). "Off" is robust: more than k · 1.4826 · MAD over a short window, and more
-//  than a floor. A run of consistent rejections is a real step: the window is re-seeded with it.
+//  inverted with its coil removed, off its recent median). "Off" is robust: more than k · 1.4826 · MAD over a
+//  short window, and more than a floor. A run of consistent rejections is a real step: the window is
+//  re-seeded with it.
 // A small stateful class: push() each frame in order, stats() at any time.
 #pragma once
 
@@ -42,9 +43,9 @@ struct FrameCheckStats {
 
 struct FrameVerdict {
   FrameDrop drop = FrameDrop::none;
-  std::uint32_t suppressed = 0;  // bit i: axis i suppressed as a transmission error
-  std::uint32_t saturated = 0;   // bit i: axis i saturated
-  std::uint32_t flags = 0;       // sample_flag bits (suppressed, saturated, coil active, gap)
+  std::uint32_t suppressed = 0;                 // bit i: axis i suppressed as a transmission error
+  std::uint32_t saturated = 0;                  // bit i: axis i saturated
+  std::uint32_t flags = 0;                      // sample_flag bits (suppressed, saturated, coil active, gap)
   std::array<AxisReason, kAxisCount> reason{};  // why, where a bit is set
 };
 

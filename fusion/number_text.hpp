@@ -20,8 +20,8 @@ inline void append_integer(std::string& out, std::int64_t v) {
 namespace detail {
 
 inline constexpr double kPow10[] = {1, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9};
-inline constexpr std::uint64_t kPow10Int[] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000,
-                                              1000000000};
+inline constexpr std::uint64_t kPow10Int[] = {1,      10,      100,      1000,      10000,
+                                              100000, 1000000, 10000000, 100000000, 1000000000};
 
 inline char* put_digits(char* p, std::uint64_t v, int width) {  // exactly `width` digits, right to left
   for (int i = width - 1; i >= 0; --i) {
@@ -97,16 +97,26 @@ inline char* write_fixed(char* p, double v, bool trim) {
 
 inline char* write_fixed(char* p, double v, int decimals, bool trim) {
   switch (decimals) {
-    case 0: return write_fixed<0>(p, v, trim);
-    case 1: return write_fixed<1>(p, v, trim);
-    case 2: return write_fixed<2>(p, v, trim);
-    case 3: return write_fixed<3>(p, v, trim);
-    case 4: return write_fixed<4>(p, v, trim);
-    case 5: return write_fixed<5>(p, v, trim);
-    case 6: return write_fixed<6>(p, v, trim);
-    case 7: return write_fixed<7>(p, v, trim);
-    case 8: return write_fixed<8>(p, v, trim);
-    default: return write_fixed<9>(p, v, trim);
+    case 0:
+      return write_fixed<0>(p, v, trim);
+    case 1:
+      return write_fixed<1>(p, v, trim);
+    case 2:
+      return write_fixed<2>(p, v, trim);
+    case 3:
+      return write_fixed<3>(p, v, trim);
+    case 4:
+      return write_fixed<4>(p, v, trim);
+    case 5:
+      return write_fixed<5>(p, v, trim);
+    case 6:
+      return write_fixed<6>(p, v, trim);
+    case 7:
+      return write_fixed<7>(p, v, trim);
+    case 8:
+      return write_fixed<8>(p, v, trim);
+    default:
+      return write_fixed<9>(p, v, trim);
   }
 }
 

@@ -13,9 +13,9 @@ namespace moura {
 namespace {
 
 constexpr std::array<std::string_view, kRawFrameColumns> kColumnNames{
-    "time_utc", "seq",    "x1_set", "x1_reset", "y1_set", "y1_reset", "z1_set",  "z1_reset", "x2_set",
-    "x2_reset", "y2_set", "y2_reset", "z2_set", "z2_reset", "vreg",   "tmp1",    "tmp2",     "acc_x",
-    "acc_y",    "acc_z",  "coil_x1", "coil_y1", "coil_z1", "coil_x2", "coil_y2", "coil_z2", "crc"};
+    "time_utc", "seq",    "x1_set",   "x1_reset", "y1_set",   "y1_reset", "z1_set",  "z1_reset", "x2_set",
+    "x2_reset", "y2_set", "y2_reset", "z2_set",   "z2_reset", "vreg",     "tmp1",    "tmp2",     "acc_x",
+    "acc_y",    "acc_z",  "coil_x1",  "coil_y1",  "coil_z1",  "coil_x2",  "coil_y2", "coil_z2",  "crc"};
 
 std::string_view strip_cr(std::string_view line) {
   if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
@@ -77,7 +77,8 @@ std::optional<FrameError> check_raw_frame_header(std::string_view line) {
                         false};
     if (comma == std::string_view::npos) {
       if (k + 1 < kRawFrameColumns)
-        return FrameError{line.size() + 1, "", "header ends after " + std::to_string(k + 1) + " columns", false};
+        return FrameError{line.size() + 1, "", "header ends after " + std::to_string(k + 1) + " columns",
+                          false};
       break;
     }
     pos = comma + 1;
@@ -130,8 +131,9 @@ std::optional<FrameError> parse_raw_frame(std::string_view line, RawFrame& out) 
     if (!parse_finite(field[static_cast<std::size_t>(fr)], out.reset[ai]))
       return at(start[static_cast<std::size_t>(fr)] + 1, fr, "not a number of ADC counts");
   }
-  double* const scalars[] = {&out.vreg, &out.tmp1, &out.tmp2, &out.acc[0], &out.acc[1], &out.acc[2],
-                             &out.coil[0], &out.coil[1], &out.coil[2], &out.coil[3], &out.coil[4], &out.coil[5]};
+  double* const scalars[] = {&out.vreg,    &out.tmp1,    &out.tmp2,    &out.acc[0],
+                             &out.acc[1],  &out.acc[2],  &out.coil[0], &out.coil[1],
+                             &out.coil[2], &out.coil[3], &out.coil[4], &out.coil[5]};
   for (int k = 14; k <= 25; ++k) {
     const auto i = static_cast<std::size_t>(k);
     if (!parse_finite(field[i], *scalars[k - 14])) return at(start[i] + 1, k, "not a finite number");

@@ -25,9 +25,9 @@ struct RawFrame {
   // ADC counts after the SET and the RESET pulse, axes X1 Y1 Z1 X2 Y2 Z2. Kept as double: an
   // instrument (or another simulator) may send fractional counts; the ADC range check judges them.
   std::array<double, kAxisCount> set{}, reset{};
-  double vreg = 0;            // V
-  double tmp1 = 0, tmp2 = 0;  // °C, raw readings of TMP1 and TMP2
-  Vector3 acc{};              // g, accelerometer frame {ACC}
+  double vreg = 0;                        // V
+  double tmp1 = 0, tmp2 = 0;              // °C, raw readings of TMP1 and TMP2
+  Vector3 acc{};                          // g, accelerometer frame {ACC}
   std::array<double, kAxisCount> coil{};  // nT commanded to each offset coil, 0 when off
   bool has_crc = false;
 };

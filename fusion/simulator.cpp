@@ -32,7 +32,8 @@ double Simulator::model_temperature(int sensor, TimeNs t) const {
   return sensor == 0 ? t1 : t1 + c.sensor2_minus_sensor1_c;
 }
 
-SimulatedFrame Simulator::next(TimeNs t, const Vector3& field, std::optional<std::pair<double, double>> temps) {
+SimulatedFrame Simulator::next(TimeNs t, const Vector3& field,
+                               std::optional<std::pair<double, double>> temps) {
   SimulatedFrame out;
   out.field = field;
   RawFrame& f = out.frame;
@@ -115,7 +116,9 @@ void Simulator::append_lines(std::string& out, const SimulatedFrame& f) {
     // Change one digit of the counts (the line still parses; only its CRC can tell).
     const std::size_t first_comma = out.find(',', start);
     const std::size_t crc_comma = out.rfind(',', out.size() - 2);
-    std::size_t pos = first_comma + 1 + static_cast<std::size_t>(uniform_(rng_) * static_cast<double>(crc_comma - first_comma - 1));
+    std::size_t pos =
+        first_comma + 1 +
+        static_cast<std::size_t>(uniform_(rng_) * static_cast<double>(crc_comma - first_comma - 1));
     while (pos < crc_comma && (out[pos] < '0' || out[pos] > '9'))
       ++pos;
     if (pos < crc_comma) out[pos] = out[pos] == '9' ? '0' : static_cast<char>(out[pos] + 1);

@@ -21,11 +21,11 @@ namespace moura {
 
 struct SimulatedFrame {
   RawFrame frame;
-  Vector3 field{};                 // the true field, station frame (nT)
-  std::uint32_t corrupted = 0;     // bit i: a transmission error was put into axis i
-  bool crc_damaged = false;        // the line is damaged after its CRC was computed
-  bool repeated = false;           // the line is sent twice
-  bool lost = false;               // the frame never arrives (its counter is skipped)
+  Vector3 field{};              // the true field, station frame (nT)
+  std::uint32_t corrupted = 0;  // bit i: a transmission error was put into axis i
+  bool crc_damaged = false;     // the line is damaged after its CRC was computed
+  bool repeated = false;        // the line is sent twice
+  bool lost = false;            // the frame never arrives (its counter is skipped)
 };
 
 class Simulator {

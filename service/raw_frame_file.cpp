@@ -2,8 +2,8 @@
 
 #include <condition_variable>
 #include <cstring>
-#include <memory>
 #include <deque>
+#include <memory>
 #include <mutex>
 #include <thread>
 #include <vector>
@@ -72,7 +72,8 @@ RawFrameReadResult read_raw_frames(const std::string& path, const RawFrameSink& 
     if (buf.size() > kChunk && held < kChunk / 2) buf.resize(kChunk);
   }
   if (!use_stdin) std::fclose(f);
-  if (!r.error && !header_seen) r.error = Error{name, 1, 1, "", "empty file: the raw frame CSV v1 header is missing"};
+  if (!r.error && !header_seen)
+    r.error = Error{name, 1, 1, "", "empty file: the raw frame CSV v1 header is missing"};
   return r;
 }
 
@@ -158,7 +159,9 @@ RawFrameReadResult read_raw_frames_threaded(const std::string& path, const RawFr
         batch->frames.reserve(kBatchFrames);
       }
     };
-    fill.on_bad_line = [&](const Error& e, bool crc) { batch->bad.push_back({batch->frames.size(), e, crc}); };
+    fill.on_bad_line = [&](const Error& e, bool crc) {
+      batch->bad.push_back({batch->frames.size(), e, crc});
+    };
     result = read_raw_frames(path, fill);
     queue.put_full(std::move(batch));
     queue.finish();

@@ -58,7 +58,8 @@ bool load_reference(const std::vector<std::string>& paths, std::vector<Reference
     return false;
   }
   iaga::XyzConverter conv;
-  if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path, conv)) {
+  if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path,
+                                        conv)) {
     fmt::print(stderr, "{}\n", e->to_string());
     return false;
   }
@@ -111,7 +112,8 @@ bool load_temperatures(const std::string& path, TemperatureSeries& out) {
         t_ok = true;
       }
     char* end = nullptr;
-    const std::string a(c2 == s.npos ? "" : s.substr(c1 + 1, c2 - c1 - 1)), b(c2 == s.npos ? "" : s.substr(c2 + 1));
+    const std::string a(c2 == s.npos ? "" : s.substr(c1 + 1, c2 - c1 - 1)),
+        b(c2 == s.npos ? "" : s.substr(c2 + 1));
     const double t1 = std::strtod(a.c_str(), &end);
     const bool a_ok = !a.empty() && *end == 0;
     const double t2 = std::strtod(b.c_str(), &end);
@@ -231,12 +233,16 @@ int run_simulate(const SimulateOptions& o) {
     fmt::print(stderr, "{}: write failed\n", o.out);
     return kFailure;
   }
-  if (skipped) fmt::print(stderr, "note: {} frame times fell in gaps of the reference and were not simulated\n", skipped);
+  if (skipped)
+    fmt::print(stderr, "note: {} frame times fell in gaps of the reference and were not simulated\n",
+               skipped);
   return kOk;
 }
 
 void print_stats(std::FILE* to, const FrameCheckStats& s) {
-  const auto pct = [&](std::uint64_t n) { return s.frames ? 100.0 * static_cast<double>(n) / static_cast<double>(s.frames) : 0.0; };
+  const auto pct = [&](std::uint64_t n) {
+    return s.frames ? 100.0 * static_cast<double>(n) / static_cast<double>(s.frames) : 0.0;
+  };
   fmt::print(to, "Transmission errors per axis (the paper's Table 13), {} frames checked\n", s.frames);
   fmt::print(to, "{:<6}{:>12}{:>12}\n", "axis", "sensor 1", "sensor 2");
   for (int c = 0; c < 3; ++c)
@@ -258,8 +264,8 @@ void print_stats(std::FILE* to, const FrameCheckStats& s) {
              s.lines, s.malformed, s.crc, s.repeat, s.time_backwards, s.gaps, s.frames_missing);
 }
 
-int run_calibrate(const std::string& config_path, const std::string& in, const std::string& out_path, bool stats,
-                  int threads) {
+int run_calibrate(const std::string& config_path, const std::string& in, const std::string& out_path,
+                  bool stats, int threads) {
   Config config;
   if (!load(config_path, config)) return kBadInput;
   const Calibrator calibrator(config.instrument);
@@ -292,7 +298,8 @@ int run_calibrate(const std::string& config_path, const std::string& in, const s
   };
   // Two threads: the file is read and parsed while the frames before are checked, calibrated, written.
   const RawFrameReadResult r = threads > 1 ? read_raw_frames_threaded(in, sink) : read_raw_frames(in, sink);
-  if (bad_lines > kShownBadLines) fmt::print(stderr, "... and {} more bad lines\n", bad_lines - kShownBadLines);
+  if (bad_lines > kShownBadLines)
+    fmt::print(stderr, "... and {} more bad lines\n", bad_lines - kShownBadLines);
   if (!r) {
     fmt::print(stderr, "{}\n", r.error->to_string());
     out.close();
@@ -312,26 +319,34 @@ void add_instrument_commands(CLI::App& app, int& exit_code) {
   CLI::App* config = app.add_subcommand("config", "configuration tools");
   config->require_subcommand(1);
   auto config_file = std::make_shared<std::string>();
-  CLI::App* check = config->add_subcommand("check", "validate a configuration and print the effective one (TOML)");
+  CLI::App* check =
+      config->add_subcommand("check", "validate a configuration and print the effective one (TOML)");
   check->add_option("file", *config_file, "TOML configuration")->required();
   check->callback([config_file, &exit_code] { exit_code = run_config_check(*config_file); });
 
   auto so = std::make_shared<SimulateOptions>();
   CLI::App* sim = app.add_subcommand(
       "simulate", "raw frames (CSV v1) from a reference field through the instrument model of the config");
-  sim->add_option("--config", so->config, "the TRUE instrument and the [simulator] settings (TOML)")->required();
-  sim->add_option("--reference", so->reference, "IAGA-2002 files (X Y Z from any orientation); "
-                                                "without them a synthetic quiet day (and storm) from [simulator.field]")
+  sim->add_option("--config", so->config, "the TRUE instrument and the [simulator] settings (TOML)")
+      ->required();
+  sim->add_option("--reference", so->reference,
+                  "IAGA-2002 files (X Y Z from any orientation); "
+                  "without them a synthetic quiet day (and storm) from [simulator.field]")
       ->check(CLI::ExistingFile);
   sim->add_option("--out", so->out, "raw frame CSV v1 output ('-' for stdout)")->required();
-  sim->add_option("--truth", so->truth, "also write the true field and the injected errors of each frame (CSV)");
-  sim->add_option("--temperature", so->temperature, "TMP1/TMP2 series, CSV time_utc,tmp1,tmp2 (else the daily model)")
+  sim->add_option("--truth", so->truth,
+                  "also write the true field and the injected errors of each frame (CSV)");
+  sim->add_option("--temperature", so->temperature,
+                  "TMP1/TMP2 series, CSV time_utc,tmp1,tmp2 (else the daily model)")
       ->check(CLI::ExistingFile);
   sim->add_option("--rate", so->rate, "frames per second (overrides simulator.rate_hz)");
   sim->add_option("--seed", so->seed, "random seed (overrides simulator.seed)");
-  sim->add_option("--errors", so->errors, "transmission-error fraction of every axis (default: Table 13's rates)");
-  sim->add_option("--start", so->start, "first frame time, ISO 8601 (default: simulator.start or the reference's)");
-  sim->add_option("--duration", so->duration, "seconds to simulate (default: simulator.duration_s or the reference's)");
+  sim->add_option("--errors", so->errors,
+                  "transmission-error fraction of every axis (default: Table 13's rates)");
+  sim->add_option("--start", so->start,
+                  "first frame time, ISO 8601 (default: simulator.start or the reference's)");
+  sim->add_option("--duration", so->duration,
+                  "seconds to simulate (default: simulator.duration_s or the reference's)");
   sim->callback([so, &exit_code] { exit_code = run_simulate(*so); });
 
   struct CalibrateOptions {
@@ -345,9 +360,11 @@ void add_instrument_commands(CLI::App& app, int& exit_code) {
   cal->add_option("--in", co->in, "raw frame CSV v1 ('-' for stdin)")->required();
   cal->add_option("--out", co->out, "calibrated CSV ('-' for stdout)")->required();
   cal->add_flag("--stats", co->stats, "print the transmission errors found (Table 13 form)");
-  cal->add_option("--threads", co->threads, "1: all on one thread; 2 (default): reading and parsing on a second one")
+  cal->add_option("--threads", co->threads,
+                  "1: all on one thread; 2 (default): reading and parsing on a second one")
       ->check(CLI::Range(1, 2));
-  cal->callback([co, &exit_code] { exit_code = run_calibrate(co->config, co->in, co->out, co->stats, co->threads); });
+  cal->callback(
+      [co, &exit_code] { exit_code = run_calibrate(co->config, co->in, co->out, co->stats, co->threads); });
 }
 
 }  // namespace moura::cli

@@ -30,7 +30,9 @@ struct Stat {
     ++n;
   }
   double mean() const { return n ? sum / static_cast<double>(n) : NAN; }
-  double sd() const { return n ? std::sqrt(std::max(0.0, sum2 / static_cast<double>(n) - mean() * mean())) : NAN; }
+  double sd() const {
+    return n ? std::sqrt(std::max(0.0, sum2 / static_cast<double>(n) - mean() * mean())) : NAN;
+  }
 };
 
 struct Residuals {
@@ -82,17 +84,17 @@ Residuals run(const InstrumentConfig& truth, const InstrumentConfig& calibration
 }
 
 void report(const char* what, const Residuals& r) {
-  std::printf("%s: %zu frames (%zu with a coil on, %zu with an axis suppressed)\n", what, r.frames, r.coil_frames,
-              r.suppressed_frames);
+  std::printf("%s: %zu frames (%zu with a coil on, %zu with an axis suppressed)\n", what, r.frames,
+              r.coil_frames, r.suppressed_frames);
   for (int s = 0; s < 2; ++s)
     for (int i = 0; i < 3; ++i) {
       const Stat& st = r.b[static_cast<std::size_t>(s)][static_cast<std::size_t>(i)];
-      std::printf("  sensor %d %c: mean %+.3f nT, sd %.3f nT, max %.3f nT\n", s + 1, "NED"[i], st.mean(), st.sd(),
-                  st.max);
+      std::printf("  sensor %d %c: mean %+.3f nT, sd %.3f nT, max %.3f nT\n", s + 1, "NED"[i], st.mean(),
+                  st.sd(), st.max);
     }
   for (int i = 0; i < 3; ++i)
-    std::printf("  gradient %c: mean %+.3f nT/m, sd %.3f nT/m\n", "NED"[i], r.gradient[static_cast<std::size_t>(i)].mean(),
-                r.gradient[static_cast<std::size_t>(i)].sd());
+    std::printf("  gradient %c: mean %+.3f nT/m, sd %.3f nT/m\n", "NED"[i],
+                r.gradient[static_cast<std::size_t>(i)].mean(), r.gradient[static_cast<std::size_t>(i)].sd());
 }
 
 // Within the noise: Table 2's 0.85 nT/√Hz at 1 Hz is σ = 0.6 nT per m_i, the ADC's count adds 0.45 nT,
@@ -164,10 +166,10 @@ TEST(CalibrationRoundTrip, ExplicitMatricesAndFixedTiltGiveTheFieldBack) {
   c.tilt.alpha_deg = 3;
   c.tilt.beta_deg = -2;
   c.orientation.kind = OrientationConfig::Kind::matrix;
-  c.orientation.box_to_station = from_eigen(
-      (Eigen::AngleAxisd(-25 * kDeg, Eigen::Vector3d::UnitZ()) * Eigen::AngleAxisd(-2 * kDeg, Eigen::Vector3d::UnitY()) *
-       Eigen::AngleAxisd(3 * kDeg, Eigen::Vector3d::UnitX()))
-          .toRotationMatrix());
+  c.orientation.box_to_station = from_eigen((Eigen::AngleAxisd(-25 * kDeg, Eigen::Vector3d::UnitZ()) *
+                                             Eigen::AngleAxisd(-2 * kDeg, Eigen::Vector3d::UnitY()) *
+                                             Eigen::AngleAxisd(3 * kDeg, Eigen::Vector3d::UnitX()))
+                                                .toRotationMatrix());
   const Residuals r = run(c, c, quiet_simulator(), quiet_day, 21600);
   report("explicit axes and box-to-station matrices, fixed tilt", r);
   expect_within_noise(r);
@@ -180,7 +182,7 @@ TEST(CalibrationRoundTrip, GradientOfAUniformFieldIsZeroWithinTheNoise) {
     const Stat& g = r.gradient[i];
     const double expected_sd =
         std::hypot(r.b[0][i].sd(), r.b[1][i].sd()) / qm.gradiometer_baseline_m;  // independent noises
-    EXPECT_LT(std::abs(g.mean()), 1.5) << "component " << i;  // nT/m; σ/√n ≈ 0.12
+    EXPECT_LT(std::abs(g.mean()), 1.5) << "component " << i;                     // nT/m; σ/√n ≈ 0.12
     EXPECT_NEAR(g.sd(), expected_sd, 0.2 * expected_sd) << "component " << i;
   }
 }

@@ -15,7 +15,8 @@ namespace {
 
 struct Detection {
   std::array<std::uint64_t, kAxisCount> injected{}, found{}, false_suppressed{}, clean{};
-  double rate(const std::array<std::uint64_t, kAxisCount>& a, const std::array<std::uint64_t, kAxisCount>& b) const {
+  double rate(const std::array<std::uint64_t, kAxisCount>& a,
+              const std::array<std::uint64_t, kAxisCount>& b) const {
     std::uint64_t x = 0, y = 0;
     for (int i = 0; i < kAxisCount; ++i) {
       x += a[static_cast<std::size_t>(i)];
@@ -68,18 +69,21 @@ TEST(FrameCheck, Table13RatesAreFoundAndCounted) {
     false_count += d.false_suppressed[static_cast<std::size_t>(i)];
     clean += d.clean[static_cast<std::size_t>(i)];
   }
-  std::printf("Table 13 rates, 1 day at 1 Hz: %llu of %llu injected errors found (%.4f), %llu of %llu clean "
-              "axis-frames suppressed\n",
-              static_cast<unsigned long long>(found), static_cast<unsigned long long>(injected), detection,
-              static_cast<unsigned long long>(false_count), static_cast<unsigned long long>(clean));
+  std::printf(
+      "Table 13 rates, 1 day at 1 Hz: %llu of %llu injected errors found (%.4f), %llu of %llu clean "
+      "axis-frames suppressed\n",
+      static_cast<unsigned long long>(found), static_cast<unsigned long long>(injected), detection,
+      static_cast<unsigned long long>(false_count), static_cast<unsigned long long>(clean));
   EXPECT_GT(detection, 0.995);
   EXPECT_LT(false_rate, 1e-4);
   // The Table 13-like counts come out near the rates that were put in (0.20, 0, 0.35, 0, 4.2, 4.2 %).
   const double expected[kAxisCount] = {0.0020, 0.0, 0.0035, 0.0, 0.042, 0.042};
   for (int i = 0; i < kAxisCount; ++i) {
-    const double found = static_cast<double>(stats.transmission_errors(i) +
-                                              stats.axis[static_cast<std::size_t>(i)][static_cast<std::size_t>(AxisReason::saturated)]) /
-                         static_cast<double>(stats.frames);
+    const double found =
+        static_cast<double>(
+            stats.transmission_errors(i) +
+            stats.axis[static_cast<std::size_t>(i)][static_cast<std::size_t>(AxisReason::saturated)]) /
+        static_cast<double>(stats.frames);
     EXPECT_NEAR(found, expected[i], 0.1 * expected[i] + 2e-4) << kAxisNames[static_cast<std::size_t>(i)];
   }
 }
@@ -126,7 +130,7 @@ TEST(FrameCheck, RepeatsAndTimeGoingBackAreDroppedGapsCounted) {
   const FrameVerdict v = c.push(plain(14, 200));
   EXPECT_EQ(v.drop, FrameDrop::none);
   EXPECT_TRUE(v.flags & sample_flag::kSequenceGap);
-  EXPECT_EQ(c.push(plain(0xFFFFFFFFu, 300)).drop, FrameDrop::none);  // a restart: a gap of unknown size
+  EXPECT_EQ(c.push(plain(0xFFFFFFFFu, 300)).drop, FrameDrop::none);        // a restart: a gap of unknown size
   EXPECT_EQ(c.push(plain(0, 400)).flags & sample_flag::kSequenceGap, 0u);  // the counter wraps
   EXPECT_EQ(c.stats().repeat, 1u);
   EXPECT_EQ(c.stats().time_backwards, 1u);
@@ -137,7 +141,7 @@ TEST(FrameCheck, RepeatsAndTimeGoingBackAreDroppedGapsCounted) {
 TEST(FrameCheck, OutOfRangeAndSaturatedAxesAreSuppressedAlone) {
   FrameChecker c(test::paper_instrument());
   RawFrame f = plain(1, 1);
-  f.set[1] = 40000;   // beyond a 16-bit ADC
+  f.set[1] = 40000;     // beyond a 16-bit ADC
   f.reset[4] = -32100;  // at the rail
   const FrameVerdict v = c.push(f);
   EXPECT_EQ(v.suppressed, 1u << 1);

@@ -11,8 +11,8 @@ namespace moura::test {
 
 inline Matrix3 paper_b_exp() {
   const double s = std::sqrt(2.0);
-  const double b[3][3] = {{s / 2, 0.5, 0.5}, {-s / 2, 0.5, 0.5}, {0, -s / 2, s / 2}};      // Eq. 6
-  const double r[3][3] = {{0.9995, -0.0309, 0}, {0.0309, 0.9995, 0}, {0, 0, 1}};          // Eq. 9, R_ε
+  const double b[3][3] = {{s / 2, 0.5, 0.5}, {-s / 2, 0.5, 0.5}, {0, -s / 2, s / 2}};  // Eq. 6
+  const double r[3][3] = {{0.9995, -0.0309, 0}, {0.0309, 0.9995, 0}, {0, 0, 1}};       // Eq. 9, R_ε
   Matrix3 m{};
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
@@ -26,10 +26,10 @@ inline TiltConfig paper_tilt() {
   t.mode = TiltConfig::Mode::accelerometer;
   t.fit = TiltConfig::Fit::linear;
   t.acc_to_box = paper_b_exp();
-  t.alpha_linear = {0, 0.9179, 6.0237};          // Eq. 14
-  t.beta_linear = {0, -1.0226, -20.1347};        // Eq. 15
-  t.alpha_polynomial = {-0.0012, 0.8921, 6.5543};  // Eq. 16
-  t.beta_polynomial = {0.0038, -0.8656, -20.3296}; // Eq. 17
+  t.alpha_linear = {0, 0.9179, 6.0237};             // Eq. 14
+  t.beta_linear = {0, -1.0226, -20.1347};           // Eq. 15
+  t.alpha_polynomial = {-0.0012, 0.8921, 6.5543};   // Eq. 16
+  t.beta_polynomial = {0.0038, -0.8656, -20.3296};  // Eq. 17
   t.gravity_correction = {0.95179, -0.0053406, 0.00012757, 0, 0};
   return t;
 }

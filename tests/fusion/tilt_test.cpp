@@ -5,8 +5,8 @@
 #include <cmath>
 #include <numbers>
 
-#include "fusion/instrument_model.hpp"
 #include "fusion/instrument_fixture.hpp"
+#include "fusion/instrument_model.hpp"
 
 namespace moura {
 namespace {
@@ -47,7 +47,8 @@ TEST(Tilt, Table8ModulusIsTheRowsAccColumn) {
   TiltConfig t = test::paper_tilt();
   t.gravity_correction = {1, 0, 0, 0, 0};
   for (const Table8Row& r : kTable8)
-    EXPECT_NEAR(tilt_from_accelerometer(t, {r.acc_x, r.acc_y, r.acc_z}).g, r.acc_g, 2e-4);  // B_exp ≈ orthonormal
+    EXPECT_NEAR(tilt_from_accelerometer(t, {r.acc_x, r.acc_y, r.acc_z}).g, r.acc_g,
+                2e-4);  // B_exp ≈ orthonormal
 }
 
 // The quadratic gravity correction shipped in config/moura-qm.toml is the least-squares fit of

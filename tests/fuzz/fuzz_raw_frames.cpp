@@ -29,7 +29,8 @@ bool same(const moura::RawFrame& a, const moura::RawFrame& b) {
   const auto near = [](double x, double y, double tol) { return std::abs(x - y) <= tol * (1 + std::abs(x)); };
   if (a.time != b.time || a.seq != b.seq) return false;
   for (std::size_t i = 0; i < 6; ++i)
-    if (!near(a.set[i], b.set[i], 1e-3) || !near(a.reset[i], b.reset[i], 1e-3) || !near(a.coil[i], b.coil[i], 1e-3))
+    if (!near(a.set[i], b.set[i], 1e-3) || !near(a.reset[i], b.reset[i], 1e-3) ||
+        !near(a.coil[i], b.coil[i], 1e-3))
       return false;
   return true;
 }

@@ -28,9 +28,11 @@ TEST(Config, ShippedQmHoldsTable5) {
   const double gain[6] = {0.910, 0.902, 0.832, 0.815, 0.807, 0.783};
   const double dgain[6] = {-0.00370, -0.00382, -0.00384, -0.00591, -0.00621, -0.00616};
   const double offset[6] = {764, -1130, 1582, 1107, -538, 1427};
-  const double doffset[6] = {-0.0037, -0.00450, -0.00352, -0.00200, -0.00794, -0.0379};  // Z2 kept (erratum 4)
+  const double doffset[6] = {-0.0037,  -0.00450, -0.00352,
+                             -0.00200, -0.00794, -0.0379};  // Z2 kept (erratum 4)
   for (int i = 0; i < 6; ++i) {
-    const AxisCalibration& a = in.sensor[static_cast<std::size_t>(i / 3)].axis[static_cast<std::size_t>(i % 3)];
+    const AxisCalibration& a =
+        in.sensor[static_cast<std::size_t>(i / 3)].axis[static_cast<std::size_t>(i % 3)];
     EXPECT_EQ(a.gain, gain[i]) << kAxisNames[static_cast<std::size_t>(i)];
     EXPECT_EQ(a.gain_drift_per_c, dgain[i]);
     EXPECT_EQ(a.offset_nt, offset[i]);
@@ -160,7 +162,8 @@ struct BadCase {
 TEST(Config, BadConfigsGiveLocatedErrors) {
   const std::string good = test::read_all(kQm);
   const BadCase cases[] = {
-      {"typo", "gain_drift_per_c = -0.00370", "gain_drift_perc = -0.00370", "sensor1.x.gain_drift_perc", "unknown key"},
+      {"typo", "gain_drift_per_c = -0.00370", "gain_drift_perc = -0.00370", "sensor1.x.gain_drift_perc",
+       "unknown key"},
       {"unknown section", "[frame_check]", "[frame_checks]", "frame_checks", "unknown key"},
       {"missing", "gain = 0.910                    # Table 5, X1\n", "", "sensor1.x.gain", "missing"},
       {"type", "offset_nt = 764 ", "offset_nt = \"764\" ", "sensor1.x.offset_nt", "must be a number"},
@@ -170,8 +173,8 @@ TEST(Config, BadConfigsGiveLocatedErrors) {
        "sensor1.table7.xy", "contradict"},
       {"matrix shape", "[-0.0218496, -0.7067532, 0.7071068]]", "[-0.0218496, -0.7067532]]", "tilt.acc_to_box",
        "row 3"},
-      {"both orientations", "azimuth_deg = 0.0", "azimuth_deg = 0.0\nbox_to_station = [[1,0,0],[0,1,0],[0,0,1]]",
-       "orientation", "exactly one"},
+      {"both orientations", "azimuth_deg = 0.0",
+       "azimuth_deg = 0.0\nbox_to_station = [[1,0,0],[0,1,0],[0,0,1]]", "orientation", "exactly one"},
       {"rate", "rate_hz = 1.0", "rate_hz = 0", "simulator.rate_hz", "positive"},
       {"time", "start = \"2013-02-21T00:00:00Z\"", "start = \"21/02/2013\"", "simulator.start", "ISO 8601"},
       {"syntax", "[simulator.field]", "[simulator.field", "", ""},
@@ -196,7 +199,8 @@ TEST(Config, UnknownKeyIsLocatedOnItsLine) {
   Config out;
   const ConfigResult r = parse_config("[instrument]\nname = \"x\"\nnmae = \"y\"\n", "t.toml", out);
   ASSERT_FALSE(r);
-  EXPECT_EQ(r.error->to_string(), "t.toml:3:1: instrument.nmae: unknown key (see docs/config.md for the schema)");
+  EXPECT_EQ(r.error->to_string(),
+            "t.toml:3:1: instrument.nmae: unknown key (see docs/config.md for the schema)");
 }
 
 TEST(Config, MissingFileIsAnError) {

@@ -59,9 +59,10 @@ TEST(InstrumentCli, BadConfigExitsTwoWithALocatedError) {
 // The field comes back within the noise through the files, and Table 13's errors are counted.
 TEST(InstrumentCli, SimulateThenCalibrateGivesTheFieldBack) {
   test::TempDir dir;
-  const auto sim = test::run_moura("simulate --config '" + kQm + "' --out '" + (dir / "raw.csv").string() +
-                                       "' --truth '" + (dir / "truth.csv").string() + "' --duration 7200 --seed 7",
-                                   dir);
+  const auto sim =
+      test::run_moura("simulate --config '" + kQm + "' --out '" + (dir / "raw.csv").string() + "' --truth '" +
+                          (dir / "truth.csv").string() + "' --duration 7200 --seed 7",
+                      dir);
   ASSERT_EQ(sim.exit_code, 0) << sim.err;
   const auto cal = test::run_moura("calibrate --config '" + kQm + "' --in '" + (dir / "raw.csv").string() +
                                        "' --out '" + (dir / "cal.csv").string() + "' --stats",
@@ -89,7 +90,8 @@ TEST(InstrumentCli, SimulateThenCalibrateGivesTheFieldBack) {
         continue;
       }
       for (int k = 0; k < 3; ++k) {
-        const double d = std::stod(row[static_cast<std::size_t>(2 + 3 * s + k)]) - std::stod(t[static_cast<std::size_t>(2 + k)]);
+        const double d = std::stod(row[static_cast<std::size_t>(2 + 3 * s + k)]) -
+                         std::stod(t[static_cast<std::size_t>(2 + k)]);
         sum2[s] += d * d;
         ++n[s];
       }
@@ -99,8 +101,8 @@ TEST(InstrumentCli, SimulateThenCalibrateGivesTheFieldBack) {
   // averaged over 300 s by the shipped [tilt] smoothing_s: about 1 nT more than Table 2's noise.
   for (int s = 0; s < 2; ++s) {
     const double rms = std::sqrt(sum2[s] / static_cast<double>(n[s]));
-    std::printf("sensor %d: rms %.2f nT over %zu components, %zu frames with an axis suppressed\n", s + 1, rms, n[s],
-                empty[s]);
+    std::printf("sensor %d: rms %.2f nT over %zu components, %zu frames with an axis suppressed\n", s + 1,
+                rms, n[s], empty[s]);
     EXPECT_LT(rms, 3.0);
   }
   EXPECT_GT(empty[1], empty[0]);  // Table 13: sensor 2's Y and Z fail most
@@ -177,11 +179,12 @@ amplitude_c = 15.0
 )";
   test::write_all(dir / "explicit.toml", config);
   const std::string cfg = (dir / "explicit.toml").string();
-  ASSERT_EQ(test::run_moura("simulate --config '" + cfg + "' --out '" + (dir / "raw.csv").string() + "' --truth '" +
-                                (dir / "truth.csv").string() + "' --duration 21600 --rate 0.5",
-                            dir)
-                .exit_code,
-            0);
+  ASSERT_EQ(
+      test::run_moura("simulate --config '" + cfg + "' --out '" + (dir / "raw.csv").string() + "' --truth '" +
+                          (dir / "truth.csv").string() + "' --duration 21600 --rate 0.5",
+                      dir)
+          .exit_code,
+      0);
   const auto cal = test::run_moura("calibrate --config '" + cfg + "' --in '" + (dir / "raw.csv").string() +
                                        "' --out '" + (dir / "cal.csv").string() + "' --stats",
                                    dir);
@@ -198,7 +201,8 @@ amplitude_c = 15.0
   for (std::size_t i = 1; i < out.size(); ++i) {
     const auto& row = out[i];
     const auto& t = truth[by_seq.at(row[1])];
-    const unsigned injected = static_cast<unsigned>(std::stoul(t[5])), flags = static_cast<unsigned>(std::stoul(row[20]));
+    const unsigned injected = static_cast<unsigned>(std::stoul(t[5])),
+                   flags = static_cast<unsigned>(std::stoul(row[20]));
     bool all = injected != 0;  // every injected axis flagged suppressed (bit i) or saturated (bit 6 + i)
     for (unsigned a = 0; a < 6; ++a)
       if ((injected >> a) & 1u) all = all && (((flags >> a) & 1u) || ((flags >> (6 + a)) & 1u));
@@ -206,7 +210,8 @@ amplitude_c = 15.0
     for (int s = 0; s < 2; ++s) {
       if (row[static_cast<std::size_t>(2 + 3 * s)].empty()) continue;
       for (int k = 0; k < 3; ++k) {
-        const double d = std::stod(row[static_cast<std::size_t>(2 + 3 * s + k)]) - std::stod(t[static_cast<std::size_t>(2 + k)]);
+        const double d = std::stod(row[static_cast<std::size_t>(2 + 3 * s + k)]) -
+                         std::stod(t[static_cast<std::size_t>(2 + k)]);
         sum2[s] += d * d;
         ++n[s];
       }
@@ -214,7 +219,8 @@ amplitude_c = 15.0
   }
   for (int s = 0; s < 2; ++s) {
     const double rms = std::sqrt(sum2[s] / static_cast<double>(n[s]));
-    std::printf("explicit matrices, fixed tilt: sensor %d rms %.2f nT over %zu components\n", s + 1, rms, n[s]);
+    std::printf("explicit matrices, fixed tilt: sensor %d rms %.2f nT over %zu components\n", s + 1, rms,
+                n[s]);
     EXPECT_LT(rms, 1.6);  // Table 2's noise at 0.5 Hz (0.6 nT) and the ADC count, through gains ≈ 0.8
   }
   std::printf("explicit matrices, fixed tilt: %zu of %zu frames with injected errors caught on every axis\n",
@@ -227,8 +233,8 @@ TEST(InstrumentCli, SimulateFromAnObservatoryFile) {
   test::TempDir dir;
   const auto sim = test::run_moura("simulate --config '" + kQm + "' --reference '" +
                                        test::iaga_data("esk20031029dmin.min").string() + "' --out '" +
-                                       (dir / "raw.csv").string() + "' --truth '" + (dir / "truth.csv").string() +
-                                       "' --rate 0.1 --errors 0",
+                                       (dir / "raw.csv").string() + "' --truth '" +
+                                       (dir / "truth.csv").string() + "' --rate 0.1 --errors 0",
                                    dir);
   ASSERT_EQ(sim.exit_code, 0) << sim.err;
   const auto truth = read_csv(dir / "truth.csv");
