@@ -76,8 +76,17 @@ XyzSample XyzConverter::convert(const Record& r) const {
       o.x = a, o.y = b, o.z = c;
       break;
     case Kind::hdz: {
-      const double dec = d0_ + b * kArcMinute;
-      o.x = a * std::cos(dec), o.y = a * std::sin(dec), o.z = c;
+      if (d0_ != 0) {
+        // Variation data with a baseline: USGS publishes h d Z, h along the variometer's fixed axis
+        // (turned by D0) and d = atan(e/h) (geomag-algorithms, docs/XYZ.md): e = h tan d, then the
+        // fixed frame turned by D0. This is H = h / cos d at D = D0 + d, not H = h.
+        const double e = a * std::tan(b * kArcMinute);
+        const double cs = std::cos(d0_), sn = std::sin(d0_);
+        o.x = a * cs - e * sn, o.y = a * sn + e * cs, o.z = c;
+      } else {
+        const double dec = b * kArcMinute;
+        o.x = a * std::cos(dec), o.y = a * std::sin(dec), o.z = c;
+      }
       break;
     }
     case Kind::hez: {

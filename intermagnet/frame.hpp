@@ -36,7 +36,10 @@ struct Provenance {
 //  HEZ: H and E (nT) are orthogonal horizontal components of a frame turned by the baseline
 //       declination D0: X = H cos D0 − E sin D0, Y = H sin D0 + E cos D0.
 //  DHI: X = H cos D, Y = H sin D, Z = H tan I (D and I in arc minutes).
-// For variation data with a DECBAS comment, D is relative to DECBAS/10 arc minutes, and D0 is that.
+// Variation data with a DECBAS comment (USGS practice) carry D0 = DECBAS/10 arc minutes and are
+// h d Z: h along the variometer's fixed axis, d = atan(e/h) relative to D0. So e = h tan d and then
+// HEZ with D0 — which is D = D0 + d with H = h / cos d (geomag-algorithms treats USGS variation data
+// the same way). Other data types take D as absolute.
 class XyzConverter {
  public:
   // Error (with the file's name) when the elements cannot be put in X Y Z (UVW, indices).

@@ -353,8 +353,10 @@ TEST(Iaga2002Frames, HdzToXyzWithDInArcMinutes) {
 
 TEST(Iaga2002Frames, DecbasMakesVariationDRelative) {
   MOURA_REQUIRE_SHARED();
-  // BOU variation HDZF: DECBAS 5527 (552.7'); first record H = 20873.75, D = -9.99'.
-  // D = 542.71' = 9.045167°: X = 20614.178977, Y = 3281.625235 (computed by hand with these numbers).
+  // BOU variation HDZF: DECBAS 5527 (D0 = 552.7'); first record h = 20873.75, d = -9.99'.
+  // h d Z: e = h tan d = -60.661877, X = h cos D0 - e sin D0 = 20614.266017,
+  // Y = h sin D0 + e cos D0 = 3281.639091 (computed by hand with these numbers). Taking the file's H
+  // as the total horizontal instead would give X = 20614.178977: 0.09 nT off.
   File f;
   ASSERT_TRUE(read_file(test::iaga_data("bou20141101vmin.min"), f));
   EXPECT_DOUBLE_EQ(*f.header.decbas_tenth_arcmin(), 5527);
@@ -362,8 +364,8 @@ TEST(Iaga2002Frames, DecbasMakesVariationDRelative) {
   XyzConverter c;
   ASSERT_FALSE(XyzConverter::make(f.header, f.data_type(), f.path, c));
   const XyzSample s = c.convert(f.records[0]);
-  EXPECT_NEAR(s.x, 20614.178977, 1e-6);
-  EXPECT_NEAR(s.y, 3281.625235, 1e-6);
+  EXPECT_NEAR(s.x, 20614.266017, 1e-6);
+  EXPECT_NEAR(s.y, 3281.639091, 1e-6);
   EXPECT_DOUBLE_EQ(s.z, 47477.30);
   EXPECT_DOUBLE_EQ(s.s, 52397.33);
   // The same file taken as definitive: DECBAS does not apply, D is absolute.

@@ -90,11 +90,11 @@ TEST(MouraCli, DumpJoinsFilesInTimeOrderAndConvertsHdz) {
   EXPECT_EQ(out[1].substr(0, 20), "2003-10-29T00:00:00Z");
   EXPECT_EQ(out[2880].substr(0, 20), "2003-10-31T23:59:00Z");
 
-  // Boulder variation HDZF with DECBAS 5527: hand-computed X = 20614.18, Y = 3281.63 for the first minute.
+  // Boulder variation hdZ with DECBAS 5527: hand-computed X = 20614.27, Y = 3281.64 for the first minute.
   r = run_moura("iaga dump --frame xyz '" + iaga_data("bou20141101vmin.min").string() + "'", dir);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   out = lines_of(r.out);
-  EXPECT_EQ(out[1], "2014-11-01T00:00:00Z,20614.18,3281.63,47477.30,52397.33");
+  EXPECT_EQ(out[1], "2014-11-01T00:00:00Z,20614.27,3281.64,47477.30,52397.33");
   // Native: the file's elements as they are.
   r = run_moura("iaga dump --format json '" + iaga_data("bou20141101vmin.min").string() + "'", dir);
   out = lines_of(r.out);
