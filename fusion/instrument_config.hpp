@@ -95,7 +95,7 @@ struct OrientationConfig {
 // Transmission-error detection (DESIGN.md §3; Table 13 counts what it finds).
 struct FrameCheckConfig {
   int window = 9;                     // frames of each axis's recent history (median and MAD)
-  int warmup = 5;                     // accepted frames needed before spikes are judged
+  int warmup = 2;                     // accepted frames needed before spikes are judged
   double spike_threshold_mad = 8;     // |value − median| > this · 1.4826 · MAD is a spike ...
   double spike_floor_nt = 15;         // ... and more than this (nT, in the axis's projection p_i)
   double symmetry_floor_counts = 20;  // the same floor for the SET/RESET common mode (counts)
