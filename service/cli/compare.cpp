@@ -186,31 +186,46 @@ Json residual_json(const ResidualSummary& r) {
               {"rms_after_nt", num(r.rms_after_nt, 3)}};
 }
 
-Json result_json(const ComparisonResult& r, const RunStats& stats, double first_pass_offset_s,
-                 bool two_pass) {
+Json agreement_json(const StormAgreementSummary& g, const char* a_name, const char* b_name) {
+  Json matched = Json::array();
+  for (const StormMatch& m : g.agreement.matched)
+    matched.push_back(Json{{a_name, m.a},
+                           {b_name, m.b},
+                           {"onset_difference_s", num(m.onset_difference_s, 0)},
+                           {"minimum_difference_s", num(m.minimum_difference_s, 0)},
+                           {"delta_h_ratio", num(m.delta_h_ratio, 3)},
+                           {"same_class", m.same_class}});
+  return Json{{"a", g.a},
+              {"b", g.b},
+              {"score", num(g.agreement.score, 3)},
+              {"matched", matched},
+              {std::string("only_") + a_name, g.agreement.only_a},
+              {std::string("only_") + b_name, g.agreement.only_b}};
+}
+
+// The schema of docs/comparison.md ("JSON of moura compare"), with the additions documented there.
+Json result_json(const ComparisonResult& r, const RunStats& stats, const std::vector<std::string>& files,
+                 double first_pass_offset_s, bool two_pass) {
   Json j;
-  j["schema"] = "moura-compare/1";
-  j["instrument"] = r.instrument;
-  j["reference"] = r.reference_source;
-  j["frames"] = Json{{"lines", stats.lines},
-                     {"checked", r.frames},
-                     {"first", maybe_time(r.frames > 0, r.first_frame)},
-                     {"last", maybe_time(r.frames > 0, r.last_frame)}};
-  j["minutes"] = Json{{"moura", r.moura_minutes},
-                      {"reference", r.reference_minutes},
-                      {"matched", r.alignment.matched},
-                      {"unmatched", r.alignment.unmatched},
-                      {"late_reference", r.alignment.late_reference},
-                      {"early_reference", r.alignment.early_reference},
-                      {"duplicate", r.alignment.duplicate},
-                      {"out_of_order", r.alignment.out_of_order}};
+  j["schema"] = "moura.compare/1";
+  j["station"] = r.instrument;
+  j["reference"] = Json{{"observatory", r.reference_source}, {"files", files}};
+  j["span"] = Json{{"start", maybe_time(r.frames > 0, r.first_frame)},
+                   {"end", maybe_time(r.frames > 0, r.last_frame)},
+                   {"minutes", r.moura_minutes},
+                   {"matched", r.alignment.matched},
+                   {"reference_minutes", r.reference_minutes},
+                   {"frames", r.frames},
+                   {"lines", stats.lines}};
 
   const ClockOffsetSummary& co = r.clock_offset;
   // The offset of the raw stamps: what was corrected in this run plus what is still found.
   j["clock_offset_s"] = co.valid ? num(co.applied_s + co.offset_s, 3) : Json(nullptr);
   Json per = Json::object();
+  const ClockOffsetResult* best = nullptr;
   for (std::size_t k = 0; k < 3; ++k) {
     const ClockOffsetResult& c = co.per_component[k];
+    if (co.valid && co.component == std::string(1, "xyz"[k])) best = &c;
     per[std::string(1, "xyz"[k])] =
         Json{{"valid", c.valid},
              {"offset_s", c.valid ? num(co.applied_s + c.offset_s, 3) : Json(nullptr)},
@@ -218,14 +233,18 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, double first_
              {"n", c.n},
              {"reason", c.reason}};
   }
-  j["clock"] = Json{{"valid", co.valid},
-                    {"reason", co.reason},
-                    {"component", co.component},
-                    {"applied_s", num(co.applied_s, 3)},
-                    {"remaining_s", co.valid ? num(co.offset_s, 3) : Json(nullptr)},
-                    {"two_pass", two_pass},
-                    {"first_pass_s", two_pass ? num(first_pass_offset_s, 3) : Json(nullptr)},
-                    {"per_component", per}};
+  j["clock_offset"] = Json{{"valid", co.valid},
+                           {"reason", co.reason},
+                           {"peak_lag", best ? best->peak_lag : 0},
+                           {"peak_correlation", best ? num(best->peak_correlation, 4) : Json(nullptr)},
+                           {"n", best ? best->n : 0},
+                           {"applied", co.applied_s != 0},
+                           {"applied_s", num(co.applied_s, 3)},
+                           {"remaining_s", co.valid ? num(co.offset_s, 3) : Json(nullptr)},
+                           {"two_pass", two_pass},
+                           {"first_pass_s", two_pass ? num(first_pass_offset_s, 3) : Json(nullptr)},
+                           {"component", co.component},
+                           {"per_component", per}};
 
   const RotationResult& rot = r.rotation.estimate;
   j["rotation"] = Json{
@@ -245,57 +264,65 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, double first_
       {"configured_matrix", matrix_json(r.rotation.configured)},
       {"difference_from_configured_deg", rot.valid ? num(r.rotation.difference_deg, 4) : Json(nullptr)}};
 
-  Json drift = Json::object();
-  for (const AxisComparison& a : r.axes) {
+  const FrameCheckStats& fc = r.frame_check;
+  Json axes = Json::object();
+  for (std::size_t i = 0; i < r.axes.size(); ++i) {
+    const AxisComparison& a = r.axes[i];
     const Eq22Estimate& e = a.estimate.eq22;
     const RegressionEstimate& g = a.estimate.regression;
-    drift[a.axis] =
-        Json{{"applied_per_c", num(a.applied_per_c, 7)},
-             {"eq22_ppm_per_c", e.valid ? num(e.ppm_per_c, 1) : Json(nullptr)},
-             {"eq22", Json{{"valid", e.valid},
-                           {"reason", e.reason},
-                           {"per_c", e.valid ? num(e.per_c, 7) : Json(nullptr)},
-                           {"mean_difference_nt", num(e.mean_difference_nt, 3)},
-                           {"temperature_c", num(e.temperature_c, 3)},
-                           {"n", e.n}}},
-             {"regression", Json{{"valid", g.valid},
-                                 {"reason", g.reason},
-                                 {"per_c", g.valid ? num(g.per_c, 7) : Json(nullptr)},
-                                 {"ppm_per_c", g.valid ? num(g.ppm_per_c, 1) : Json(nullptr)},
-                                 {"stderr_per_c", g.valid ? num(g.stderr_per_c, 7) : Json(nullptr)},
-                                 {"stderr_ppm_per_c", g.valid ? num(g.stderr_ppm_per_c, 1) : Json(nullptr)},
-                                 {"bias_nt", g.valid ? num(g.bias_nt, 3) : Json(nullptr)},
-                                 {"stderr_bias_nt", g.valid ? num(g.stderr_bias_nt, 3) : Json(nullptr)},
-                                 {"temperature_span_c", num(g.temperature_span_c, 3)},
-                                 {"temperature_min_c", num(g.temperature_min_c, 3)},
-                                 {"temperature_max_c", num(g.temperature_max_c, 3)},
-                                 {"n", g.n},
-                                 {"clusters", g.clusters}}},
-             {"new_per_c", num(a.new_per_c, 7)},
-             {"new_source", a.new_source}};
+    Json reasons = Json::object();
+    for (int k = 0; k < kAxisReasonCount; ++k)
+      reasons[std::string(to_string(static_cast<AxisReason>(k)))] = fc.axis[i][static_cast<std::size_t>(k)];
+    axes[a.axis] = Json{
+        {"offset_drift",
+         Json{{"eq22_ppm_per_c", e.valid ? num(e.ppm_per_c, 1) : Json(nullptr)},
+              {"eq22_per_c", e.valid ? num(e.per_c, 7) : Json(nullptr)},
+              {"eq22_valid", e.valid},
+              {"eq22_reason", e.reason},
+              {"eq22_temperature_c", num(e.temperature_c, 3)},
+              {"eq22_mean_difference_nt", num(e.mean_difference_nt, 3)},
+              {"regression", Json{{"valid", g.valid},
+                                  {"reason", g.reason},
+                                  {"per_c", g.valid ? num(g.per_c, 7) : Json(nullptr)},
+                                  {"ppm_per_c", g.valid ? num(g.ppm_per_c, 1) : Json(nullptr)},
+                                  {"stderr_per_c", g.valid ? num(g.stderr_per_c, 7) : Json(nullptr)},
+                                  {"stderr_ppm_per_c", g.valid ? num(g.stderr_ppm_per_c, 1) : Json(nullptr)},
+                                  {"bias_nt", g.valid ? num(g.bias_nt, 3) : Json(nullptr)},
+                                  {"stderr_bias_nt", g.valid ? num(g.stderr_bias_nt, 3) : Json(nullptr)},
+                                  {"temperature_span_c", num(g.temperature_span_c, 3)},
+                                  {"temperature_min_c", num(g.temperature_min_c, 3)},
+                                  {"temperature_max_c", num(g.temperature_max_c, 3)},
+                                  {"n", g.n},
+                                  {"clusters", g.clusters}}},
+              {"applied_per_c", num(a.applied_per_c, 7)},
+              {"new_per_c", num(a.new_per_c, 7)},
+              {"new_source", a.new_source}}},
+        {"residual_rms_nt",
+         Json{{"before", num(a.residual.rms_before_nt, 3)}, {"after", num(a.residual.rms_after_nt, 3)}}},
+        {"residual", residual_json(a.residual)},
+        {"suppressed_frames", fc.transmission_errors(static_cast<int>(i))},
+        {"suppressed_by_reason", reasons}};
   }
-  j["offset_drift"] = drift;
+  j["axes"] = axes;
 
-  Json before = Json::object(), after = Json::object(), detail = Json::object();
-  for (const AxisComparison& a : r.axes) {
-    before[a.axis] = num(a.residual.rms_before_nt, 3);
-    after[a.axis] = num(a.residual.rms_after_nt, 3);
-    detail[a.axis] = residual_json(a.residual);
-  }
-  constexpr std::array<const char*, 3> kNed{"n", "e", "d"};
+  // Station components: sensor 1 under X Y Z (the schema's), both sensors in `by_sensor`.
+  constexpr std::array<const char*, 3> kXyz{"X", "Y", "Z"};
+  Json station = Json::object(), by_sensor = Json::object();
   for (std::size_t s = 0; s < 2; ++s) {
-    Json b = Json::object(), a = Json::object(), d = Json::object();
+    Json one = Json::object();
     for (std::size_t k = 0; k < 3; ++k) {
-      b[kNed[k]] = num(r.station_residual[s][k].rms_before_nt, 3);
-      a[kNed[k]] = num(r.station_residual[s][k].rms_after_nt, 3);
-      d[kNed[k]] = residual_json(r.station_residual[s][k]);
+      const ResidualSummary& rs = r.station_residual[s][k];
+      one[kXyz[k]] = Json{{"before", num(rs.rms_before_nt, 3)},
+                          {"after", num(rs.rms_after_nt, 3)},
+                          {"mean_before", num(rs.mean_before_nt, 3)},
+                          {"mean_after", num(rs.mean_after_nt, 3)},
+                          {"n", rs.n}};
+      if (s == 0) station[kXyz[k]] = one[kXyz[k]];
     }
-    const std::string name = fmt::format("sensor{}", s + 1);
-    before[name] = b;
-    after[name] = a;
-    detail[name] = d;
+    by_sensor[fmt::format("sensor{}", s + 1)] = one;
   }
-  j["residual_rms_nt"] = Json{{"before", before}, {"after", after}, {"detail", detail}};
+  station["by_sensor"] = by_sensor;
+  j["residual_rms_nt"] = station;
 
   Json storms = Json::array();
   for (const StreamStorms& s : r.storms)
@@ -310,35 +337,18 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, double first_
                            {"latitude_deg", num(s.latitude_deg, 2)},
                            {"latitude_scale", num(s.latitude_scale, 3)}});
   j["storm_streams"] = streams;
-  Json agreement = Json::array();
-  for (const StormAgreementSummary& g : r.agreement) {
-    Json matched = Json::array();
-    for (const StormMatch& m : g.agreement.matched)
-      matched.push_back(Json{{"a", m.a},
-                             {"b", m.b},
-                             {"onset_difference_s", num(m.onset_difference_s, 0)},
-                             {"minimum_difference_s", num(m.minimum_difference_s, 0)},
-                             {"delta_h_ratio", num(m.delta_h_ratio, 3)},
-                             {"same_class", m.same_class}});
-    agreement.push_back(Json{{"a", g.a},
-                             {"b", g.b},
-                             {"matched", matched},
-                             {"only_a", g.agreement.only_a},
-                             {"only_b", g.agreement.only_b},
-                             {"score", num(g.agreement.score, 3)}});
-  }
-  j["storm_agreement"] = agreement;
-
-  const FrameCheckStats& fc = r.frame_check;
-  Json suppressed = Json::object();
-  for (int i = 0; i < kAxisCount; ++i) {
-    const auto ui = static_cast<std::size_t>(i);
-    Json a{{"transmission_errors", fc.transmission_errors(i)}};
-    for (int k = 0; k < kAxisReasonCount; ++k)
-      a[std::string(to_string(static_cast<AxisReason>(k)))] = fc.axis[ui][static_cast<std::size_t>(k)];
-    suppressed[kAxisNames[ui]] = a;
-  }
-  j["suppressed_frames"] = suppressed;
+  // r.agreement: sensor1/sensor2, sensor1/reference, sensor2/reference.
+  j["storm_agreement"] = agreement_json(r.agreement[1], "moura", "reference");
+  Json pairs = Json::array();
+  for (const StormAgreementSummary& g : r.agreement)
+    pairs.push_back(agreement_json(g, "a", "b"));
+  j["storm_agreement_pairs"] = pairs;
+  j["aligner"] = Json{{"matched", r.alignment.matched},
+                      {"unmatched", r.alignment.unmatched},
+                      {"late_reference", r.alignment.late_reference},
+                      {"early_reference", r.alignment.early_reference},
+                      {"duplicate", r.alignment.duplicate},
+                      {"out_of_order", r.alignment.out_of_order}};
   j["frame_check"] = Json{{"lines", fc.lines},         {"frames", fc.frames},
                           {"malformed", fc.malformed}, {"crc", fc.crc},
                           {"repeat", fc.repeat},       {"time_backwards", fc.time_backwards},
@@ -412,7 +422,8 @@ int run_compare(const CompareOptions& o) {
   if (result->alignment.matched == 0)
     fmt::print(stderr, "note: no MOURA minute found its reference minute ({} MOURA, {} reference minutes)\n",
                result->moura_minutes, result->reference_minutes);
-  return write_atomically(o.out, result_json(*result, stats, first_pass_s, two_pass).dump(2) + "\n");
+  return write_atomically(o.out,
+                          result_json(*result, stats, o.reference, first_pass_s, two_pass).dump(2) + "\n");
 }
 
 }  // namespace

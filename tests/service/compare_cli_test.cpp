@@ -60,11 +60,11 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   const auto r = compare(shipped_config(), raw_, out);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = nlohmann::json::parse(test::read_all(out));
-  EXPECT_EQ(j["schema"], "moura-compare/1");
-  EXPECT_EQ(j["reference"], "ESK");
-  EXPECT_GT(j["minutes"]["matched"].get<int>(), 1430);
+  EXPECT_EQ(j["schema"], "moura.compare/1");
+  EXPECT_EQ(j["reference"]["observatory"], "ESK");
+  EXPECT_GT(j["span"]["matched"].get<int>(), 1430);
   // No clock offset was injected: what is found is within 1 s of zero.
-  ASSERT_TRUE(j["clock_offset_s"].is_number()) << j["clock"].dump();
+  ASSERT_TRUE(j["clock_offset_s"].is_number()) << j["clock_offset"].dump();
   EXPECT_LT(std::abs(j["clock_offset_s"].get<double>()), 1.0);
   // The box is where the config says, but sensor 2's uncorrected Z2 drift (≈ 70 nT over the day's
   // 10 °C, in step with the daily variation) pulls the rotation fit: measured 1.12° here, 0.15° when
@@ -74,28 +74,29 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   EXPECT_EQ(j["rotation"]["matrix"].size(), 3u);
   EXPECT_TRUE(j["rotation"]["uncertainty_deg"]["down"].is_number());
   for (const char* axis : {"X1", "Y1", "Z1", "X2", "Y2", "Z2"}) {
-    const auto& a = j["offset_drift"][axis];
+    const auto& a = j["axes"][axis]["offset_drift"];
     ASSERT_TRUE(a.contains("eq22_ppm_per_c")) << axis;
     for (const char* k : {"per_c", "stderr_per_c", "bias_nt", "temperature_span_c", "n"})
       EXPECT_TRUE(a["regression"].contains(k)) << axis << " " << k;
-    EXPECT_TRUE(j["residual_rms_nt"]["before"][axis].is_number()) << axis;
-    EXPECT_TRUE(j["residual_rms_nt"]["after"][axis].is_number()) << axis;
-    EXPECT_TRUE(j["suppressed_frames"][axis]["transmission_errors"].is_number()) << axis;
+    EXPECT_TRUE(j["axes"][axis]["residual_rms_nt"]["before"].is_number()) << axis;
+    EXPECT_TRUE(j["axes"][axis]["residual_rms_nt"]["after"].is_number()) << axis;
+    EXPECT_TRUE(j["axes"][axis]["suppressed_frames"].is_number()) << axis;
   }
   // Z2: true ΔOFFSET −0.0339 /°C against the applied −0.0379 (a day of 0–10 °C). One day is too few
   // 12 h clusters for the regression's standard error (8 needed), so it declines and says why; Eq. 22
   // (one day at T_SPT ≈ 5 °C against T_OFFSET = 19.21 °C) finds it within 2·10⁻⁴ °C⁻¹.
-  const auto& z2 = j["offset_drift"]["Z2"];
+  const auto& z2 = j["axes"]["Z2"]["offset_drift"];
   EXPECT_FALSE(z2["regression"]["valid"].get<bool>());
   EXPECT_NE(z2["regression"]["reason"].get<std::string>().find("clusters"), std::string::npos);
-  ASSERT_TRUE(z2["eq22"]["valid"].get<bool>()) << z2.dump();
-  EXPECT_NEAR(z2["eq22"]["per_c"].get<double>(), -0.0339, 2e-4) << z2.dump();
+  ASSERT_TRUE(z2["eq22_valid"].get<bool>()) << z2.dump();
+  EXPECT_NEAR(z2["eq22_per_c"].get<double>(), -0.0339, 2e-4) << z2.dump();
   EXPECT_NEAR(z2["eq22_ppm_per_c"].get<double>(), -33900, 200) << z2.dump();
   EXPECT_EQ(z2["new_source"], "eq22");
-  EXPECT_LT(j["residual_rms_nt"]["after"]["Z2"].get<double>(),
-            j["residual_rms_nt"]["before"]["Z2"].get<double>());
+  EXPECT_LT(j["axes"]["Z2"]["residual_rms_nt"]["after"].get<double>(),
+            j["axes"]["Z2"]["residual_rms_nt"]["before"].get<double>());
+  EXPECT_TRUE(j["residual_rms_nt"]["X"]["before"].is_number());
   // Table 13's default rates: Y2 and Z2 lose ≈ 4 % of their frames.
-  EXPECT_GT(j["suppressed_frames"]["Z2"]["transmission_errors"].get<int>(), 2000);
+  EXPECT_GT(j["axes"]["Z2"]["suppressed_frames"].get<int>(), 2000);
   // The Halloween storm's first day: each stream has its storm list; the ESK one is flagged.
   bool esk = false, sensor = false;
   for (const auto& e : j["storms"]) {
@@ -107,7 +108,8 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   }
   EXPECT_TRUE(esk);
   EXPECT_TRUE(sensor);
-  EXPECT_EQ(j["storm_agreement"].size(), 3u);
+  EXPECT_EQ(j["storm_agreement_pairs"].size(), 3u);
+  EXPECT_TRUE(j["storm_agreement"]["score"].is_number());
 }
 
 TEST_F(CompareCommand, ReplayGivesByteIdenticalJson) {
