@@ -19,6 +19,7 @@
 #include "fusion/storm_detector.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
+#include "service/atomic_file.hpp"
 #include "service/cli/command.hpp"
 
 namespace moura::cli {
@@ -44,24 +45,9 @@ bool iequals(std::string_view a, std::string_view b) {
          });
 }
 
-// Write beside the target and rename: a failed write never leaves a half file in its place.
 int write_atomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".part";
-  {
-    std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
-    os.write(text.data(), static_cast<std::streamsize>(text.size()));
-    os.close();
-    if (!os) {
-      fmt::print(stderr, "{}: cannot write\n", path);
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      return kFailure;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    fmt::print(stderr, "{}: {}\n", path, ec.message());
+  if (auto e = write_file_atomically(path, text)) {
+    fmt::print(stderr, "{}\n", *e);
     return kFailure;
   }
   return kOk;

@@ -11,6 +11,7 @@
 
 #include "intermagnet/iaga2002.hpp"
 #include "intermagnet/reference_client.hpp"
+#include "service/atomic_file.hpp"
 #include "service/cli/command.hpp"
 
 namespace moura::cli {
@@ -52,18 +53,6 @@ std::string to_lower(std::string s) {
   for (char& ch : s)
     ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
   return s;
-}
-
-bool write_file(const std::filesystem::path& path, const std::string& text) {
-  const auto tmp = path.string() + ".part";
-  {
-    std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
-    os.write(text.data(), static_cast<std::streamsize>(text.size()));
-    if (!os) return false;
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  return !ec;
 }
 
 std::string header_line(const std::string& label, const std::string& value) {
@@ -163,8 +152,8 @@ int run_fetch(const FetchOptions& o) {
       const CivilDate d = civil_from_days(day);
       const std::string name = fmt::format("{}{:04d}{:02d}{:02d}{}min.min", to_lower(o.observatory), d.year,
                                            d.month, d.day, type_letter(r.provenance.data_type));
-      if (!write_file(std::filesystem::path(o.out) / name, text)) {
-        fmt::print(stderr, "{}: cannot write\n", name);
+      if (auto e = write_file_atomically((std::filesystem::path(o.out) / name).string(), text)) {
+        fmt::print(stderr, "{}\n", *e);
         return kFailure;
       }
       ++written;

@@ -12,6 +12,7 @@
 
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
+#include "service/atomic_file.hpp"
 #include "service/cli/command.hpp"
 
 namespace moura::cli {
@@ -285,23 +286,8 @@ int run_convert(const std::vector<std::string>& paths, const std::string& out_pa
   } else {
     text = iaga::write_text(joined.first->header, joined.records, wo);
   }
-  // Write beside the target and rename: a failed write never leaves a half file in its place.
-  const std::string tmp = out_path + ".part";
-  {
-    std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
-    os.write(text.data(), static_cast<std::streamsize>(text.size()));
-    os.close();
-    if (!os) {
-      fmt::print(stderr, "{}: cannot write\n", out_path);
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      return kFailure;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, out_path, ec);
-  if (ec) {
-    fmt::print(stderr, "{}: {}\n", out_path, ec.message());
+  if (auto e = write_file_atomically(out_path, text)) {
+    fmt::print(stderr, "{}\n", *e);
     return kFailure;
   }
   return kOk;

@@ -1,0 +1,13 @@
+// Output files written so that a failure never leaves a half file in the target's place: the text
+// goes to `path.part` beside it, then is renamed over the target.
+#pragma once
+
+#include <optional>
+#include <string>
+
+namespace moura {
+
+// nullopt on success; else why it failed (with the path).
+std::optional<std::string> write_file_atomically(const std::string& path, const std::string& text);
+
+}  // namespace moura
