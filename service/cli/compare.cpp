@@ -23,6 +23,7 @@
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "service/cli/command.hpp"
+#include "service/cli/shared.hpp"
 #include "service/config.hpp"
 #include "service/raw_frame_file.hpp"
 
@@ -44,35 +45,14 @@ struct Reference {
 
 // IAGA-2002 files of one observatory → minutes in X Y Z F; second data go through the minute filter.
 bool load_reference(const std::vector<std::string>& paths, Reference& out) {
-  std::vector<iaga::File> files(paths.size());
-  for (std::size_t i = 0; i < paths.size(); ++i) {
-    const iaga::ReadResult r = iaga::read_file(paths[i], files[i]);
-    if (!r) {
-      fmt::print(stderr, "{}\n", r.error->to_string());
-      return false;
-    }
-  }
+  std::vector<iaga::File> files;
   iaga::Joined joined;
-  if (auto e = iaga::join_in_time_order(files, joined)) {
-    fmt::print(stderr, "{}\n", e->to_string());
-    return false;
-  }
-  for (const std::string& n : joined.notes)
-    fmt::print(stderr, "note: {}\n", n);
-  if (!joined.first || joined.records.empty()) {
-    fmt::print(stderr, "{}: no data records\n", paths.front());
-    return false;
-  }
+  iaga::XyzConverter conv;
+  if (!read_reference_xyz(paths, files, joined, conv)) return false;
   out.code = joined.first->header.iaga_code();
   std::transform(out.code.begin(), out.code.end(), out.code.begin(),
                  [](unsigned char c) { return std::toupper(c); });
   if (out.code.empty()) out.code = "REF";
-  iaga::XyzConverter conv;
-  if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path,
-                                        conv)) {
-    fmt::print(stderr, "{}\n", e->to_string());
-    return false;
-  }
   const double interval = joined.first->interval_s();
   const bool seconds = interval > 0 && interval < 60;
   MinuteFilter filter(4);
@@ -158,24 +138,6 @@ Json matrix_json(const Eigen::Matrix3d& m) {
   for (int r = 0; r < 3; ++r)
     a.push_back(Json::array({num(m(r, 0), 9), num(m(r, 1), 9), num(m(r, 2), 9)}));
   return a;
-}
-
-Json storm_json(const StormEvent& e, const StreamStorms& s) {
-  Json j;
-  j["source"] = e.source;
-  j["onset"] = format_iso8601(e.onset);
-  j["minimum_time"] = format_iso8601(e.minimum_time);
-  j["delta_h_nt"] = num(e.delta_h_nt, 1);
-  j["class"] = std::string(to_string(e.storm_class));
-  j["end"] = e.end ? Json(format_iso8601(*e.end)) : Json(nullptr);
-  j["sudden_commencement"] = e.sudden_commencement
-                                 ? Json{{"time", format_iso8601(e.sudden_commencement->time)},
-                                        {"amplitude_nt", num(e.sudden_commencement->amplitude_nt, 1)}}
-                                 : Json(nullptr);
-  j["delta_h_min_1min_nt"] = num(e.delta_h_min_1min_nt, 1);
-  j["delta_h_min_1min_time"] = format_iso8601(e.delta_h_min_1min_time);
-  j["latitude_scale"] = num(s.latitude_scale, 3);
-  return j;
 }
 
 Json residual_json(const ResidualSummary& r) {
@@ -327,7 +289,7 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
   Json storms = Json::array();
   for (const StreamStorms& s : r.storms)
     for (const StormEvent& e : s.events)
-      storms.push_back(storm_json(e, s));
+      storms.push_back(storm_json(e, s.latitude_scale));
   j["storms"] = storms;
   Json streams = Json::array();
   for (const StreamStorms& s : r.storms)
@@ -354,32 +316,6 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
                           {"repeat", fc.repeat},       {"time_backwards", fc.time_backwards},
                           {"gaps", fc.gaps},           {"frames_missing", fc.frames_missing}};
   return j;
-}
-
-int write_atomically(const std::string& path, const std::string& text) {
-  if (path == "-") {
-    std::fwrite(text.data(), 1, text.size(), stdout);
-    return std::fflush(stdout) == 0 ? kOk : kFailure;
-  }
-  const std::string tmp = path + ".part";
-  {
-    std::ofstream os(tmp, std::ios::binary | std::ios::trunc);
-    os.write(text.data(), static_cast<std::streamsize>(text.size()));
-    os.close();
-    if (!os) {
-      fmt::print(stderr, "{}: cannot write\n", path);
-      std::error_code ec;
-      std::filesystem::remove(tmp, ec);
-      return kFailure;
-    }
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, path, ec);
-  if (ec) {
-    fmt::print(stderr, "{}: {}\n", path, ec.message());
-    return kFailure;
-  }
-  return kOk;
 }
 
 struct CompareOptions {
@@ -422,8 +358,7 @@ int run_compare(const CompareOptions& o) {
   if (result->alignment.matched == 0)
     fmt::print(stderr, "note: no MOURA minute found its reference minute ({} MOURA, {} reference minutes)\n",
                result->moura_minutes, result->reference_minutes);
-  return write_atomically(o.out,
-                          result_json(*result, stats, o.reference, first_pass_s, two_pass).dump(2) + "\n");
+  return write_output(o.out, result_json(*result, stats, o.reference, first_pass_s, two_pass).dump(2) + "\n");
 }
 
 }  // namespace

@@ -19,25 +19,12 @@
 #include "fusion/storm_detector.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
-#include "service/atomic_file.hpp"
 #include "service/cli/command.hpp"
+#include "service/cli/shared.hpp"
 
 namespace moura::cli {
 
 namespace {
-
-bool load_all(const std::vector<std::string>& paths, std::vector<iaga::File>& files) {
-  files.resize(paths.size());
-  bool ok = true;
-  for (std::size_t i = 0; i < paths.size(); ++i) {
-    const iaga::ReadResult r = iaga::read_file(paths[i], files[i]);
-    if (!r) {
-      fmt::print(stderr, "{}\n", r.error->to_string());
-      ok = false;
-    }
-  }
-  return ok;
-}
 
 bool iequals(std::string_view a, std::string_view b) {
   return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
@@ -45,19 +32,11 @@ bool iequals(std::string_view a, std::string_view b) {
          });
 }
 
-int write_atomically(const std::string& path, const std::string& text) {
-  if (auto e = write_file_atomically(path, text)) {
-    fmt::print(stderr, "{}\n", *e);
-    return kFailure;
-  }
-  return kOk;
-}
-
 // ---- moura filter ----------------------------------------------------------------------------
 
 int run_filter(const std::vector<std::string>& in, const std::string& out) {
   std::vector<iaga::File> files;
-  if (!load_all(in, files)) return kBadInput;
+  if (!read_iaga_files(in, files)) return kBadInput;
   iaga::Joined joined;
   if (auto e = iaga::join_in_time_order(files, joined)) {
     fmt::print(stderr, "{}\n", e->to_string());
@@ -133,7 +112,7 @@ int run_filter(const std::vector<std::string>& in, const std::string& out) {
       {iaga::HeaderLine::Kind::comment, "", "on the minute; none where < 90 % of its weight is present."});
   if (filter.out_of_order() > 0)
     fmt::print(stderr, "note: {} samples out of time order were ignored\n", filter.out_of_order());
-  return write_atomically(out, iaga::write_text(h, minutes));
+  return write_output(out, iaga::write_text(h, minutes));
 }
 
 // ---- moura storms ----------------------------------------------------------------------------
@@ -145,26 +124,6 @@ struct Stream {
   std::size_t minutes = 0;
 };
 
-nlohmann::ordered_json event_json(const StormEvent& e, const Stream& s) {
-  nlohmann::ordered_json j;
-  j["source"] = e.source;
-  j["onset"] = format_iso8601(e.onset);
-  j["minimum_time"] = format_iso8601(e.minimum_time);
-  j["delta_h_nt"] = std::round(e.delta_h_nt * 10) / 10;
-  j["class"] = std::string(to_string(e.storm_class));
-  j["end"] = e.end ? nlohmann::ordered_json(format_iso8601(*e.end)) : nlohmann::ordered_json(nullptr);
-  j["sudden_commencement"] =
-      e.sudden_commencement
-          ? nlohmann::ordered_json{{"time", format_iso8601(e.sudden_commencement->time)},
-                                   {"amplitude_nt",
-                                    std::round(e.sudden_commencement->amplitude_nt * 10) / 10}}
-          : nlohmann::ordered_json(nullptr);
-  j["delta_h_min_1min_nt"] = std::round(e.delta_h_min_1min_nt * 10) / 10;
-  j["delta_h_min_1min_time"] = format_iso8601(e.delta_h_min_1min_time);
-  j["latitude_scale"] = std::round(s.scale * 1000) / 1000;
-  return j;
-}
-
 struct StormsOptions {
   std::vector<std::string> files;
   bool json = false;
@@ -174,7 +133,7 @@ struct StormsOptions {
 
 int run_storms(const StormsOptions& opt) {
   std::vector<iaga::File> files;
-  if (!load_all(opt.files, files)) return kBadInput;
+  if (!read_iaga_files(opt.files, files)) return kBadInput;
   // One stream per observatory: its files joined in time order.
   std::map<std::string, std::vector<iaga::File>> by_code;
   for (iaga::File& f : files) {
@@ -245,7 +204,7 @@ int run_storms(const StormsOptions& opt) {
     nlohmann::ordered_json list = nlohmann::ordered_json::array();
     for (const Stream& s : streams)
       for (const StormEvent& e : s.events)
-        list.push_back(event_json(e, s));
+        list.push_back(storm_json(e, s.scale));
     fmt::print("{}\n", list.dump(2));
     return kOk;
   }

@@ -14,6 +14,7 @@
 #include "intermagnet/iaga2002.hpp"
 #include "service/atomic_file.hpp"
 #include "service/cli/command.hpp"
+#include "service/cli/shared.hpp"
 
 namespace moura::cli {
 
@@ -26,19 +27,9 @@ struct Loaded {
   bool ok = true;
 };
 
-// Reads every file; a bad one prints its located error. With --skip-bad, every skipped line is named.
 Loaded load(const std::vector<std::string>& paths, bool skip_bad) {
   Loaded l;
-  l.files.resize(paths.size());
-  for (std::size_t i = 0; i < paths.size(); ++i) {
-    const iaga::ReadResult r = iaga::read_file(paths[i], l.files[i], {.skip_bad = skip_bad});
-    for (const Error& e : r.skipped)
-      fmt::print(stderr, "skipped {}\n", e.to_string());
-    if (!r) {
-      fmt::print(stderr, "{}\n", r.error->to_string());
-      l.ok = false;
-    }
-  }
+  l.ok = read_iaga_files(paths, l.files, skip_bad);
   return l;
 }
 

@@ -18,6 +18,7 @@
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "service/cli/command.hpp"
+#include "service/cli/shared.hpp"
 #include "service/config.hpp"
 #include "service/raw_frame_file.hpp"
 
@@ -40,29 +41,10 @@ int run_config_check(const std::string& path) {
 
 // The reference field from IAGA-2002 files, in X Y Z (north, east, down).
 bool load_reference(const std::vector<std::string>& paths, std::vector<ReferenceSample>& out) {
-  std::vector<iaga::File> files(paths.size());
-  for (std::size_t i = 0; i < paths.size(); ++i) {
-    const iaga::ReadResult r = iaga::read_file(paths[i], files[i]);
-    if (!r) {
-      fmt::print(stderr, "{}\n", r.error->to_string());
-      return false;
-    }
-  }
+  std::vector<iaga::File> files;
   iaga::Joined joined;
-  if (auto e = iaga::join_in_time_order(files, joined)) {
-    fmt::print(stderr, "{}\n", e->to_string());
-    return false;
-  }
-  if (!joined.first || joined.records.empty()) {
-    fmt::print(stderr, "{}: no records\n", paths.front());
-    return false;
-  }
   iaga::XyzConverter conv;
-  if (auto e = iaga::XyzConverter::make(joined.first->header, joined.first->data_type(), joined.first->path,
-                                        conv)) {
-    fmt::print(stderr, "{}\n", e->to_string());
-    return false;
-  }
+  if (!read_reference_xyz(paths, files, joined, conv)) return false;
   out.reserve(joined.records.size());
   for (const iaga::Record& rec : joined.records) {
     const iaga::XyzSample x = conv.convert(rec);
