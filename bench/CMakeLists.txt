@@ -1,26 +1,24 @@
 # Benchmarks: timed commands and Google Benchmark programs. Speed goals are checked here, never in tests.
-add_executable(bench_iaga_read iaga_read_bench.cpp)
-target_link_libraries(bench_iaga_read PRIVATE moura_intermagnet)
-set_target_properties(bench_iaga_read PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
+# moura_add_bench(<name> <source> LIBS <libraries...> [SPAWNS_MOURA]): a program in build/bench/;
+# SPAWNS_MOURA when it runs build/moura as a user would (it is then built first).
+function(moura_add_bench name source)
+  cmake_parse_arguments(B "SPAWNS_MOURA" "" "LIBS" ${ARGN})
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE ${B_LIBS})
+  target_compile_definitions(${name} PRIVATE MOURA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+                                             MOURA_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
+  if(B_SPAWNS_MOURA)
+    add_dependencies(${name} moura)
+  endif()
+endfunction()
 
+# IAGA-2002 (issue 2): a year of one-minute data into X Y Z F, against `wc -l`.
+moura_add_bench(bench_iaga_read iaga_read_bench.cpp LIBS moura_intermagnet)
 # The instrument model (issue 3): calibration arithmetic, read+parse, `moura calibrate`, in one run.
-add_executable(bench_instrument instrument_bench.cpp)
-target_link_libraries(bench_instrument PRIVATE moura_service)
-target_compile_definitions(bench_instrument PRIVATE MOURA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                    MOURA_BINARY_DIR="${PROJECT_BINARY_DIR}")
-set_target_properties(bench_instrument PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
-add_dependencies(bench_instrument moura)
-
+moura_add_bench(bench_instrument instrument_bench.cpp LIBS moura_service SPAWNS_MOURA)
 # The comparison stages after calibration (issue 4): minute filter and per-minute estimators, 90 days at 1 Hz.
-add_executable(bench_comparison comparison_bench.cpp)
-target_link_libraries(bench_comparison PRIVATE moura_fusion)
-set_target_properties(bench_comparison PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
-
+moura_add_bench(bench_comparison comparison_bench.cpp LIBS moura_fusion)
 # `moura compare` (issue 4) over generated 30- and 90-day campaigns: wall time and max RSS of the command,
 # and, in the same run, read+parse against the fusion stages after calibration.
-add_executable(bench_compare compare_bench.cpp)
-target_link_libraries(bench_compare PRIVATE moura_service)
-target_compile_definitions(bench_compare PRIVATE MOURA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                                 MOURA_BINARY_DIR="${PROJECT_BINARY_DIR}")
-set_target_properties(bench_compare PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
-add_dependencies(bench_compare moura)
+moura_add_bench(bench_compare compare_bench.cpp LIBS moura_service SPAWNS_MOURA)

@@ -20,7 +20,9 @@ inline constexpr TimeNs kNsPerDay = 86'400 * kNsPerSecond;
 // Days that TimeNs can hold whole (1677-09-22 .. 2262-04-10): dates outside are rejected at the edges.
 inline constexpr std::int64_t kFirstDay = -106'751;
 inline constexpr std::int64_t kLastDay = 106'749;
-constexpr bool representable_day(std::int64_t days) { return days >= kFirstDay && days <= kLastDay; }
+constexpr bool representable_day(std::int64_t days) {
+  return days >= kFirstDay && days <= kLastDay;
+}
 
 struct CivilDate {
   int year;

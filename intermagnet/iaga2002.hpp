@@ -94,7 +94,7 @@ struct ReadOptions {
 struct ReadResult {
   std::optional<Error> error;  // set when the file could not be read as IAGA-2002
   std::vector<Error> skipped;  // bad lines passed over (only with skip_bad)
-  bool final_newline = true;  // known only at the end of a stream (the Header given to a sink says true)
+  bool final_newline = true;   // known only at the end of a stream (the Header given to a sink says true)
   explicit operator bool() const { return !error.has_value(); }
 };
 

@@ -18,7 +18,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     std::vector<moura::iaga::Record> records;
     moura::iaga::Sink sink;
     sink.on_header = [&](const moura::iaga::Header& h) { header = h; };
-    sink.on_records = [&](std::span<const moura::iaga::Record> b) { records.insert(records.end(), b.begin(), b.end()); };
+    sink.on_records = [&](std::span<const moura::iaga::Record> b) {
+      records.insert(records.end(), b.begin(), b.end());
+    };
     const moura::iaga::ReadResult r = moura::iaga::parse_text(text, "fuzz", sink, {.skip_bad = skip_bad});
     if (!r) {
       // A rejected input names a place and a reason, and with skip_bad only whole-file problems remain.
