@@ -311,6 +311,30 @@ class Parser {
     return true;
   }
 
+  // A blank IAGA CODE header: the code is still unambiguous when every column is the same prefix
+  // followed by an element letter (ESKX ESKY ESKZ ESKF), so take it from there.
+  static std::string code_from_columns(const std::vector<std::string_view>& tokens, std::size_t n) {
+    static constexpr std::string_view kElements[] = {"X", "Y", "Z", "F", "H", "D", "E",
+                                                     "I", "G", "S", "U", "V", "W", "NUL"};
+    std::string prefix;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::string name = to_upper(tokens[3 + i]);
+      bool matched = false;
+      for (std::string_view e : kElements) {
+        if (name.size() > e.size() && name.compare(name.size() - e.size(), e.size(), e) == 0) {
+          const std::string p = name.substr(0, name.size() - e.size());
+          if (i == 0 || p == prefix) {
+            prefix = p;
+            matched = true;
+            break;
+          }
+        }
+      }
+      if (!matched) return {};
+    }
+    return prefix;
+  }
+
   bool column_line(std::string_view raw, std::size_t lineno) {
     std::string_view body = rtrim(raw);
     if (!body.empty() && body.back() == '|') body = rtrim(body.substr(0, body.size() - 1));
@@ -330,7 +354,8 @@ class Parser {
     if (n < 3 || n > 4)
       return fail(lineno, 1, "column header",
                   fmt::format("{} element columns; IAGA-2002 has four (three where NUL is omitted)", n));
-    const std::string code = to_upper(header_.iaga_code());
+    std::string code = to_upper(header_.iaga_code());
+    if (code.empty()) code = code_from_columns(tokens, n);
     for (std::size_t i = 0; i < n; ++i) {
       header_.columns[i] = std::string(tokens[3 + i]);
       std::string name = to_upper(tokens[3 + i]);

@@ -228,6 +228,23 @@ TEST(Iaga2002Reader, RealFileDeviationsThatAreUnambiguous) {
   EXPECT_EQ(p.file.header.elements[3], "NUL");
 }
 
+TEST(Iaga2002Reader, ABlankIagaCodeIsTakenFromTheColumns) {
+  const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "") + hline("Reported", "HDZF") +
+                           column_line("ESK", "HDZF") + rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
+  const Parsed p = parse(text);
+  ASSERT_TRUE(p.result) << p.result.error->to_string();
+  EXPECT_EQ(p.file.header.elements[1], "D");
+  EXPECT_EQ(p.file.header.elements[3], "F");
+  XyzConverter c;
+  EXPECT_FALSE(XyzConverter::make(p.file.header, DataType::definitive, "t", c).has_value());
+  // Columns that do not share a prefix stay as written.
+  const Parsed q = parse(hline("Format", "IAGA-2002") + hline("IAGA CODE", "") +
+                         "DATE       TIME         DOY     ESKX      ABCY      ESKZ      ESKF   |\n" +
+                         rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4));
+  ASSERT_TRUE(q.result);
+  EXPECT_EQ(q.file.header.elements[0], "ESKX");
+}
+
 TEST(Iaga2002Reader, DataWithoutColumnLineWhenReportedNamesTheElements) {
   const std::string text = hline("Format", "IAGA-2002") + hline("IAGA CODE", "SPT") +
                            hline("Reported", "XYZF") + rec("2013-02-21", "00:00:00.000", 52, 1, 2, 3, 4);
