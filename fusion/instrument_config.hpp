@@ -187,10 +187,62 @@ struct ComparisonConfig {
   bool operator==(const ComparisonConfig&) const = default;
 };
 
+// The station's service (moura serve, monitor): plain values, validated by the loader.
+struct DdsSettings {
+  int domain_id = 0;
+  std::string config;     // Cyclone XML inline or a file:// URI; empty: loopback only (the default)
+  std::string partition;  // empty: the default partition; one per network of stations
+  bool operator==(const DdsSettings&) const = default;
+};
+
+struct StoreSettings {
+  std::string path = "var/moura.db";
+  double retention_days = 400;  // minutes, comparisons and the fetch log older than this are pruned
+  bool frame_samples = false;   // also keep frame-rate samples (large)
+  bool operator==(const StoreSettings&) const = default;
+};
+
+struct ReferenceSettings {
+  std::string base_url = "https://imag-data.bgs.ac.uk/GIN_V1";
+  std::string api = "gin";  // gin (IAGA-2002) or hapi (CSV)
+  std::string observatory = "SPT";
+  std::string publication_state = "adj-or-rep";
+  std::string orientation = "Native";
+  double poll_s = 600;
+  int chunk_days = 1;
+  int attempts = 5;
+  double connect_timeout_s = 10, total_timeout_s = 120, stall_s = 30;
+  double backoff_initial_s = 2, backoff_max_s = 300;
+  int backfill_days = 30;
+  bool operator==(const ReferenceSettings&) const = default;
+};
+
+struct InputSettings {
+  std::string kind = "simulator";  // serial, tcp, file, follow, simulator
+  std::string path;                // serial device, file
+  std::string host;                // tcp
+  int port = 0;
+  int baud = 115200, data_bits = 8, stop_bits = 1;
+  std::string parity = "N";
+  bool rtscts = false;
+  double speed = 1;  // simulator: times real time
+  bool operator==(const InputSettings&) const = default;
+};
+
+struct StationConfig {
+  std::string name = "MOURA-1";  // the DDS key of everything this station publishes
+  DdsSettings dds;
+  StoreSettings store;
+  ReferenceSettings reference;
+  InputSettings input;
+  bool operator==(const StationConfig&) const = default;
+};
+
 struct Config {
   InstrumentConfig instrument;
   SimulatorConfig simulator;
   ComparisonConfig comparison;
+  StationConfig station;
 
   bool operator==(const Config&) const = default;
 };

@@ -458,6 +458,70 @@ void read_comparison(Section& root, ComparisonConfig& out) {
   s.finish();
 }
 
+void read_station(Section& root, StationConfig& out) {
+  const StationConfig d;
+  Section st = root.section("station", false);
+  out.name = st.text("name", d.name);
+  if (out.name.empty()) st.fail(st.node("name"), "name", "must not be empty (it keys every DDS sample)");
+  st.finish();
+
+  Section dds = root.section("dds", false);
+  out.dds.domain_id = static_cast<int>(dds.integer("domain_id", d.dds.domain_id, 0, 232));
+  out.dds.config = dds.text("config", d.dds.config);
+  out.dds.partition = dds.text("partition", d.dds.partition);
+  dds.finish();
+
+  Section store = root.section("store", false);
+  out.store.path = store.text("path", d.store.path);
+  if (out.store.path.empty()) store.fail(store.node("path"), "path", "must name the database file");
+  out.store.retention_days = store.positive("retention_days", d.store.retention_days);
+  out.store.frame_samples = store.boolean("frame_samples", d.store.frame_samples);
+  store.finish();
+
+  Section ref = root.section("reference", false);
+  const ReferenceSettings& dr = d.reference;
+  out.reference.base_url = ref.text("base_url", dr.base_url);
+  if (out.reference.base_url.rfind("https://", 0) != 0 && out.reference.base_url.rfind("http://", 0) != 0)
+    ref.fail(ref.node("base_url"), "base_url", "must be an http:// or https:// URL");
+  out.reference.api = ref.choice("api", {"gin", "hapi"}, dr.api);
+  out.reference.observatory = ref.text("observatory", dr.observatory);
+  if (out.reference.observatory.empty())
+    ref.fail(ref.node("observatory"), "observatory", "must be an IAGA code");
+  out.reference.publication_state = ref.choice(
+      "publication_state", {"best-avail", "definitive", "quasi-def", "adjusted", "reported", "adj-or-rep"},
+      dr.publication_state);
+  out.reference.orientation = ref.choice("orientation", {"Native", "XYZF", "HDZF"}, dr.orientation);
+  out.reference.poll_s = ref.positive("poll_s", dr.poll_s);
+  out.reference.chunk_days = static_cast<int>(ref.integer("chunk_days", dr.chunk_days, 1, 366));
+  out.reference.attempts = static_cast<int>(ref.integer("attempts", dr.attempts, 1, 20));
+  out.reference.connect_timeout_s = ref.positive("connect_timeout_s", dr.connect_timeout_s);
+  out.reference.total_timeout_s = ref.positive("total_timeout_s", dr.total_timeout_s);
+  out.reference.stall_s = ref.positive("stall_s", dr.stall_s);
+  out.reference.backoff_initial_s = ref.positive("backoff_initial_s", dr.backoff_initial_s);
+  out.reference.backoff_max_s = ref.positive("backoff_max_s", dr.backoff_max_s);
+  out.reference.backfill_days = static_cast<int>(ref.integer("backfill_days", dr.backfill_days, 0, 3660));
+  ref.finish();
+
+  Section in = root.section("input", false);
+  const InputSettings& di = d.input;
+  out.input.kind = in.choice("kind", {"serial", "tcp", "file", "follow", "simulator"}, di.kind);
+  out.input.path = in.text("path", di.path);
+  out.input.host = in.text("host", di.host);
+  out.input.port = static_cast<int>(in.integer("port", di.port, 0, 65535));
+  out.input.baud = static_cast<int>(in.integer("baud", di.baud, 1, 4'000'000));
+  out.input.data_bits = static_cast<int>(in.integer("data_bits", di.data_bits, 5, 8));
+  out.input.parity = in.choice("parity", {"N", "E", "O"}, di.parity);
+  out.input.stop_bits = static_cast<int>(in.integer("stop_bits", di.stop_bits, 1, 2));
+  out.input.rtscts = in.boolean("rtscts", di.rtscts);
+  out.input.speed = in.positive("speed", di.speed);
+  const std::string& k = out.input.kind;
+  if ((k == "serial" || k == "file" || k == "follow") && out.input.path.empty())
+    in.fail(in.node("kind"), "path", "input kind '" + k + "' needs a path");
+  if (k == "tcp" && (out.input.host.empty() || out.input.port == 0))
+    in.fail(in.node("kind"), "host", "input kind 'tcp' needs host and port");
+  in.finish();
+}
+
 }  // namespace
 
 ConfigResult parse_config(std::string_view text, const std::string& name, Config& out) {
@@ -485,6 +549,7 @@ ConfigResult parse_config(std::string_view text, const std::string& name, Config
     read_frame_check(s, c.instrument.frame_check);
     read_simulator(s, c.simulator);
     read_comparison(s, c.comparison);
+    read_station(s, c.station);
     s.finish();
     out = c;
   } catch (const ConfigFailure& f) {
@@ -641,6 +706,40 @@ std::string to_toml(const Config& c) {
   if (cc.storm_geomagnetic_latitude_deg)
     comparison.insert("storm_geomagnetic_latitude_deg", *cc.storm_geomagnetic_latitude_deg);
   root.insert("comparison", std::move(comparison));
+  const StationConfig& st = c.station;
+  root.insert("station", toml::table{{"name", st.name}});
+  root.insert("dds", toml::table{{"domain_id", st.dds.domain_id},
+                                 {"config", st.dds.config},
+                                 {"partition", st.dds.partition}});
+  root.insert("store", toml::table{{"path", st.store.path},
+                                   {"retention_days", st.store.retention_days},
+                                   {"frame_samples", st.store.frame_samples}});
+  const ReferenceSettings& r = st.reference;
+  root.insert("reference", toml::table{{"base_url", r.base_url},
+                                       {"api", r.api},
+                                       {"observatory", r.observatory},
+                                       {"publication_state", r.publication_state},
+                                       {"orientation", r.orientation},
+                                       {"poll_s", r.poll_s},
+                                       {"chunk_days", r.chunk_days},
+                                       {"attempts", r.attempts},
+                                       {"connect_timeout_s", r.connect_timeout_s},
+                                       {"total_timeout_s", r.total_timeout_s},
+                                       {"stall_s", r.stall_s},
+                                       {"backoff_initial_s", r.backoff_initial_s},
+                                       {"backoff_max_s", r.backoff_max_s},
+                                       {"backfill_days", r.backfill_days}});
+  const InputSettings& input = st.input;
+  root.insert("input", toml::table{{"kind", input.kind},
+                                   {"path", input.path},
+                                   {"host", input.host},
+                                   {"port", input.port},
+                                   {"baud", input.baud},
+                                   {"data_bits", input.data_bits},
+                                   {"parity", input.parity},
+                                   {"stop_bits", input.stop_bits},
+                                   {"rtscts", input.rtscts},
+                                   {"speed", input.speed}});
   std::ostringstream out;
   out << root << '\n';
   return out.str();

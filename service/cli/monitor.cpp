@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "service/cli/command.hpp"
+#include "service/config.hpp"
 #include "service/dds/dds.hpp"
 #include "service/dds/sample_json.hpp"
 
@@ -25,6 +26,8 @@ void on_signal(int) {
 }
 
 struct MonitorOptions {
+  std::string config_file;  // the station's config: its [dds] settings
+  bool domain_given = false, dds_config_given = false, partition_given = false;
   std::vector<std::string> topics;
   long count = 0;         // 0: no limit
   double duration_s = 0;  // 0: no limit (with --list: how long to listen, default 2 s)
@@ -52,7 +55,7 @@ std::string guid_text(const dds_guid_t& g) {
   return s;
 }
 
-int run_list(dds::Participant& p, const MonitorOptions& o) {
+int run_list(dds::Participant& p, const MonitorOptions& o, int domain) {
   const dds_entity_t parts =
       dds_create_reader(p.handle(), DDS_BUILTIN_TOPIC_DCPSPARTICIPANT, nullptr, nullptr);
   const dds_entity_t pubs =
@@ -99,7 +102,7 @@ int run_list(dds::Participant& p, const MonitorOptions& o) {
     for (const auto& [g, j] : participants)
       fmt::print("{}\n", j.dump());
   } else {
-    fmt::print("{} participant(s) on domain {}\n", participants.size(), o.domain);
+    fmt::print("{} participant(s) on domain {}\n", participants.size(), domain);
     for (const auto& [g, j] : participants) {
       fmt::print("participant {}\n", g);
       for (const auto& t : j["topics"])
@@ -114,16 +117,27 @@ int run_monitor(const MonitorOptions& o) {
   std::signal(SIGINT, on_signal);
   std::signal(SIGTERM, on_signal);
   dds::DdsConfig cfg;
-  cfg.domain_id = o.domain;
-  if (!o.dds_config.empty()) cfg.config = o.dds_config;
-  cfg.partition = o.partition;
+  if (!o.config_file.empty()) {
+    Config station;
+    if (const ConfigResult r = load_config(o.config_file, station); !r) {
+      fmt::print(stderr, "{}\n", r.error->to_string());
+      return kBadInput;
+    }
+    cfg.domain_id = station.station.dds.domain_id;
+    if (!station.station.dds.config.empty()) cfg.config = station.station.dds.config;
+    cfg.partition = station.station.dds.partition;
+  }
+  // Options given on the command line win over the config's.
+  if (o.domain_given || o.config_file.empty()) cfg.domain_id = o.domain;
+  if (o.dds_config_given) cfg.config = o.dds_config;
+  if (o.partition_given || o.config_file.empty()) cfg.partition = o.partition;
   std::string error;
   auto p = dds::Participant::create(cfg, error);
   if (!p) {
     fmt::print(stderr, "{}\n", error);
     return kFailure;
   }
-  if (o.list) return run_list(*p, o);
+  if (o.list) return run_list(*p, o, cfg.domain_id);
 
   std::vector<const dds::TopicSpec*> specs;
   if (o.topics.empty()) {
@@ -195,6 +209,9 @@ void add_monitor_command(CLI::App& app, int& exit_code) {
   CLI::App* cmd = app.add_subcommand("monitor",
                                      "subscribe to moura's DDS topics and print each sample, "
                                      "or list the participants and topics on the domain");
+  cmd->add_option("--config", o->config_file,
+                  "the station's configuration: DDS domain, config and partition from [dds]")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--topic", o->topics, "topic(s) to print (default: all of moura's)");
   cmd->add_option("--count", o->count, "stop after N samples (exit 1 if --duration ends first)")
       ->check(CLI::NonNegativeNumber);
@@ -206,7 +223,12 @@ void add_monitor_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--dds-config", o->dds_config,
                   "Cyclone DDS config, inline XML or file:// URI (default: loopback only)");
   cmd->add_option("--partition", o->partition, "DDS partition (a network of stations)");
-  cmd->callback([o, &exit_code] { exit_code = run_monitor(*o); });
+  cmd->callback([o, cmd, &exit_code] {
+    o->domain_given = cmd->count("--domain") > 0;
+    o->dds_config_given = cmd->count("--dds-config") > 0;
+    o->partition_given = cmd->count("--partition") > 0;
+    exit_code = run_monitor(*o);
+  });
 }
 
 }  // namespace moura::cli

@@ -3,6 +3,7 @@
 #include "service/config.hpp"
 
 #include <gtest/gtest.h>
+#include <algorithm>
 
 #include <cmath>
 #include <string>
@@ -206,6 +207,59 @@ TEST(Config, UnknownKeyIsLocatedOnItsLine) {
 TEST(Config, MissingFileIsAnError) {
   Config out;
   EXPECT_FALSE(load_config("/nonexistent/moura.toml", out));
+}
+
+}  // namespace
+}  // namespace moura
+
+namespace moura {
+namespace {
+
+TEST(Config, StationSectionsDefaultToLoopbackAndRoundTrip) {
+  Config c;
+  ASSERT_TRUE(load_config(kQm, c));
+  EXPECT_EQ(c.station.name, "MOURA-1");
+  EXPECT_TRUE(c.station.dds.config.empty()) << "empty means the loopback default";
+  EXPECT_EQ(c.station.reference.observatory, "SPT");
+  EXPECT_EQ(c.station.input.kind, "simulator");
+  const std::string text =
+      test::read_all(kQm) +
+      "[station]\nname = \"TOLEDO\"\n[dds]\ndomain_id = 7\npartition = \"iberia\"\n"
+      "[store]\npath = \"/var/lib/moura/moura.db\"\nretention_days = 90.0\n"
+      "[reference]\napi = \"hapi\"\nbackfill_days = 10\n"
+      "[input]\nkind = \"serial\"\npath = \"/dev/ttyUSB0\"\nbaud = 9600\nparity = \"E\"\n";
+  Config s;
+  const ConfigResult r = parse_config(text, "station.toml", s);
+  ASSERT_TRUE(r) << r.error->to_string();
+  EXPECT_EQ(s.station.name, "TOLEDO");
+  EXPECT_EQ(s.station.dds.domain_id, 7);
+  EXPECT_EQ(s.station.dds.partition, "iberia");
+  EXPECT_EQ(s.station.store.retention_days, 90.0);
+  EXPECT_EQ(s.station.reference.api, "hapi");
+  EXPECT_EQ(s.station.input.baud, 9600);
+  Config again;
+  ASSERT_TRUE(parse_config(to_toml(s), "effective.toml", again));
+  EXPECT_TRUE(again == s);
+}
+
+TEST(Config, StationSectionErrorsAreLocated) {
+  const std::string qm = test::read_all(kQm);
+  const int base = static_cast<int>(std::count(qm.begin(), qm.end(), '\n'));
+  struct Case {
+    std::string text, where;
+  };
+  for (const Case& c :
+       {Case{"[input]\nkind = \"tcp\"\n", "input.host: input kind 'tcp' needs host and port"},
+        Case{"[reference]\napi = \"ftp\"\n", "reference.api: \"ftp\" is not one of"},
+        Case{"[dds]\ndomian_id = 3\n", "dds.domian_id: unknown key"},
+        Case{"[dds]\ndomain_id = 300\n", "dds.domain_id: must be in [0, 232]"},
+        Case{"[reference]\nbase_url = \"file:///etc\"\n", "must be an http:// or https:// URL"}}) {
+    Config out;
+    const ConfigResult r = parse_config(qm + c.text, "s.toml", out);
+    ASSERT_FALSE(r) << c.text;
+    EXPECT_NE(r.error->to_string().find(c.where), std::string::npos) << r.error->to_string();
+    EXPECT_EQ(r.error->line, static_cast<std::size_t>(base + 2)) << r.error->to_string();
+  }
 }
 
 }  // namespace

@@ -132,6 +132,33 @@ TEST(Dds, MonitorListsParticipantsAndTheirTopics) {
   EXPECT_NE(r.out.find("moura::Health"), std::string::npos) << r.out;
 }
 
+TEST(Dds, MonitorTakesTheDomainFromTheStationConfig) {
+  TempDir dir;
+  const int domain = test_domain_id();
+  write_all(dir / "station.toml",
+            read_all(std::filesystem::path(MOURA_SOURCE_DIR) / "config" / "moura-qm.toml") +
+                "[dds]\ndomain_id = " + std::to_string(domain) + "\n");
+  auto p = participant(domain);
+  ASSERT_TRUE(p);
+  std::string error;
+  dds::Writer w(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(w.ok()) << error;
+  char station[] = "TEST", ok[] = "ok", none[] = "";
+  moura_Health h{};
+  h.station = station;
+  h.store_state = ok;
+  h.detail = none;
+  h.uptime_s = 12.5;
+  ASSERT_EQ(w.write(&h), DDS_RETCODE_OK);
+  const RunResult r = run_moura("monitor --config '" + (dir / "station.toml").string() +
+                                    "' --topic Health --count 1 --json --duration 20",
+                                dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto got = json_lines(r.out);
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_DOUBLE_EQ(got[0]["uptime_s"].get<double>(), 12.5);
+}
+
 TEST(Dds, MonitorRefusesAnUnknownTopic) {
   TempDir dir;
   const RunResult r =
