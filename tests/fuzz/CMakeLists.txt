@@ -30,7 +30,8 @@ set(fuzz_build ${PROJECT_BINARY_DIR}/fuzz)
 add_test(NAME fuzz.build
          COMMAND ${CMAKE_COMMAND} -DSOURCE=${PROJECT_SOURCE_DIR} -DBUILD=${fuzz_build}
                  -DCC=${MOURA_CLANG} -DCXX=${MOURA_CLANGXX} -P ${CMAKE_CURRENT_SOURCE_DIR}/build_fuzzers.cmake)
-set_tests_properties(fuzz.build PROPERTIES FIXTURES_SETUP moura_fuzzers LABELS fuzz TIMEOUT 900)
+# A high cost makes ctest start the sub-build first, beside the other tests, not after them.
+set_tests_properties(fuzz.build PROPERTIES FIXTURES_SETUP moura_fuzzers LABELS fuzz TIMEOUT 900 COST 10000)
 
 foreach(src ${MOURA_FUZZ_SOURCES})
   get_filename_component(name ${src} NAME_WE)
@@ -42,5 +43,5 @@ foreach(src ${MOURA_FUZZ_SOURCES})
                    -DSECONDS=${MOURA_FUZZ_SECONDS} -P ${CMAKE_CURRENT_SOURCE_DIR}/run_fuzzer.cmake)
   math(EXPR fuzz_timeout "${MOURA_FUZZ_SECONDS} + 120")
   set_tests_properties(fuzz.${short} PROPERTIES FIXTURES_REQUIRED moura_fuzzers LABELS fuzz
-                       TIMEOUT ${fuzz_timeout})
+                       TIMEOUT ${fuzz_timeout} COST 5000)
 endforeach()
