@@ -127,20 +127,31 @@ dds_entity_t Participant::topic(const TopicSpec& spec) {
   return t;
 }
 
-Writer::Writer(Participant& p, const TopicSpec& spec, std::string& error) {
+namespace {
+
+// A writer (from the publisher) or a reader (from the subscriber) of a topic with its QoS; 0 and
+// `error` set when it cannot be made.
+dds_entity_t create_endpoint(Participant& p, const TopicSpec& spec, bool writer, std::string& error) {
   const dds_entity_t t = p.topic(spec);
   if (t < 0) {
     error = fmt::format("DDS topic {}: {}", spec.name, error_text(t));
-    return;
+    return 0;
   }
   dds_qos_t* q = make_qos(spec);
-  writer_ = dds_create_writer(p.publisher(), t, q, nullptr);
+  const dds_entity_t e = writer ? dds_create_writer(p.publisher(), t, q, nullptr)
+                                : dds_create_reader(p.subscriber(), t, q, nullptr);
   dds_delete_qos(q);
-  if (writer_ < 0) {
-    error = fmt::format("DDS writer {}: {}", spec.name, error_text(writer_));
-    writer_ = 0;
+  if (e < 0) {
+    error = fmt::format("DDS {} {}: {}", writer ? "writer" : "reader", spec.name, error_text(e));
+    return 0;
   }
+  return e;
 }
+
+}  // namespace
+
+Writer::Writer(Participant& p, const TopicSpec& spec, std::string& error)
+    : writer_(create_endpoint(p, spec, true, error)) {}
 
 Writer::~Writer() {
   if (writer_ > 0) dds_delete(writer_);
@@ -152,20 +163,8 @@ int Writer::matched() const {
   return static_cast<int>(st.current_count);
 }
 
-Reader::Reader(Participant& p, const TopicSpec& spec, std::string& error) : spec_(&spec) {
-  const dds_entity_t t = p.topic(spec);
-  if (t < 0) {
-    error = fmt::format("DDS topic {}: {}", spec.name, error_text(t));
-    return;
-  }
-  dds_qos_t* q = make_qos(spec);
-  reader_ = dds_create_reader(p.subscriber(), t, q, nullptr);
-  dds_delete_qos(q);
-  if (reader_ < 0) {
-    error = fmt::format("DDS reader {}: {}", spec.name, error_text(reader_));
-    reader_ = 0;
-  }
-}
+Reader::Reader(Participant& p, const TopicSpec& spec, std::string& error)
+    : spec_(&spec), reader_(create_endpoint(p, spec, false, error)) {}
 
 Reader::~Reader() {
   if (reader_ > 0) dds_delete(reader_);

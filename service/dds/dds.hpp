@@ -38,7 +38,7 @@ const TopicSpec* find_topic(std::string_view name);
 
 class Participant {
  public:
-  // nullopt and `error` set when the domain or participant cannot be created.
+  // nullptr, with `error` set, when the domain or participant cannot be created.
   static std::unique_ptr<Participant> create(const DdsConfig& config, std::string& error);
   ~Participant();
   Participant(const Participant&) = delete;
