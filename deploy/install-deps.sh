@@ -16,6 +16,9 @@ packages=(
   nlohmann-json3-dev             # JSON output (iaga info, compare results, report.json)
   libeigen3-dev                  # linear algebra (calibration, alignment)
   zlib1g-dev                     # crc32 of raw frames
+  libcereal-dev                  # binary checkpoints of the estimators' and detectors' state
+  libsystemd-dev systemd         # sd_notify (Type=notify, watchdog); systemd-analyze verify in the tests
+  chromium                       # the report test renders the page headless
   clang libclang-rt-14-dev       # libFuzzer and sanitizer runtimes
   clang-format clang-tidy        # the project's formatting and lint configs
 )
