@@ -165,6 +165,12 @@ class Comparison {
 
   // For tests and the live service's health.
   std::size_t held_minutes() const { return aligner_.held() + aligner_.held_reference(); }
+  const FrameCheckStats& frame_check() const { return checker_.stats(); }
+  // The storm in progress on stream s (0 sensor 1, 1 sensor 2, 2 the reference), once confirmed;
+  // closed ones come out of pop_storm(). For the live service's storm state.
+  static constexpr std::size_t kStormStreams = 3;
+  const std::optional<StormEvent>& open_storm(std::size_t s) const { return storm_[s].open_event(); }
+  const std::string& storm_source(std::size_t s) const { return storms_[s].source; }
 
  private:
   template <class T>
