@@ -161,8 +161,11 @@ void Comparison::drain_filter() {
 void Comparison::on_minute(const MinuteValue& v) {
   MouraMinute m;
   m.time = v.time;
-  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
+  m.coverage = 1;
+  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i) {
     m.projection[i] = v.value[i];
+    m.coverage = std::min(m.coverage, v.weight_present[i]);
+  }
   m.tmp1 = v.value[kTmp1];
   m.tmp2 = v.value[kTmp2];
   const Vector3 acc{v.value[kAcc], v.value[kAcc + 1], v.value[kAcc + 2]};

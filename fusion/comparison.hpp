@@ -65,6 +65,7 @@ struct MouraMinute {
   std::array<Vector3, 2> b{};                   // sensors 1, 2 in the station frame (nT), configured M
   std::array<Vector3, 2> b_box{};               // sensors 1, 2 in the box frame (nT)
   double tmp1 = 0, tmp2 = 0;                    // °C
+  double coverage = 0;                          // least fraction of the filter's weight present, over p_i
   Vector3 down_box{};                           // gravity direction in the box (unit), NaN without tilt
   Eigen::Matrix3d box_to_station = Eigen::Matrix3d::Identity();  // M at this minute (configured)
 };

@@ -1,0 +1,21 @@
+// The one mapping from the comparison's outputs (fusion/comparison.hpp) to the store's rows
+// (service/store.hpp). `moura serve` stores through it, and tests that build a store from a
+// simulated campaign use it too, so both hold the same numbers.
+#pragma once
+
+#include <string>
+
+#include "fusion/comparison.hpp"
+#include "service/store.hpp"
+
+namespace moura {
+
+MinuteRow minute_row(const std::string& station, const MouraMinute& m);
+// Sensors and reference in the station frame; residuals per axis X1 … Z2; temperatures TMP1, TMP2.
+ComparisonRow comparison_row(const std::string& station, const ComparisonMinute& c);
+// The regression's coefficient and standard error; Eq. 22 beside it. status "ok" when the
+// regression is valid, else "eq22 only: <why not>" when Eq. 22 is, else the regression's reason.
+EstimateRow estimate_row(const std::string& station, const OffsetDriftEstimate& e);
+StormRow storm_row(const std::string& station, const StormEvent& e);
+
+}  // namespace moura
