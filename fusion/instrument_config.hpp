@@ -197,9 +197,20 @@ struct DdsSettings {
 
 struct StoreSettings {
   std::string path = "var/moura.db";
-  double retention_days = 400;  // minutes, comparisons and the fetch log older than this are pruned
-  bool frame_samples = false;   // also keep frame-rate samples (large)
+  double retention_days = 400;      // minutes, comparisons and the fetch log older than this are pruned
+  bool frame_samples = false;       // also keep frame-rate samples (large)
+  std::string raw_dir = "var/raw";  // the raw lines as received, a CSV v1 file a day; empty: not kept
+  double checkpoint_s = 600;        // the estimators' and detectors' state is stored this often (data time)
   bool operator==(const StoreSettings&) const = default;
+};
+
+// The nightly report (issue: the nightly report): `[report]`.
+struct ReportSettings {
+  bool enabled = true;
+  std::string time_utc = "00:30";   // HH:MM, when the report of the day that ended is written
+  std::string dir = "var/reports";  // a folder per day: <dir>/YYYY-MM-DD/
+  int history_days = 30;            // the estimates' plot over this many days
+  bool operator==(const ReportSettings&) const = default;
 };
 
 struct ReferenceSettings {
@@ -226,6 +237,9 @@ struct InputSettings {
   std::string parity = "N";
   bool rtscts = false;
   double speed = 1;  // simulator: times real time
+  // simulator: the first frame's time; empty: now (the wall clock at start). A restart resumes after
+  // the last frame received.
+  std::string start;
   bool operator==(const InputSettings&) const = default;
 };
 
@@ -235,6 +249,7 @@ struct StationConfig {
   StoreSettings store;
   ReferenceSettings reference;
   InputSettings input;
+  ReportSettings report;
   bool operator==(const StationConfig&) const = default;
 };
 

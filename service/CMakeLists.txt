@@ -17,7 +17,7 @@ add_library(moura_service STATIC ${MOURA_SERVICE_SOURCES})
 target_include_directories(moura_service PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 find_package(Threads REQUIRED)
 target_link_libraries(moura_service PUBLIC moura_intermagnet moura_fusion tomlplusplus::tomlplusplus Threads::Threads CLI11::CLI11
-                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt moura_dds_types SQLite::SQLite3 util)
+                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt moura_dds_types SQLite::SQLite3 PkgConfig::SYSTEMD util)
 
 add_executable(moura main.cpp)
 target_link_libraries(moura PRIVATE moura_service)

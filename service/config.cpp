@@ -1,5 +1,6 @@
 #include "service/config.hpp"
 
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <set>
@@ -476,7 +477,28 @@ void read_station(Section& root, StationConfig& out) {
   if (out.store.path.empty()) store.fail(store.node("path"), "path", "must name the database file");
   out.store.retention_days = store.positive("retention_days", d.store.retention_days);
   out.store.frame_samples = store.boolean("frame_samples", d.store.frame_samples);
+  out.store.raw_dir = store.text("raw_dir", d.store.raw_dir);
+  out.store.checkpoint_s = store.positive("checkpoint_s", d.store.checkpoint_s);
+  if (out.store.checkpoint_s < 60)
+    store.fail(store.node("checkpoint_s"), "checkpoint_s", "must be at least one minute (60 s)");
   store.finish();
+
+  Section report = root.section("report", false);
+  out.report.enabled = report.boolean("enabled", d.report.enabled);
+  out.report.time_utc = report.text("time_utc", d.report.time_utc);
+  {
+    const std::string& t = out.report.time_utc;
+    const bool shape = t.size() == 5 && t[2] == ':' && std::isdigit(static_cast<unsigned char>(t[0])) &&
+                       std::isdigit(static_cast<unsigned char>(t[1])) &&
+                       std::isdigit(static_cast<unsigned char>(t[3])) &&
+                       std::isdigit(static_cast<unsigned char>(t[4]));
+    if (!shape || std::stoi(t.substr(0, 2)) > 23 || std::stoi(t.substr(3, 2)) > 59)
+      report.fail(report.node("time_utc"), "time_utc", "must be HH:MM (UTC), 00:00 to 23:59");
+  }
+  out.report.dir = report.text("dir", d.report.dir);
+  if (out.report.dir.empty()) report.fail(report.node("dir"), "dir", "must name a folder");
+  out.report.history_days = static_cast<int>(report.integer("history_days", d.report.history_days, 1, 3660));
+  report.finish();
 
   Section ref = root.section("reference", false);
   const ReferenceSettings& dr = d.reference;
@@ -514,6 +536,9 @@ void read_station(Section& root, StationConfig& out) {
   out.input.stop_bits = static_cast<int>(in.integer("stop_bits", di.stop_bits, 1, 2));
   out.input.rtscts = in.boolean("rtscts", di.rtscts);
   out.input.speed = in.positive("speed", di.speed);
+  out.input.start = in.text("start", di.start);
+  if (!out.input.start.empty() && !parse_iso8601(out.input.start))
+    in.fail(in.node("start"), "start", "must be an ISO 8601 time such as 2013-02-21T00:00:00Z");
   const std::string& k = out.input.kind;
   if ((k == "serial" || k == "file" || k == "follow") && out.input.path.empty())
     in.fail(in.node("kind"), "path", "input kind '" + k + "' needs a path");
@@ -713,7 +738,13 @@ std::string to_toml(const Config& c) {
                                  {"partition", st.dds.partition}});
   root.insert("store", toml::table{{"path", st.store.path},
                                    {"retention_days", st.store.retention_days},
-                                   {"frame_samples", st.store.frame_samples}});
+                                   {"frame_samples", st.store.frame_samples},
+                                   {"raw_dir", st.store.raw_dir},
+                                   {"checkpoint_s", st.store.checkpoint_s}});
+  root.insert("report", toml::table{{"enabled", st.report.enabled},
+                                    {"time_utc", st.report.time_utc},
+                                    {"dir", st.report.dir},
+                                    {"history_days", st.report.history_days}});
   const ReferenceSettings& r = st.reference;
   root.insert("reference", toml::table{{"base_url", r.base_url},
                                        {"api", r.api},
@@ -739,7 +770,8 @@ std::string to_toml(const Config& c) {
                                    {"parity", input.parity},
                                    {"stop_bits", input.stop_bits},
                                    {"rtscts", input.rtscts},
-                                   {"speed", input.speed}});
+                                   {"speed", input.speed},
+                                   {"start", input.start}});
   std::ostringstream out;
   out << root << '\n';
   return out.str();
