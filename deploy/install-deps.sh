@@ -18,6 +18,7 @@ packages=(
   zlib1g-dev                     # crc32 of raw frames
   libcereal-dev                  # binary checkpoints of the estimators' and detectors' state
   libsystemd-dev systemd         # sd_notify (Type=notify, watchdog); systemd-analyze verify in the tests
+  dpkg-dev                       # dpkg-shlibdeps: the Debian package's library dependencies (cpack -G DEB)
   chromium                       # the report test renders the page headless
   clang libclang-rt-14-dev       # libFuzzer and sanitizer runtimes
   clang-format clang-tidy        # the project's formatting and lint configs
