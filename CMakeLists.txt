@@ -35,6 +35,12 @@ endif()
 
 add_subdirectory(service)
 
+# Installation (FHS), the systemd unit and the Debian package: deploy/CMakeLists.txt. `make install`
+# and cpack install what is built, as `cmake --install` does, rather than first building every target
+# (tests, benchmarks, the fuzz sub-build): build `moura` before packaging.
+set(CMAKE_SKIP_INSTALL_ALL_DEPENDENCY ON)
+add_subdirectory(deploy)
+
 if(MOURA_TESTS)
   enable_testing()
   add_subdirectory(tests)
