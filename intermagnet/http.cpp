@@ -36,6 +36,8 @@ std::size_t on_data(char* data, std::size_t size, std::size_t n, void* user) {
 // server that sent a burst and then stalled hold the transfer for several times the limit.
 struct Progress {
   double stall_s;
+  const std::atomic<bool>* cancel = nullptr;
+  bool cancelled = false;
   curl_off_t last_bytes = -1;
   std::chrono::steady_clock::time_point last_change = std::chrono::steady_clock::now();
   bool stalled = false;
@@ -44,6 +46,10 @@ struct Progress {
 int on_progress(void* user, curl_off_t /*dltotal*/, curl_off_t dlnow, curl_off_t /*ultotal*/,
                 curl_off_t /*ulnow*/) {
   auto* p = static_cast<Progress*>(user);
+  if (p->cancel && p->cancel->load()) {
+    p->cancelled = true;
+    return 1;
+  }
   const auto now = std::chrono::steady_clock::now();
   if (dlnow != p->last_bytes) {
     p->last_bytes = dlnow;
@@ -79,7 +85,7 @@ HttpResponse http_get(const std::string& url, const HttpOptions& o) {
   curl_easy_setopt(c, CURLOPT_NOSIGNAL, 1L);
   curl_easy_setopt(c, CURLOPT_CONNECTTIMEOUT_MS, static_cast<long>(o.connect_timeout_s * 1000));
   curl_easy_setopt(c, CURLOPT_TIMEOUT_MS, static_cast<long>(o.total_timeout_s * 1000));
-  Progress progress{o.stall_time_s};
+  Progress progress{o.stall_time_s, o.cancel};
   curl_easy_setopt(c, CURLOPT_NOPROGRESS, 0L);
   curl_easy_setopt(c, CURLOPT_XFERINFOFUNCTION, &on_progress);
   curl_easy_setopt(c, CURLOPT_XFERINFODATA, &progress);
@@ -98,7 +104,9 @@ HttpResponse http_get(const std::string& url, const HttpOptions& o) {
   char* ct = nullptr;
   if (curl_easy_getinfo(c, CURLINFO_CONTENT_TYPE, &ct) == CURLE_OK && ct) r.content_type = ct;
   if (rc != CURLE_OK) {
-    if (progress.stalled)
+    if (progress.cancelled)
+      r.transport_error = "cancelled: the service is stopping";
+    else if (progress.stalled)
       r.transport_error = "stalled: no data for " + std::to_string(o.stall_time_s) + " s";
     else if (body.too_large)
       r.transport_error = "response body larger than the limit";

@@ -3,6 +3,7 @@
 // bounds the body, and reports status and content type so that callers can refuse an error page.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <string>
 
@@ -16,6 +17,8 @@ struct HttpOptions {
   std::int64_t max_body_bytes = 256LL << 20;
   bool verify_tls = true;  // never turned off by configuration; only tests of plain HTTP ignore it
   std::string user_agent = "moura";
+  // When set and true, a transfer in progress is abandoned (a service that is stopping).
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 struct HttpResponse {

@@ -1,5 +1,9 @@
 # moura_service: the daemon and its I/O, and the subcommands of the `moura` executable.
 configure_file(version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/service/version.hpp @ONLY)
+# The shipped configuration, compiled in for `moura demo` (configure runs again when the file changes).
+file(READ ${PROJECT_SOURCE_DIR}/config/moura-qm.toml MOURA_DEFAULT_CONFIG)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/config/moura-qm.toml)
+configure_file(default_config.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/service/default_config.hpp @ONLY)
 
 file(GLOB MOURA_SERVICE_SOURCES CONFIGURE_DEPENDS
      ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/dds/*.cpp)

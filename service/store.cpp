@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <string_view>
 
 #include <fmt/format.h>
 
@@ -89,6 +90,10 @@ class Bind {
     return *this;
   }
   Bind& operator()(int v) { return (*this)(static_cast<std::int64_t>(v)); }
+  Bind& blob(std::string_view v) {
+    sqlite3_bind_blob(s_, ++i_, v.data(), static_cast<int>(v.size()), SQLITE_TRANSIENT);
+    return *this;
+  }
   int step() {
     const int rc = sqlite3_step(s_);
     if (rc != SQLITE_ROW) sqlite3_reset(s_);
@@ -262,8 +267,32 @@ int Store::add_suppressions(const std::string& station, std::int64_t day, const 
 }
 
 int Store::put_state(const std::string& name, const std::string& value) {
+  // As a blob: a value may be binary (the comparison's checkpoint) and must come back byte for byte.
   static const char* sql = "INSERT OR REPLACE INTO state VALUES(?,?)";
-  return done(Bind(prepare(sql))(name)(value).step());
+  return done(Bind(prepare(sql))(name).blob(value).step());
+}
+
+int Store::put_sample(const SampleRow& r) {
+  static const char* sql = "INSERT OR REPLACE INTO samples VALUES(?,?,?,?,?,?,?,?,?,?)";
+  Bind b(prepare(sql));
+  b(r.station)(r.time)(static_cast<std::int64_t>(r.seq));
+  for (double v : r.b1)
+    b(v);
+  for (double v : r.b2)
+    b(v);
+  b(static_cast<std::int64_t>(r.flags));
+  return done(b.step());
+}
+
+std::int64_t Store::sample_count(const std::string& station) {
+  static const char* sql = "SELECT COUNT(*) FROM samples WHERE station=?";
+  sqlite3_stmt* s = prepare(sql);
+  Bind b(s);
+  b(station);
+  std::int64_t n = 0;
+  if (b.step() == SQLITE_ROW) n = sqlite3_column_int64(s, 0);
+  sqlite3_reset(s);
+  return n;
 }
 
 std::int64_t Store::prune(TimeNs before) {
@@ -412,7 +441,11 @@ std::optional<std::string> Store::state(const std::string& name) {
   Bind b(s);
   b(name);
   std::optional<std::string> out;
-  if (b.step() == SQLITE_ROW) out = column_text(s, 0);
+  if (b.step() == SQLITE_ROW) {
+    const void* data = sqlite3_column_blob(s, 0);
+    const int n = sqlite3_column_bytes(s, 0);
+    out = data ? std::string(static_cast<const char*>(data), static_cast<std::size_t>(n)) : std::string();
+  }
   sqlite3_reset(s);
   return out;
 }

@@ -66,6 +66,15 @@ struct StormRow {
   double sudden_commencement_nt = 0;
 };
 
+// A frame-rate sample (kept only when [store] frame_samples is on).
+struct SampleRow {
+  std::string station;
+  TimeNs time = 0;
+  std::uint32_t seq = 0;
+  std::array<double, 3> b1{}, b2{};
+  std::uint32_t flags = 0;
+};
+
 // Where fetching stands for one observatory and day.
 struct FetchDayRow {
   std::string observatory;
@@ -112,7 +121,9 @@ class Store {
   int log_fetch(const FetchLogRow& r);
   int add_suppressions(const std::string& station, std::int64_t day, const std::string& axis,
                        const std::string& reason, std::int64_t count);
+  // Values are kept byte for byte (binary allowed).
   int put_state(const std::string& name, const std::string& value);
+  int put_sample(const SampleRow& r);
   // Deletes minutes, comparisons and the fetch log older than `before` (retention); returns rows deleted.
   std::int64_t prune(TimeNs before);
 
@@ -126,6 +137,7 @@ class Store {
   std::vector<FetchDayRow> fetch_days(const std::string& observatory);
   std::vector<FetchLogRow> fetch_log(TimeNs from, TimeNs to);
   std::optional<std::string> state(const std::string& name);
+  std::int64_t sample_count(const std::string& station);
   // Suppressed frames per axis and reason over [first_day, last_day].
   std::vector<std::tuple<std::string, std::string, std::int64_t>> suppressions(const std::string& station,
                                                                                std::int64_t first_day,

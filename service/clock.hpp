@@ -1,0 +1,40 @@
+// The service's time. With a real instrument it is the system clock (UTC). With the simulator it is
+// simulated time: it starts where the simulation starts and runs `speed` times faster than the wall
+// clock, so a sped-up demo fetches, stores and reports as a station would over the same span.
+#pragma once
+
+#include <chrono>
+
+#include "fusion/time.hpp"
+
+namespace moura {
+
+class ServiceClock {
+ public:
+  // The system clock.
+  ServiceClock() = default;
+  // Simulated: `origin` now, then `speed` times the wall clock.
+  ServiceClock(TimeNs origin, double speed)
+      : simulated_(true), origin_(origin), speed_(speed), start_(std::chrono::steady_clock::now()) {}
+
+  TimeNs now() const {
+    if (!simulated_)
+      return std::chrono::duration_cast<std::chrono::nanoseconds>(
+                 std::chrono::system_clock::now().time_since_epoch())
+          .count();
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+    return origin_ + static_cast<TimeNs>(wall * speed_ * 1e9);
+  }
+  // Wall seconds that `service_s` seconds of this clock take.
+  double wall_seconds(double service_s) const { return service_s / speed_; }
+  double speed() const { return speed_; }
+  bool simulated() const { return simulated_; }
+
+ private:
+  bool simulated_ = false;
+  TimeNs origin_ = 0;
+  double speed_ = 1;
+  std::chrono::steady_clock::time_point start_{};
+};
+
+}  // namespace moura

@@ -1,0 +1,83 @@
+// The live service (DESIGN.md §1; `moura serve`, `moura demo`): instrument input → the comparison
+// (fusion/comparison.hpp, the very object `moura compare` runs) → DDS and the SQLite store; the
+// reference observatory fetched on its own thread; Health; the nightly report.
+//
+// Threads: the fusion thread owns the input, the raw journal and the Comparison, and publishes and
+// queues store writes as outputs appear (so a frame reaches DDS without a hand-over); the reference
+// thread polls INTERMAGNET and hands new minutes to the fusion thread; the store's writer thread
+// commits; a report thread runs when a report is due. The caller's thread handles signals.
+//
+// Restart: every [store] checkpoint_s of data time, the fusion thread stores a checkpoint — the
+// comparison's whole state, the raw journal's position, the suppression counters — in the same
+// queue as the rows it produced, so the store always holds a checkpoint and the rows up to it.
+// At start the checkpoint is restored and the journal's lines after it are replayed: after kill -9
+// nothing is lost and nothing is counted twice (rows are keyed; suppression counts go with the
+// checkpoints).
+#pragma once
+
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "fusion/instrument_config.hpp"
+#include "service/clock.hpp"
+
+namespace moura {
+
+struct ServiceOptions {
+  Config config;
+  // The instrument the simulator's frames come from (default: the calibration itself). The demo
+  // gives one with other ΔOFFSET coefficients, for the estimators to find.
+  std::optional<InstrumentConfig> simulator_truth;
+  double health_interval_s = 5;  // wall seconds between Health samples
+};
+
+struct ServiceCounters {
+  std::uint64_t lines = 0, frames = 0, bad_lines = 0, replayed_lines = 0;
+  std::uint64_t samples_published = 0, minutes = 0, comparisons = 0, estimates = 0, storm_updates = 0;
+  std::uint64_t reference_minutes = 0, fetch_requests = 0, fetch_failures = 0;
+  std::uint64_t checkpoints = 0, reports = 0;
+  bool restored = false;  // started from a checkpoint
+};
+
+class Service {
+ public:
+  // Opens the store, the journal, DDS and the input; restores the checkpoint. nullptr with `error`
+  // (one line naming what failed) when the service cannot run.
+  static std::unique_ptr<Service> create(ServiceOptions options, std::string& error);
+  ~Service();
+  Service(const Service&) = delete;
+  Service& operator=(const Service&) = delete;
+
+  void start();
+  // True when the input has ended (a plain file) and everything was processed.
+  bool finished() const;
+  // Stops the threads, stores a last checkpoint and flushes the store (at most `flush_s` waiting for
+  // a store that cannot be written). Idempotent.
+  void stop(double flush_s = 30);
+
+  // Applies what can change without a restart; returns one line per change, and what would need a
+  // restart (kept as it was).
+  std::vector<std::string> reload(const Config& next);
+
+  // The fusion thread went round its loop within `within` (the watchdog's keep-alive condition).
+  bool alive(std::chrono::milliseconds within) const;
+  ServiceCounters counters() const;
+  const ServiceClock& clock() const;
+  std::string status_line() const;
+
+ private:
+  Service();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// The part of the configuration the comparison's state depends on: a checkpoint made under another
+// one is not restored.
+std::string state_fingerprint(const Config& config);
+
+}  // namespace moura
