@@ -10,9 +10,9 @@
   <Domain Id="any">
     <General>
       <Interfaces>
-        <!-- EDIT: the station's network interface, by name (`ip -br link`). Cyclone refuses to
-             start when it does not exist, so a wrong name is an error in the journal, not a
-             silent fall-back to another interface. -->
+        <!-- EDIT: the station's network interface, by name (`ip -br addr`). Cyclone refuses to
+             start when it does not exist or has no IPv4 address, so a wrong name is an error in
+             the journal, not a silent fall-back to another interface. -->
         <NetworkInterface name="eth0"/>
       </Interfaces>
       <!-- Multicast. false: unicast only, peers are listed below (routed links, VPNs, cellular
