@@ -29,6 +29,7 @@ target_compile_definitions(moura_test_support INTERFACE
 moura_add_test_dir(intermagnet unit moura_intermagnet)
 moura_add_test_dir(fusion unit moura_fusion moura_intermagnet)
 moura_add_test_dir(service integration moura_service)
+add_subdirectory(deploy)
 
 if(MOURA_FUZZ_TESTS)
   add_subdirectory(fuzz)

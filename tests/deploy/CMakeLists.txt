@@ -1,0 +1,18 @@
+# Deployment: the systemd unit, the station's configuration and DDS template, the Debian package.
+# Shell scripts, each bounded in time; DDS on loopback only (station_dds.sh runs a copy on lo).
+add_test(NAME deploy.unit_verify
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/unit_verify.sh ${PROJECT_SOURCE_DIR}/deploy/systemd/moura.service $<TARGET_FILE:moura>)
+add_test(NAME deploy.station_config
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/station_config.sh $<TARGET_FILE:moura>
+                 ${PROJECT_SOURCE_DIR}/config/station.toml ${PROJECT_SOURCE_DIR}/config/moura-qm.toml)
+# Domain 211: a domain of its own, so that parallel DDS tests never hear each other.
+add_test(NAME deploy.station_dds
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/station_dds.sh $<TARGET_FILE:moura> ${PROJECT_SOURCE_DIR}/deploy/dds/station.xml 211)
+# cpack from the build tree (twice: install, then an upgrade), then dpkg into a throwaway root.
+add_test(NAME deploy.package
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package.sh ${PROJECT_BINARY_DIR} ${PROJECT_VERSION} ${CMAKE_CPACK_COMMAND})
+
+set_tests_properties(deploy.unit_verify deploy.station_config deploy.station_dds PROPERTIES
+                     LABELS "integration;deploy" TIMEOUT 120)
+set_tests_properties(deploy.package PROPERTIES
+                     LABELS "integration;deploy" TIMEOUT 600)
