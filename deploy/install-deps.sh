@@ -29,13 +29,29 @@ for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
 
-if [ ${#missing[@]} -eq 0 ]; then
-  echo "install-deps: all ${#packages[@]} packages already installed"
-  exit 0
-fi
-
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
-echo "install-deps: installing ${missing[*]}"
-$SUDO apt-get update -qq
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages already installed"
+else
+  echo "install-deps: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# The report page's charting library (uPlot), pinned in service/report/web/package-lock.json and embedded
+# into the binary at build time. Debian's npm only when no npm is there (a NodeSource node brings its own).
+if ! command -v npm >/dev/null 2>&1; then
+  echo "install-deps: installing npm"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends npm
+fi
+web="$(cd "$(dirname "$0")/.." && pwd)/service/report/web"
+pinned=$(sed -n '/"node_modules\/uplot"/,/}/s/.*"version": "\([^"]*\)".*/\1/p' "$web/package-lock.json")
+installed=$(sed -n 's/^  "version": "\([^"]*\)".*/\1/p' "$web/node_modules/uplot/package.json" 2>/dev/null || true)
+if [ -n "$pinned" ] && [ "$installed" = "$pinned" ]; then
+  echo "install-deps: uplot $pinned already installed"
+else
+  echo "install-deps: npm ci in service/report/web (uplot $pinned)"
+  npm ci --prefix "$web" --no-audit --no-fund --loglevel=error >/dev/null
+fi

@@ -28,3 +28,24 @@ target_link_libraries(moura PRIVATE moura_service)
 # The executable sits at build/moura.
 set_target_properties(moura PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 install(TARGETS moura RUNTIME DESTINATION bin)
+
+# The nightly report's page embeds uPlot (npm, pinned in service/report/web/package-lock.json) and its own
+# template and script; all are compiled into the binary so that the page opens with no network.
+set(MOURA_REPORT_WEB ${CMAKE_CURRENT_SOURCE_DIR}/report/web)
+set(MOURA_UPLOT_JS ${MOURA_REPORT_WEB}/node_modules/uplot/dist/uPlot.iife.min.js)
+set(MOURA_UPLOT_CSS ${MOURA_REPORT_WEB}/node_modules/uplot/dist/uPlot.min.css)
+if(NOT EXISTS ${MOURA_UPLOT_JS} OR NOT EXISTS ${MOURA_UPLOT_CSS})
+  message(FATAL_ERROR "uPlot is not installed in ${MOURA_REPORT_WEB}/node_modules: run "
+                      "`bash deploy/install-deps.sh` (or `npm ci --prefix service/report/web`)")
+endif()
+set(MOURA_REPORT_ASSETS ${CMAKE_CURRENT_BINARY_DIR}/generated/service/report/assets.hpp)
+set(MOURA_REPORT_ASSET_FILES ${MOURA_UPLOT_JS} ${MOURA_UPLOT_CSS} ${MOURA_REPORT_WEB}/page.html
+                             ${MOURA_REPORT_WEB}/report.js ${MOURA_REPORT_WEB}/report.css)
+add_custom_command(
+  OUTPUT ${MOURA_REPORT_ASSETS}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${MOURA_REPORT_ASSETS} "-DNAMES=uplot_js;uplot_css;page_html;report_js;report_css"
+          "-DFILES=${MOURA_REPORT_ASSET_FILES}" -P ${CMAKE_CURRENT_SOURCE_DIR}/report/embed.cmake
+  DEPENDS ${MOURA_REPORT_ASSET_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/report/embed.cmake ${MOURA_REPORT_WEB}/package-lock.json
+  COMMENT "Embedding the report page's assets (uPlot, template, script)" VERBATIM)
+add_custom_target(moura_report_assets DEPENDS ${MOURA_REPORT_ASSETS})
+add_dependencies(moura_service moura_report_assets)

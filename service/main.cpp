@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   moura::cli::add_instrument_commands(app, exit_code);
   moura::cli::add_fetch_command(app, exit_code);
   moura::cli::add_monitor_command(app, exit_code);
+  moura::cli::add_report_command(app, exit_code);
   moura::cli::add_serve_command(app, exit_code);
   moura::cli::add_demo_command(app, exit_code);
   try {

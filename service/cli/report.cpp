@@ -1,0 +1,122 @@
+// `moura report`: the nightly report of one day on demand (service/report.hpp, docs/report.md).
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include <fmt/format.h>
+#include <fmt/ranges.h>
+
+#include "service/cli/command.hpp"
+#include "service/report.hpp"
+
+namespace moura::cli {
+
+namespace {
+
+struct ReportCliOptions {
+  std::string db, date, out, station, observatory;
+  int history_days = 30;
+};
+
+// The only name in `names`, or why there is none to take.
+bool only_one(const std::vector<std::string>& names, const char* what, const char* option, std::string& out) {
+  if (names.size() == 1) {
+    out = names.front();
+    return true;
+  }
+  if (names.empty())
+    fmt::print(stderr, "the store holds no {}: nothing to report\n", what);
+  else
+    fmt::print(stderr, "the store holds {} {}s ({}): choose one with {}\n", names.size(), what,
+               fmt::join(names, ", "), option);
+  return false;
+}
+
+// The name given, when the store holds it; else the only one it holds.
+bool pick(const std::vector<std::string>& names, const char* what, const char* option, std::string& name) {
+  if (name.empty()) return only_one(names, what, option, name);
+  if (std::find(names.begin(), names.end(), name) != names.end()) return true;
+  fmt::print(stderr, "{} {}: the store has no data of {} '{}' (it holds: {})\n", option, name, what, name,
+             names.empty() ? std::string("none") : fmt::format("{}", fmt::join(names, ", ")));
+  return false;
+}
+
+int run_report(const ReportCliOptions& c) {
+  std::int64_t day = 0;
+  {
+    const auto t = parse_iso8601(c.date + "T00:00:00Z");
+    if (c.date.size() != 10 || !t) {
+      fmt::print(stderr, "--date: '{}' is not a date YYYY-MM-DD\n", c.date);
+      return kBadInput;
+    }
+    day = floor_div(*t, kNsPerDay);
+  }
+  if (c.history_days < 1 || c.history_days > 3660) {
+    fmt::print(stderr, "--history-days: {} is not within 1 .. 3660\n", c.history_days);
+    return kBadInput;
+  }
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(c.db, ec)) {
+    fmt::print(stderr, "--db: {}: no such file\n", c.db);
+    return kBadInput;
+  }
+  ReportOptions o;
+  o.day = day;
+  o.out_dir = c.out;
+  o.history_days = c.history_days;
+  o.station = c.station;
+  o.observatory = c.observatory;
+  {
+    std::string error;
+    const auto subjects = store_subjects(c.db, error);
+    if (!subjects) {
+      fmt::print(stderr, "{}\n", error);
+      return kFailure;
+    }
+    if (!pick(subjects->stations, "station", "--station", o.station) ||
+        !pick(subjects->observatories, "observatory", "--observatory", o.observatory))
+      return kBadInput;
+  }
+  std::string error;
+  auto store = Store::open(c.db, error, /*read_only=*/true);
+  if (!store) {
+    fmt::print(stderr, "{}\n", error);
+    return kFailure;
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  const ReportOutcome r = write_report(*store, o);
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (!r.ok) {
+    fmt::print(stderr, "{}\n", r.error);
+    return r.bad_input ? kBadInput : kFailure;
+  }
+  fmt::print(
+      "report {} {} against {}: {} ({} bytes), {}, {} CSV files; MOURA {:.1f} %, reference {:.1f} % "
+      "complete, "
+      "{} estimates, {} storm events, {} suppressed frames; {:.2f} s\n",
+      c.date, o.station, o.observatory, r.html, r.page_bytes, r.json, r.csv.size(),
+      100 * r.moura_completeness, 100 * r.reference_completeness, r.estimates, r.storms, r.suppressed_frames,
+      seconds);
+  return kOk;
+}
+
+}  // namespace
+
+void add_report_command(CLI::App& app, int& exit_code) {
+  auto opts = std::make_shared<ReportCliOptions>();
+  CLI::App* cmd =
+      app.add_subcommand("report", "Write the report of one UTC day (HTML with plots, JSON, CSV)");
+  cmd->add_option("--db", opts->db, "The store (SQLite) to read")->required();
+  cmd->add_option("--date", opts->date, "The day, YYYY-MM-DD (UTC)")->required();
+  cmd->add_option("--out", opts->out, "The folder to write report.html, report.json and the CSV files into")
+      ->required();
+  cmd->add_option("--station", opts->station, "The station (default: the only one in the store)");
+  cmd->add_option("--observatory", opts->observatory, "The reference observatory (default: the only one)");
+  cmd->add_option("--history-days", opts->history_days, "Days of the estimates' history plot")
+      ->capture_default_str();
+  cmd->callback([opts, &exit_code] { exit_code = run_report(*opts); });
+}
+
+}  // namespace moura::cli
