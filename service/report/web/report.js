@@ -54,6 +54,8 @@
     opts.width = Math.max(280, box.clientWidth);
     opts.height = opts.height || 210;
     opts.tzDate = utc;
+    // Legends name the series; the values are read off the cursor's crosshair and the CSV files.
+    opts.legend = Object.assign({live: false}, opts.legend || {});
     if (opts.scales && opts.scales.x && opts.scales.x.time) {
       opts.series[0] = Object.assign({label: "UTC", value: (u, v) =>
         v === null ? "–" : new Date(v * 1e3).toISOString().slice(0, 16).replace("T", " ")}, opts.series[0]);
@@ -79,7 +81,7 @@
       return span <= 2 * 86400 ? hm : hm === "00:00" ? md : md + " " + hm;
     });
   }
-  const xTime = {grid: {stroke: "#eceff1"}, values: utcTicks, label: "UTC", labelSize: 14, labelGap: 0};
+  const xTime = {grid: {stroke: "#eceff1"}, values: utcTicks};
   function line(labelText, color, extra) {
     return Object.assign({label: labelText, stroke: color, width: 1.25, points: {show: false}}, extra || {});
   }
@@ -94,14 +96,14 @@
           const ctx = u.ctx, top = u.bbox.top, height = u.bbox.height;
           const [lo, hi] = [u.scales.x.min, u.scales.x.max];
           const sources = [...new Set(R.storms.map((s) => s.source))];
-          const lane = Math.max(4, Math.round(height / 40));
+          const lane = 4 * devicePixelRatio;
           ctx.save();
           for (const s of R.storms) {
             const a = Math.max(s.onset_s, lo), b = Math.min(s.end_s === null ? hi : s.end_s, hi);
             if (b <= a) continue;
             const x0 = u.valToPos(a, "x", true), x1 = u.valToPos(b, "x", true);
-            const rgb = STORM[s.source] || "120, 120, 120";
-            ctx.fillStyle = "rgba(" + rgb + ", 0.045)";
+            const rgb = STORM[s.source] || STORM.reference;  // the reference's storms carry its code
+            ctx.fillStyle = "rgba(" + rgb + ", 0.05)";
             ctx.fillRect(x0, top, x1 - x0, height);
             ctx.fillStyle = "rgba(" + rgb + ", 0.85)";
             ctx.fillRect(x0, top + sources.indexOf(s.source) * lane, x1 - x0, lane);
@@ -116,7 +118,28 @@
               ctx.stroke();
               ctx.setLineDash([]);
             }
-            marks.push({source: s.source, from: a, to: b});
+            marks.push({source: s.source, from: a, to: b, x: x0, label: "storm: " + s.class + ", ΔH " +
+                        num(s.delta_h_nt, 0) + " nT", y: top + sources.length * lane});
+          }
+          ctx.restore();
+        },
+      ],
+      // The label over the series, once per onset.
+      draw: [
+        (u) => {
+          const ctx = u.ctx, px = devicePixelRatio, done = new Set();
+          ctx.save();
+          ctx.font = 11 * px + "px system-ui, sans-serif";
+          ctx.textAlign = "left";
+          ctx.textBaseline = "top";
+          for (const m of stormMarks[id] || []) {
+            if (done.has(m.from)) continue;
+            done.add(m.from);
+            const tx = m.x + 4 * px, ty = m.y + 3 * px;
+            ctx.fillStyle = "rgba(255, 255, 255, 0.85)";
+            ctx.fillRect(tx - 2 * px, ty - px, ctx.measureText(m.label).width + 4 * px, 14 * px);
+            ctx.fillStyle = "#7a1c1c";
+            ctx.fillText(m.label, tx, ty);
           }
           ctx.restore();
         },
@@ -127,8 +150,9 @@
   function fieldPlots() {
     section(
       "MOURA against " + R.observatory + " over the day",
-      "Station frame (X north, Y east, Z down; H = √(X² + Y²)), one-minute values, nT. Shaded on every plot, " +
-        "and in a lane of its colour at the top: the storm events of each stream (dashed: the minimum of H).");
+      "Station frame (X north, Y east, Z down; H = √(X² + Y²)), one-minute values, nT; times in UTC. Shaded, " +
+        "with a lane per stream at the top (sensor 1 blue, sensor 2 orange, " + R.observatory + " green): the " +
+        "storm events of each stream; dashed: the minimum of H.");
     const g = grid(2);
     const t = R.day.time;
     for (const c of ["X", "Y", "Z", "H"]) {
@@ -209,7 +233,9 @@
     section(
       "Offset drift with temperature, ΔOFFSET per axis",
       "The regression of the axis' residual on its temperature term, with a band of ± one (cluster-robust) " +
-        "standard error, and Eq. 22 beside it (one day's window), both in ppm/°C. Hourly estimates.");
+        "standard error (narrow when the error is small: the table below has it), and Eq. 22 beside it (one day's " +
+        "window), both in ppm/°C, hourly. Eq. 22 cannot tell the site's crustal difference from the drift; the " +
+        "regression keeps the two apart, once the temperatures span 3 °C.");
     main.appendChild(el("div", {class: "eq"}, [
       "Eq. 22 (paper, sign as corrected in DESIGN.md erratum 5):  ΔOFFSET/ΔT [ppm/°C] = " +
         "((OFFSET − Δ(MOURA − REF)) / OFFSET − 1) / (T_OFFSET − T_REF) · 10⁶.   " +
@@ -259,7 +285,6 @@
       height: 220,
       scales: {x: {time: false, range: [-0.6, categories.length - 0.4]}, y: yRange ? {range: yRange} : {}},
       cursor: {points: {show: false}},
-      legend: {live: false},
       series: [{label: ""}].concat(series.map((s) => ({
         label: s.label, fill: s.color, stroke: s.color, width: 0,
         paths: uPlot.paths.bars({size: [0.92, 40], align: 0}), points: {show: false},
