@@ -19,6 +19,7 @@
 #include <optional>
 #include <utility>
 
+#include "fusion/state_archive.hpp"
 #include "fusion/time.hpp"
 
 namespace moura {
@@ -30,10 +31,22 @@ struct AlignedMinute {
   std::optional<Reference> reference;  // nullopt: the horizon passed without it
 };
 
+// Checkpoints: every field (a new one goes here too).
+template <class Archive, class Moura, class Reference>
+void serialize(Archive& ar, AlignedMinute<Moura, Reference>& a) {
+  ar(a.minute, a.moura, a.reference);
+}
+
 struct AlignerCounts {
   std::size_t matched = 0, unmatched = 0;
   std::size_t late_reference = 0, early_reference = 0, duplicate = 0, out_of_order = 0;
 };
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, AlignerCounts& c) {
+  ar(c.matched, c.unmatched, c.late_reference, c.early_reference, c.duplicate, c.out_of_order);
+}
 
 template <class Moura, class Reference>
 class MinuteAligner {
@@ -137,6 +150,7 @@ class MinuteAligner {
   }
 
   TimeNs horizon_;
+  // The state from here on, all of it in serialize() (checkpoints): a new member goes there too.
   bool have_watermark_ = false;
   TimeNs watermark_ = 0;
   TimeNs newest_moura_ = 0;
@@ -144,6 +158,12 @@ class MinuteAligner {
   std::map<TimeNs, Reference> reference_;
   std::deque<Output> ready_;
   AlignerCounts counts_;
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(have_watermark_, watermark_, newest_moura_, held_, reference_, ready_, counts_);
+  }
 };
 
 }  // namespace moura

@@ -42,6 +42,13 @@ struct CalibratedSample {
   std::uint32_t flags = 0;
 };
 
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, CalibratedSample& s) {
+  ar(s.time, s.seq, s.b, s.gradient, s.h1, s.f1, s.h2, s.f2, s.tmp1, s.tmp2, s.alpha_deg, s.beta_deg, s.g,
+     s.flags);
+}
+
 inline constexpr std::string_view kCalibratedHeader =
     "time_utc,seq,b1_n,b1_e,b1_d,b2_n,b2_e,b2_d,grad_n,grad_e,grad_d,h1,f1,h2,f2,tmp1,tmp2,alpha_deg,beta_"
     "deg,g,"

@@ -28,6 +28,7 @@ class Calibrator {
   const InstrumentConfig& config() const { return config_; }
 
  private:
+  // All made from the configuration: no dynamic state, nothing for checkpoints.
   InstrumentConfig config_;
   std::array<Eigen::Matrix3d, 2> axes_inverse_;  // U_s⁻¹
   Eigen::Matrix3d fixed_box_to_station_;         // used when the tilt is fixed or M explicit

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "fusion/state_archive.hpp"
 #include "fusion/time.hpp"
 
 namespace moura {
@@ -59,6 +60,8 @@ class ClockOffsetEstimator {
  private:
   ClockOffsetOptions o_;
   std::size_t width_;  // 2·max_lag + 1
+  // The state from here on (but decay_, the options'), all of it in serialize() (checkpoints): a new
+  // member goes there too.
   bool have_origin_ = false;
   TimeNs origin_ = 0;
   std::int64_t last_k_ = 0;
@@ -70,6 +73,15 @@ class ClockOffsetEstimator {
   std::vector<double> sab_, saa_, sbb_, n_;  // per lag
   double decay_ = 1;
   void add_difference(std::int64_t k, double da, double db);
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(have_origin_, origin_, last_k_, last_a_, last_b_, last_valid_);
+    for (std::vector<double>* v : {&da_, &db_, &sab_, &saa_, &sbb_, &n_})
+      state::fixed_size(ar, *v, "clock offset lags");
+    state::fixed_size(ar, tag_, "clock offset lags");
+  }
 };
 
 }  // namespace moura

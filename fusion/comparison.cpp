@@ -1,12 +1,22 @@
 #include "fusion/comparison.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstring>
+#include <exception>
+#include <istream>
 #include <limits>
 #include <numbers>
+#include <sstream>
+#include <streambuf>
 #include <utility>
 
+#include <fmt/format.h>
+#include <cereal/archives/portable_binary.hpp>
+
 #include "fusion/instrument_model.hpp"
+#include "fusion/raw_frame.hpp"
 
 namespace moura {
 
@@ -74,6 +84,40 @@ bool sensor_mean(const std::array<Vector3, 2>& b, Eigen::Vector3d& out) {
   out /= (a && c) ? 2.0 : 1.0;
   return true;
 }
+
+// Checkpoint blob: a header, then the state as a cereal portable binary archive (little-endian).
+//   0  8 bytes  magic "MOURACMP"
+//   8  u32      format version: bump it whenever a serialize() changes what it writes
+//  12  u64      payload length
+//  20  u32      CRC-32 of the payload (crc32_of, raw_frame.hpp)
+//  24  payload
+// The CRC is there so that a damaged blob is refused before cereal reads a garbage length and
+// allocates for it; the length, so that a truncated one says so.
+constexpr std::array<char, 8> kStateMagic{'M', 'O', 'U', 'R', 'A', 'C', 'M', 'P'};
+constexpr std::uint32_t kStateVersion = 1;
+constexpr std::size_t kStateHeader = 24;
+
+void put_le(std::string& out, std::uint64_t v, int bytes) {
+  for (int i = 0; i < bytes; ++i)
+    out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
+}
+
+std::uint64_t get_le(std::string_view in, std::size_t at, int bytes) {
+  std::uint64_t v = 0;
+  for (int i = 0; i < bytes; ++i)
+    v |= static_cast<std::uint64_t>(static_cast<unsigned char>(in[at + static_cast<std::size_t>(i)]))
+         << (8 * i);
+  return v;
+}
+
+// Reads a string_view in place (no copy of the payload).
+class ViewBuffer : public std::streambuf {
+ public:
+  explicit ViewBuffer(std::string_view s) {
+    char* p = const_cast<char*>(s.data());  // the get area is only read
+    setg(p, p, p + s.size());
+  }
+};
 
 ResidualSummary summary(double n, double r, double rr, double mean_shift, double after_sq) {
   ResidualSummary s;
@@ -409,6 +453,75 @@ ComparisonResult Comparison::result() const {
     out.agreement.push_back(
         {out.storms[i].source, out.storms[j].source, agree(out.storms[i].events, out.storms[j].events)});
   return out;
+}
+
+std::string Comparison::save_state() const {
+  std::ostringstream payload_stream(std::ios::out | std::ios::binary);
+  {
+    cereal::PortableBinaryOutputArchive ar(payload_stream);
+    ar(*this);
+  }
+  const std::string payload = std::move(payload_stream).str();
+  std::string out;
+  out.reserve(kStateHeader + payload.size());
+  out.append(kStateMagic.data(), kStateMagic.size());
+  put_le(out, kStateVersion, 4);
+  put_le(out, payload.size(), 8);
+  put_le(out, crc32_of(payload), 4);
+  out += payload;
+  return out;
+}
+
+bool Comparison::restore_state(std::string_view blob, std::string& error) {
+  if (blob.empty()) {
+    error = "checkpoint is empty";
+    return false;
+  }
+  if (std::memcmp(blob.data(), kStateMagic.data(), std::min(blob.size(), kStateMagic.size())) != 0) {
+    error = "not a moura comparison checkpoint (no \"MOURACMP\" magic)";
+    return false;
+  }
+  if (blob.size() < kStateHeader) {
+    error = fmt::format("checkpoint truncated: {} bytes, the header alone is {}", blob.size(), kStateHeader);
+    return false;
+  }
+  const auto version = static_cast<std::uint32_t>(get_le(blob, 8, 4));
+  if (version != kStateVersion) {
+    error = fmt::format("checkpoint format version {}, this build reads version {}", version, kStateVersion);
+    return false;
+  }
+  const std::uint64_t length = get_le(blob, 12, 8);
+  const std::string_view payload = blob.substr(kStateHeader);
+  if (length != payload.size()) {
+    error = length > payload.size()
+                ? fmt::format("checkpoint truncated: {} of {} payload bytes", payload.size(), length)
+                : fmt::format("checkpoint has {} bytes after its {}-byte payload", payload.size() - length,
+                              length);
+    return false;
+  }
+  if (crc32_of(payload) != static_cast<std::uint32_t>(get_le(blob, 20, 4))) {
+    error = "checkpoint corrupt: its CRC-32 does not match";
+    return false;
+  }
+  // Into a fresh object first: a failure half-way leaves this one untouched.
+  Comparison restored(config_, reference_source_, outputs_);
+  try {
+    ViewBuffer buffer(payload);
+    std::istream in(&buffer);
+    {
+      cereal::PortableBinaryInputArchive ar(in);
+      ar(restored);
+    }
+    if (in.peek() != std::char_traits<char>::eof()) {
+      error = "checkpoint payload not read to its end (written by another build?)";
+      return false;
+    }
+  } catch (const std::exception& e) {
+    error = fmt::format("checkpoint does not decode: {}", e.what());
+    return false;
+  }
+  *this = std::move(restored);
+  return true;
 }
 
 }  // namespace moura

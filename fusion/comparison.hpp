@@ -21,6 +21,11 @@
 // enabled must be drained, a disabled one costs nothing). finish() at the end of a batch releases
 // what is held. Memory is bounded by the horizon (held minutes) and the estimators' windows, not by
 // the campaign; the list of storm events in result() grows by one per storm.
+//
+// Checkpoints (the live service's restart after kill -9): save_state() gives the whole dynamic state
+// as a blob; restore_state() puts it into an object constructed from the same Config, reference source
+// and outputs, which then goes on as the saved one would have, to the bit. The configuration is not
+// in the blob (the caller keeps it, and refuses a changed one). Blob: docs/comparison.md, "Checkpoints".
 #pragma once
 
 #include <array>
@@ -29,6 +34,7 @@
 #include <deque>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -43,6 +49,7 @@
 #include "fusion/offset_drift.hpp"
 #include "fusion/raw_frame.hpp"
 #include "fusion/rotation.hpp"
+#include "fusion/state_archive.hpp"
 #include "fusion/storm_detector.hpp"
 #include "fusion/tilt_smoother.hpp"
 #include "fusion/time.hpp"
@@ -70,9 +77,21 @@ struct MouraMinute {
   Eigen::Matrix3d box_to_station = Eigen::Matrix3d::Identity();  // M at this minute (configured)
 };
 
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, MouraMinute& m) {
+  ar(m.time, m.projection, m.b, m.b_box, m.tmp1, m.tmp2, m.coverage, m.down_box, m.box_to_station);
+}
+
 struct ReferenceMinute {
   double x = 0, y = 0, z = 0, f = 0;  // north, east, down, total (nT); NaN where absent
 };
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, ReferenceMinute& r) {
+  ar(r.x, r.y, r.z, r.f);
+}
 
 // One released minute: the MOURA minute, the reference when it came in time, the residuals.
 struct ComparisonMinute {
@@ -83,6 +102,12 @@ struct ComparisonMinute {
   std::array<double, kAxisCount> residual{};              // p_i − u_i · Mᵀ · B_ref (nT); NaN unmatched
   std::array<Vector3, 2> station_residual{};              // b_s − B_ref (nT)
 };
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, ComparisonMinute& c) {
+  ar(c.time, c.moura, c.reference, c.reference_projection, c.residual, c.station_residual);
+}
 
 // Residual statistics over the whole run, before and after the re-estimated coefficient, as sums
 // (O(1) memory). "after" subtracts δ·x with δ = new − applied ΔOFFSET (offset_drift.hpp).
@@ -164,6 +189,14 @@ class Comparison {
 
   ComparisonResult result() const;
 
+  // The whole dynamic state (estimators, detectors, filter, held minutes, pending pop_*() queues) as a
+  // binary blob with a magic and a format version; O(state): 330 KB and 0.3 ms for a 14-day state.
+  std::string save_state() const;
+  // Puts a save_state() blob into this object, which must have been constructed from the same Config,
+  // reference source and outputs. A truncated, corrupt, foreign or other-version blob, or one that
+  // does not fit this configuration, gives false and `error`, and leaves the object as it was.
+  bool restore_state(std::string_view blob, std::string& error);
+
   // For tests and the live service's health.
   std::size_t held_minutes() const { return aligner_.held() + aligner_.held_reference(); }
   const FrameCheckStats& frame_check() const { return checker_.stats(); }
@@ -188,9 +221,14 @@ class Comparison {
   void drain_storms(int stream);
   double new_coefficient(int axis, std::string* source) const;
 
+  // Made from the constructor's arguments (not in checkpoints): config_, reference_source_, outputs_,
+  // the calibrator, axes_, axes_inverse_, acc_to_box_; channels_ is scratch. Everything else is
+  // dynamic state, written by serialize() at the end: a new member goes there too.
   Config config_;
   std::string reference_source_;
   ComparisonOutputs outputs_;
+  // The correction the minutes held so far were made with: a checkpoint keeps it, so that the frames
+  // after a restart are corrected alike.
   TimeNs clock_correction_ns_ = 0;
   FrameChecker checker_;
   Calibrator calibrator_;
@@ -207,11 +245,15 @@ class Comparison {
   Eigen::Matrix3d configured_sum_ = Eigen::Matrix3d::Zero();
   std::size_t configured_n_ = 0;
   std::array<StormDetector, 3> storm_;
-  std::array<StreamStorms, 3> storms_;
+  std::array<StreamStorms, 3> storms_;  // events and minutes (source: the constructor's)
 
   // Residual sums per axis: r, r², x, x², r·x (x the drift regressor).
   struct AxisSums {
     double n = 0, r = 0, rr = 0, x = 0, xx = 0, rx = 0;
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(n, r, rr, x, xx, rx);
+    }
   };
   std::array<AxisSums, kAxisCount> axis_sums_{};
   // Station residual sums per sensor and component: r, r², a_i = (M·U⁻¹)_ki·x_i, r·a_i, a_i·a_j.
@@ -219,6 +261,10 @@ class Comparison {
     double n = 0, r = 0, rr = 0;
     std::array<double, 3> a{}, ra{};
     std::array<std::array<double, 3>, 3> aa{};
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(n, r, rr, a, ra, aa);
+    }
   };
   std::array<std::array<StationSums, 3>, 2> station_sums_{};
 
@@ -232,6 +278,18 @@ class Comparison {
   std::deque<ComparisonMinute> comparisons_;
   std::deque<OffsetDriftEstimate> drift_out_;
   std::deque<StormEvent> storm_out_;
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(clock_correction_ns_, checker_, smoother_, filter_, aligner_);
+    state::fixed_size(ar, drift_, "offset-drift estimators");
+    ar(drift_block_, have_drift_block_, clock_, rotation_, configured_sum_, configured_n_, storm_);
+    for (StreamStorms& s : storms_)
+      ar(s.events, s.minutes);
+    ar(axis_sums_, station_sums_, frames_, first_frame_, last_frame_, moura_minutes_, reference_minutes_);
+    ar(samples_, minutes_, comparisons_, drift_out_, storm_out_);
+  }
 };
 
 }  // namespace moura

@@ -16,6 +16,7 @@
 
 #include "fusion/instrument_config.hpp"
 #include "fusion/raw_frame.hpp"
+#include "fusion/state_archive.hpp"
 
 namespace moura {
 
@@ -39,6 +40,12 @@ struct FrameCheckStats {
 
   // Transmission errors of an axis (Table 13): range, symmetry and spike; saturation is not one.
   std::uint64_t transmission_errors(int axis) const;
+
+  // Checkpoints: every field (a new one goes here too).
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(lines, malformed, crc, repeat, time_backwards, gaps, frames_missing, frames, axis);
+  }
 };
 
 struct FrameVerdict {
@@ -62,6 +69,18 @@ class RollingMedian {
   double mad() const;  // median absolute deviation from the median
 
  private:
+  friend class cereal::access;
+  // The state (capacity_ is the configuration's): the filled part of the ring and of its sorted
+  // copy; slots beyond size_ are never read.
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(size_, next_);
+    state::require(size_ <= capacity_ && next_ < capacity_ && (size_ == capacity_ || next_ == size_),
+                   "rolling median window");
+    for (std::size_t i = 0; i < size_; ++i)
+      ar(ring_[i], sorted_[i]);
+  }
+
   std::array<double, kMaxCapacity> ring_{}, sorted_{};
   std::size_t capacity_, size_ = 0, next_ = 0;
 };
@@ -76,21 +95,35 @@ class FrameChecker {
   const FrameCheckStats& stats() const { return stats_; }
 
  private:
+  // Dynamic state, all of it written by the serialize() beside it (checkpoints): a new member goes there too.
   struct AxisState {
     RollingMedian output, common_mode;
     double coil = 0;
     std::vector<double> candidate_output, candidate_common;  // consecutive rejected values
     AxisState(int w) : output(w), common_mode(w) {}
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(output, common_mode, coil, candidate_output, candidate_common);
+    }
   };
   bool off_median(const RollingMedian& w, double v, double floor) const;
   bool reseed(AxisState& s, double output, double common);
 
   InstrumentConfig config_;
+  // The state from here on, all of it in serialize() (checkpoints): a new member goes there too.
   FrameCheckStats stats_;
-  std::vector<AxisState> axes_;
+  std::vector<AxisState> axes_;  // one per axis (the count is fixed)
   bool have_previous_ = false;
   std::uint32_t previous_seq_ = 0;
   TimeNs previous_time_ = 0;
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(stats_);
+    state::fixed_size(ar, axes_, "frame check axes");
+    ar(have_previous_, previous_seq_, previous_time_);
+  }
 };
 
 }  // namespace moura

@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "fusion/state_archive.hpp"
 #include "fusion/time.hpp"
 
 namespace moura {
@@ -47,6 +48,12 @@ struct MinuteValue {
   std::vector<double> value;           // per channel, NaN when < 90 % of the weight was present
   std::vector<double> weight_present;  // per channel, fraction of the window's weight present
 };
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, MinuteValue& v) {
+  ar(v.time, v.value, v.weight_present);
+}
 
 class MinuteFilter {
  public:
@@ -76,6 +83,7 @@ class MinuteFilter {
   double total_weight_ = 0;
   double min_fraction_;
   int last_offset_s_ = 0;  // first_offset_s + taps − 1
+  // The state from here on, all of it in serialize() (checkpoints): a new member goes there too.
   // The second being reduced.
   std::int64_t current_s_ = 0;
   bool have_current_ = false;
@@ -90,6 +98,18 @@ class MinuteFilter {
   std::size_t out_of_order_ = 0;
   std::vector<MinuteValue> ready_;
   std::size_t ready_head_ = 0;
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(current_s_, have_current_);
+    state::fixed_size(ar, sum_, "minute filter channels");
+    state::fixed_size(ar, count_, "minute filter channels");
+    state::fixed_size(ar, ring_second_, "minute filter ring");
+    state::fixed_size(ar, ring_value_, "minute filter ring");
+    ar(last_second_, have_second_, next_minute_s_, out_of_order_, ready_, ready_head_);
+    state::require(ready_head_ <= ready_.size(), "minute filter queue");
+  }
 };
 
 }  // namespace moura

@@ -28,6 +28,7 @@
 #include <string>
 #include <vector>
 
+#include "fusion/state_archive.hpp"
 #include "fusion/time.hpp"
 
 namespace moura {
@@ -85,6 +86,26 @@ struct OffsetDriftEstimate {
   RegressionEstimate regression;
 };
 
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, Eq22Estimate& e) {
+  ar(e.valid, e.reason, e.per_c, e.ppm_per_c, e.mean_difference_nt, e.temperature_c, e.n);
+}
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, RegressionEstimate& e) {
+  ar(e.valid, e.reason, e.per_c, e.ppm_per_c, e.stderr_per_c, e.stderr_ppm_per_c, e.bias_nt, e.stderr_bias_nt,
+     e.temperature_span_c, e.temperature_min_c, e.temperature_max_c, e.n, e.stderr_iid_per_c, e.clusters,
+     e.residual_rms_before_nt, e.residual_rms_after_nt);
+}
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, OffsetDriftEstimate& e) {
+  ar(e.axis, e.time, e.eq22, e.regression);
+}
+
 class OffsetDriftEstimator {
  public:
   explicit OffsetDriftEstimator(AxisOffsetModel model, OffsetDriftOptions options = {});
@@ -106,14 +127,26 @@ class OffsetDriftEstimator {
     double t = 0, out = 0;
     double t_min = 1e300, t_max = -1e300;
     void add(const Sums& o);
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(w, wx, wy, wxx, wxy, wyy, n, x, y, xx, xy, yy, t, out, t_min, t_max);
+    }
   };
   struct Block {
     std::int64_t key = 0;
     Sums s;
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(key, s);
+    }
   };
   struct Fit {
     bool valid = false;
     double a = 0, b = 0, scale = 0;  // y = a + b·x_c
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(valid, a, b, scale);
+    }
   };
   Sums totals(std::size_t last_blocks) const;
   void close_block();
@@ -121,6 +154,7 @@ class OffsetDriftEstimator {
 
   AxisOffsetModel m_;
   OffsetDriftOptions o_;
+  // The state from here on, all of it in serialize() (checkpoints): a new member goes there too.
   bool have_x0_ = false;
   double x0_ = 0;
   std::vector<Block> ring_;  // closed blocks, oldest first (bounded by window_blocks)
@@ -128,6 +162,12 @@ class OffsetDriftEstimator {
   bool have_current_ = false;
   Fit fit_;
   TimeNs last_t_ = 0;
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(have_x0_, x0_, ring_, current_, have_current_, fit_, last_t_);
+  }
 };
 
 }  // namespace moura

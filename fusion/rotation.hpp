@@ -19,6 +19,8 @@
 
 #include <Eigen/Dense>
 
+#include "fusion/state_archive.hpp"
+
 namespace moura {
 
 struct RotationOptions {
@@ -54,15 +56,22 @@ class RotationEstimator {
 
  private:
   RotationOptions o_;
+  // The state from here on, all of it in serialize() (checkpoints): a new member goes there too.
   double n_ = 0;
   Eigen::Vector3d sp_ = Eigen::Vector3d::Zero(), sq_ = Eigen::Vector3d::Zero();
   Eigen::Matrix3d spq_ = Eigen::Matrix3d::Zero(), spp_ = Eigen::Matrix3d::Zero(),
                   sqq_ = Eigen::Matrix3d::Zero();
   // Offsets subtracted before summing, to keep the sums of a 50 000 nT field well conditioned.
   bool have_ref_ = false;
-  Eigen::Vector3d ref_p_, ref_q_;
+  Eigen::Vector3d ref_p_ = Eigen::Vector3d::Zero(), ref_q_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d sg_ = Eigen::Vector3d::Zero();
   double ng_ = 0;
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(n_, sp_, sq_, spq_, spp_, sqq_, have_ref_, ref_p_, ref_q_, sg_, ng_);
+  }
 };
 
 // Euler angles (roll, pitch, yaw, radians) of R = Rz(yaw)·Ry(pitch)·Rx(roll), and back.

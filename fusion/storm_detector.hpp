@@ -30,6 +30,7 @@
 #include <string_view>
 #include <vector>
 
+#include "fusion/state_archive.hpp"
 #include "fusion/time.hpp"
 
 namespace moura {
@@ -60,6 +61,19 @@ struct StormEvent {
   std::optional<SuddenCommencement> sudden_commencement;
   bool baseline_reset = false;  // closed because it outlasted max_event_days (a baseline jump?)
 };
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, SuddenCommencement& c) {
+  ar(c.time, c.amplitude_nt);
+}
+
+// Checkpoints: every field (a new one goes here too).
+template <class Archive>
+void serialize(Archive& ar, StormEvent& e) {
+  ar(e.source, e.onset, e.minimum_time, e.delta_h_nt, e.delta_h_min_1min_nt, e.delta_h_min_1min_time,
+     e.storm_class, e.end, e.sudden_commencement, e.baseline_reset);
+}
 
 struct StormDetectorOptions {
   std::string source{};
@@ -101,6 +115,10 @@ class StormDetector {
   struct Point {
     TimeNs t;
     double h;
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(t, h);
+    }
   };
   void process(TimeNs t, double h);
   double sq_at(TimeNs t) const;
@@ -108,6 +126,8 @@ class StormDetector {
   void close_event(TimeNs t, bool reset);
 
   StormDetectorOptions o_;
+  // The state from here on (but none_, always empty), all of it in serialize() (checkpoints): a new
+  // member goes there too.
   // Despiking.
   std::deque<Point> raw_;
   // Warm-up.
@@ -136,6 +156,10 @@ class StormDetector {
     TimeNs t;
     double h;
     bool quiet;
+    template <class Archive>
+    void serialize(Archive& ar) {
+      ar(t, h, quiet);
+    }
   };
   std::deque<ScPoint> sc_window_;
   std::optional<SuddenCommencement> sc_candidate_;
@@ -148,6 +172,15 @@ class StormDetector {
   TimeNs last_disturbed_ = INT64_MIN / 2;
   std::deque<StormEvent> closed_;
   std::size_t gaps_ = 0;
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(raw_, warmed_, warm_h_, sum_tan_i_, n_tan_i_, first_t_, have_first_, scale_, lat_deg_);
+    ar(level_, sq_, sq_known_, held_sq_, recentred_day_, last_t_, have_last_, last_dh_);
+    ar(hour_, hour_sum_, recent_h_, sc_window_, sc_candidate_, last_above_onset_);
+    ar(open_, recovered_since_, confirmed_, opened_at_, last_disturbed_, closed_, gaps_);
+  }
 };
 
 // Agreement of two streams' events: events whose intervals (onset − tolerance … end, open-ended

@@ -9,6 +9,7 @@
 #include <cstdint>
 
 #include "fusion/instrument_config.hpp"
+#include "fusion/state_archive.hpp"
 #include "fusion/time.hpp"
 
 namespace moura {
@@ -41,11 +42,19 @@ class TiltSmoother {
 
  private:
   double tau_s_;
+  // The state, all of it in serialize() (checkpoints): a new member goes there too. w_ is a cache
+  // of last_dt_'s weight, written all the same so that a restored smoother is the same to the bit.
   bool started_ = false;
   std::uint64_t count_ = 0;
   double last_dt_ = -1, w_ = 0;
   TimeNs last_ = 0;
   Vector3 mean_{};
+
+  friend class cereal::access;
+  template <class Archive>
+  void serialize(Archive& ar) {
+    ar(started_, count_, last_dt_, w_, last_, mean_);
+  }
 };
 
 }  // namespace moura
