@@ -44,6 +44,8 @@ class Simulator {
   void append_lines(std::string& out, const SimulatedFrame& f);
 
   const Eigen::Matrix3d& box_to_station() const { return box_to_station_; }
+  // The frame counter of the next frame (a service that restarts goes on counting where it stopped).
+  void set_next_seq(std::uint32_t seq) { seq_ = seq; }
 
  private:
   InstrumentConfig truth_;

@@ -142,11 +142,13 @@ struct Service::Impl {
   // Restart state.
   std::optional<RawJournal::Position> replay_from;
   std::uint64_t skip_input_lines = 0;  // file inputs: lines already consumed before the restart
+  bool file_input = false;
   std::vector<ReferenceRow> stored_reference;
 
   // Fusion thread state.
   std::uint64_t input_lines = 0;  // lines taken from the input (file inputs resume after them)
   TimeNs last_frame_time = 0;
+  std::uint32_t last_seq = 0;
   bool have_frame = false;
   std::int64_t last_day = 0;
   std::int64_t checkpoint_key = INT64_MIN;
@@ -205,7 +207,9 @@ struct Service::Impl {
         spdlog::info("replay: {} line(s) received after the checkpoint processed again", n);
       std::lock_guard l(mu);
       counters.replayed_lines = n > 0 ? static_cast<std::uint64_t>(n) : 0;
-      skip_input_lines += counters.replayed_lines;
+      // A file input gives those lines again: they are passed over. A live source (and the
+      // simulator, which resumes after the last frame) does not.
+      if (file_input) skip_input_lines += counters.replayed_lines;
     }
     std::string line;
     bool ended = false;
@@ -280,6 +284,7 @@ struct Service::Impl {
       ++counters.frames;
       comparison->push_frame(f);
       last_frame_time = f.time;
+      last_seq = f.seq;
       have_frame = true;
     }
     drain_outputs_locked(replaying);
@@ -446,6 +451,7 @@ struct Service::Impl {
               {"fingerprint", state_fingerprint(config)},
               {"station", station},
               {"last_frame_ns", last_frame_time},
+              {"last_seq", last_seq},
               {"checkpoint_key", checkpoint_key},
               {"input_lines", input_lines},
               {"journal_file", journal ? journal->position().file : ""},
@@ -651,6 +657,7 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
     } else {
       s.counters.restored = true;
       s.last_frame_time = meta->value("last_frame_ns", TimeNs{0});
+      s.last_seq = meta->value("last_seq", std::uint32_t{0});
       s.have_frame = true;
       s.last_day = floor_div(s.last_frame_time, kNsPerDay);
       s.checkpoint_key = meta->value("checkpoint_key", INT64_MIN);
@@ -701,6 +708,7 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
   if (in.kind == "simulator") {
     const double step_s = 1 / c.simulator.rate_hz;
     TimeNs first;
+    std::uint32_t next_seq = s.have_frame ? s.last_seq + 1 : 0;
     if (s.have_frame)
       first = s.last_frame_time + static_cast<TimeNs>(std::llround(step_s * 1e9));
     else if (!in.start.empty())
@@ -715,18 +723,22 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
           *s.replay_from,
           [&](std::string_view line) {
             RawFrame f;
-            if (!parse_raw_frame(line, f)) last = std::max(last, f.time);
+            if (!parse_raw_frame(line, f) && f.time > last) {
+              last = f.time;
+              next_seq = f.seq + 1;
+            }
           },
           why);
       if (last > 0) first = last + static_cast<TimeNs>(std::llround(step_s * 1e9));
     }
     s.clock = in.speed == 1 && in.start.empty() ? ServiceClock() : ServiceClock(first, in.speed);
     s.source = std::make_unique<SimulatorSource>(s.o.simulator_truth.value_or(c.instrument), c.simulator,
-                                                 first, s.clock);
+                                                 first, s.clock, next_seq);
   } else {
     s.source = open_input(in, error);
     if (!s.source) return nullptr;
-    if (in.kind == "file" || in.kind == "follow") s.skip_input_lines = s.input_lines;
+    s.file_input = in.kind == "file" || in.kind == "follow";
+    if (s.file_input) s.skip_input_lines = s.input_lines;
     s.input_lines = 0;
   }
   return svc;

@@ -9,8 +9,10 @@
 namespace moura {
 
 SimulatorSource::SimulatorSource(const InstrumentConfig& truth, const SimulatorConfig& sim, TimeNs first,
-                                 const ServiceClock& clock)
-    : sim_(sim), simulator_(truth, sim), clock_(clock), first_(first), step_ns_(1e9 / sim.rate_hz) {}
+                                 const ServiceClock& clock, std::uint32_t first_seq)
+    : sim_(sim), simulator_(truth, sim), clock_(clock), first_(first), step_ns_(1e9 / sim.rate_hz) {
+  simulator_.set_next_seq(first_seq);
+}
 
 input::Status SimulatorSource::next(std::string& line, double timeout_s) {
   using Clock = std::chrono::steady_clock;

@@ -19,7 +19,7 @@ class SimulatorSource : public input::LineSource {
   // Frames at first, first + 1/rate, ...; `truth` is the instrument the frames come from (the
   // calibration itself unless a demo wants a known difference to find).
   SimulatorSource(const InstrumentConfig& truth, const SimulatorConfig& sim, TimeNs first,
-                  const ServiceClock& clock);
+                  const ServiceClock& clock, std::uint32_t first_seq = 0);
   input::Status next(std::string& line, double timeout_s) override;
   std::string error() const override { return {}; }
   std::string name() const override { return "simulator"; }

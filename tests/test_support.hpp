@@ -55,7 +55,9 @@ class TempDir {
     std::filesystem::remove_all(path_);
     std::filesystem::create_directories(path_);
   }
+  // MOURA_KEEP_TEST_FILES=1 keeps the folder for a look after the test.
   ~TempDir() {
+    if (std::getenv("MOURA_KEEP_TEST_FILES")) return;
     std::error_code ec;
     std::filesystem::remove_all(path_, ec);
   }
@@ -93,6 +95,8 @@ inline RunResult run_moura(const std::string& args, const TempDir& dir) {
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <sys/prctl.h>
+
 #include <chrono>
 #include <thread>
 #include <vector>
@@ -114,12 +118,21 @@ class Background {
     for (auto& a : all)
       argv.push_back(a.data());
     argv.push_back(nullptr);
-    posix_spawn_file_actions_t fa;
-    posix_spawn_file_actions_init(&fa);
-    posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    if (posix_spawn(&pid_, exe.c_str(), &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
-    posix_spawn_file_actions_destroy(&fa);
+    // fork/exec rather than posix_spawn: the child asks to be killed when the test process dies, so
+    // a test that crashes leaves no service running behind it.
+    const pid_t parent = ::getpid();
+    pid_ = ::fork();
+    if (pid_ == 0) {
+      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+      if (::getppid() != parent) ::_exit(127);
+      const int o = ::open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      const int e = ::open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+      if (o < 0 || e < 0) ::_exit(127);
+      ::dup2(o, 1);
+      ::dup2(e, 2);
+      ::execve(exe.c_str(), argv.data(), environ);
+      ::_exit(127);
+    }
   }
   ~Background() {
     if (pid_ > 0 && !done_) {

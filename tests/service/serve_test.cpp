@@ -1,0 +1,373 @@
+// `moura serve` as a station runs it, with real parts: the real binary, a real HTTP server on
+// 127.0.0.1 serving IAGA-2002 of the synthetic field (and misbehaving), real DDS participants in the
+// test (loopback, a domain of the test's own), a real SQLite file. The simulator is sped up so that
+// hours of a station's life pass in seconds.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <set>
+#include <sstream>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "fusion/reference_field.hpp"
+#include "service/config.hpp"
+#include "service/dds/dds.hpp"
+#include "service/http_server.hpp"
+#include "service/store.hpp"
+#include "service/synthetic_reference.hpp"
+#include "test_support.hpp"
+
+namespace moura {
+namespace {
+
+using test::Background;
+using test::TempDir;
+using Clock = std::chrono::steady_clock;
+
+constexpr TimeNs kStart = 1361404800LL * kNsPerSecond;  // 2013-02-21T00:00:00Z
+
+Config shipped_config() {
+  Config c;
+  const std::string path = std::string(MOURA_SOURCE_DIR) + "/config/moura-qm.toml";
+  const ConfigResult r = parse_config(test::read_all(path), path, c);
+  EXPECT_TRUE(r) << (r.error ? r.error->to_string() : "");
+  return c;
+}
+
+// The reference observatory: the synthetic field, published 10 minutes after the fact on a clock
+// that runs like the service's (`speed` times the wall clock from `start`).
+class ReferenceServer {
+ public:
+  ReferenceServer(const SyntheticFieldConfig& field, double speed) : field_(field), speed_(speed) {}
+  std::function<HttpReply(const std::string&)> fault;  // when set and it answers, that answer is given
+  std::string base_url() const { return server_.base_url() + "/GIN_V1"; }
+  std::vector<std::string> requests() const { return server_.requests(); }
+  void restart_clock(TimeNs at) {
+    std::lock_guard l(mu_);
+    origin_ = at;
+    wall0_ = Clock::now();
+  }
+  TimeNs now() const {
+    std::lock_guard l(mu_);
+    return origin_ +
+           static_cast<TimeNs>(std::chrono::duration<double>(Clock::now() - wall0_).count() * speed_ * 1e9);
+  }
+
+ private:
+  HttpReply answer(const std::string& target) {
+    if (fault) {
+      HttpReply r = fault(target);
+      if (r.status != 0) return r;
+    }
+    const auto req = parse_gin_request(target);
+    if (!req) return HttpReply{404, "text/plain", "no such request\n"};
+    return HttpReply{200, "text/plain",
+                     synthetic_iaga(field_, "SPT", req->first_day, req->days, now() - 600 * kNsPerSecond)};
+  }
+  SyntheticFieldConfig field_;
+  double speed_;
+  mutable std::mutex mu_;
+  TimeNs origin_ = kStart;
+  Clock::time_point wall0_ = Clock::now();
+  HttpServer server_{[this](const std::string& t) { return answer(t); }};
+};
+
+struct Station {
+  TempDir& dir;
+  Config config;
+  std::filesystem::path config_path, db, raw;
+  Station(TempDir& d, double speed, const std::string& base_url) : dir(d), config(shipped_config()) {
+    StationConfig& st = config.station;
+    st.name = "TEST-1";
+    db = dir / "moura.db";
+    raw = dir / "raw";
+    st.store.path = db.string();
+    st.store.raw_dir = raw.string();
+    st.store.checkpoint_s = 600;
+    st.report.dir = (dir / "reports").string();
+    st.dds.domain_id = test::test_domain_id();
+    st.input.kind = "simulator";
+    st.input.start = "2013-02-21T00:00:00Z";
+    st.input.speed = speed;
+    st.reference.base_url = base_url;
+    st.reference.poll_s = 600;
+    st.reference.backfill_days = 1;
+    st.reference.attempts = 2;
+    st.reference.backoff_initial_s = 0.1;
+    st.reference.backoff_max_s = 0.2;
+    st.reference.stall_s = 1;
+    st.reference.total_timeout_s = 5;
+    write();
+  }
+  void write() {
+    config_path = dir / "station.toml";
+    test::write_all(config_path, to_toml(config));
+  }
+  std::vector<std::string> serve_args() const { return {"serve", "--config", config_path.string()}; }
+};
+
+std::unique_ptr<dds::Participant> participant() {
+  dds::DdsConfig c;
+  c.domain_id = test::test_domain_id();
+  std::string error;
+  auto p = dds::Participant::create(c, error);
+  EXPECT_TRUE(p) << error;
+  return p;
+}
+
+// Takes samples of one topic until `enough` says so or the time is up. Strings in a sample point
+// into the reader's loan: `copy` makes what the test keeps while the sample is still lent.
+template <class T, class Out>
+std::vector<Out> take(dds::Reader& r, double seconds, const std::function<Out(const T&)>& copy,
+                      std::size_t enough) {
+  std::vector<Out> out;
+  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+  while (Clock::now() < end && out.size() < enough) {
+    void* buf[64] = {};
+    dds_sample_info_t info[64];
+    const dds_return_t n = dds_take(r.handle(), buf, info, 64, 64);
+    for (dds_return_t i = 0; i < n; ++i)
+      if (info[i].valid_data) out.push_back(copy(*static_cast<const T*>(buf[i])));
+    if (n > 0)
+      dds_return_loan(r.handle(), buf, n);
+    else
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return out;
+}
+
+std::unique_ptr<Store> open_store(const std::filesystem::path& db) {
+  std::string error;
+  auto s = Store::open(db.string(), error, true);
+  EXPECT_TRUE(s) << error;
+  return s;
+}
+
+// The store's latest minute, when the service has made the file and stored one.
+std::optional<TimeNs> last_minute(const std::filesystem::path& db, bool need_checkpoint = false) {
+  if (!std::filesystem::exists(db)) return std::nullopt;
+  std::string error;
+  auto s = Store::open(db.string(), error, true);
+  if (!s) return std::nullopt;
+  if (need_checkpoint && !s->state("checkpoint.meta")) return std::nullopt;
+  return s->last_minute("TEST-1");
+}
+
+bool wait_for(double seconds, const std::function<bool()>& done) {
+  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+  while (Clock::now() < end) {
+    if (done()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  return done();
+}
+
+TEST(Serve, BadConfigIsOneLineAndExitTwo) {
+  TempDir dir;
+  const std::string shipped = test::read_all(std::string(MOURA_SOURCE_DIR) + "/config/moura-qm.toml");
+  const auto lines = std::count(shipped.begin(), shipped.end(), '\n');
+  test::write_all(dir / "bad.toml", shipped + "[store]\ncheckpoint_s = 5\n");
+  const auto r = test::run_moura("serve --config '" + (dir / "bad.toml").string() + "'", dir);
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("bad.toml:" + std::to_string(lines + 2)), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("checkpoint_s"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+}
+
+// Frames become CalibratedSamples on DDS carrying the field the simulator was given; Health comes
+// with them; the reference's minutes are fetched and published; SIGTERM stops cleanly.
+TEST(Serve, SamplesArriveOnDdsWithTheField) {
+  TempDir dir;
+  const double speed = 60;
+  Station st(dir, speed, "");
+  ReferenceServer ref(st.config.simulator.field, speed);
+  st.config.station.reference.base_url = ref.base_url();
+  st.write();
+  auto p = participant();
+  std::string error;
+  dds::Reader samples(*p, *dds::find_topic("CalibratedSample"), error);
+  dds::Reader health(*p, *dds::find_topic("Health"), error);
+  dds::Reader reference(*p, *dds::find_topic("ReferenceMinute"), error);
+  ASSERT_TRUE(samples.ok() && health.ok() && reference.ok()) << error;
+
+  ref.restart_clock(kStart);
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  std::set<std::string> stations;
+  const auto got = take<moura_CalibratedSample, moura_CalibratedSample>(
+      samples, 30,
+      [&](const moura_CalibratedSample& s) {
+        stations.insert(s.station);
+        moura_CalibratedSample c = s;
+        c.station = nullptr;
+        return c;
+      },
+      120);
+  ASSERT_GE(got.size(), 120u) << test::read_all(dir / "err");
+  EXPECT_EQ(stations, std::set<std::string>{"TEST-1"});
+  double worst = 0;
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    const moura_CalibratedSample& s = got[i];
+    if (i > 0) {
+      EXPECT_GT(s.time_ns, got[i - 1].time_ns);
+    }
+    const Vector3 truth = synthetic_field(st.config.simulator.field, s.time_ns);
+    for (std::size_t k = 0; k < 3; ++k) {
+      if (!std::isfinite(s.b1[k])) continue;  // an axis suppressed as a transmission error
+      worst = std::max(worst, std::abs(s.b1[k] - truth[k]));
+    }
+    if (std::isfinite(s.h1)) {
+      EXPECT_NEAR(s.h1, std::hypot(s.b1[0], s.b1[1]), 1e-6);
+    }
+  }
+  // The instrument noise (Table 2, 0.85 nT/√Hz), the quantisation and the accelerometer's tilt noise.
+  EXPECT_LT(worst, 25.0) << "the calibrated field is off the truth";
+  const auto h = take<moura_Health, std::string>(
+      health, 15, [](const moura_Health& x) { return std::string(x.store_state); }, 1);
+  ASSERT_FALSE(h.empty());
+  EXPECT_EQ(h.back(), "ok");
+  const auto refs = take<moura_ReferenceMinute, moura_ReferenceMinute>(
+      reference, 20,
+      [](const moura_ReferenceMinute& x) {
+        moura_ReferenceMinute c = x;
+        c.observatory = c.data_type = nullptr;
+        return c;
+      },
+      10);
+  ASSERT_GE(refs.size(), 10u) << test::read_all(dir / "err");
+  const Vector3 b = synthetic_field(st.config.simulator.field, refs[0].time_ns);
+  EXPECT_NEAR(refs[0].x, b[0], 0.01);
+  EXPECT_NEAR(refs[0].z, b[2], 0.01);
+
+  ::kill(serve.pid(), SIGTERM);
+  EXPECT_EQ(serve.wait(15), 0) << test::read_all(dir / "err");
+  const std::string log = test::read_all(dir / "err");
+  EXPECT_NE(log.find("SIGTERM: stopping"), std::string::npos) << log;
+  auto store = open_store(st.db);
+  EXPECT_TRUE(store->state("checkpoint.meta").has_value());
+  EXPECT_GT(store->minutes("TEST-1", kStart, kStart + kNsPerDay).size(), 0u);
+}
+
+// kill -9 in the middle of a run, then a restart: every minute from the first to the last is stored
+// once, fetching resumes (a complete day is not fetched again), and the recorded frames replayed
+// through `moura compare` give the estimates the live service stored.
+TEST(Serve, KillNineAndRestartLosesNothingAndMatchesTheReplay) {
+  TempDir dir;
+  const double speed = 3600;
+  Station st(dir, speed, "");
+  ReferenceServer ref(st.config.simulator.field, speed);
+  st.config.station.reference.base_url = ref.base_url();
+  st.write();
+
+  ref.restart_clock(kStart);
+  {
+    Background serve(st.serve_args(), dir / "out1", dir / "err1");
+    ASSERT_TRUE(wait_for(30, [&] {
+      const auto last = last_minute(st.db, true);
+      return last && *last > kStart + 3 * 3600 * kNsPerSecond;
+    })) << test::read_all(dir / "err1");
+    ::kill(serve.pid(), SIGKILL);
+    serve.wait(10);
+  }
+  // Where the instrument was when the service died: the journal's last frame.
+  TimeNs killed_at = 0;
+  for (const auto& e : std::filesystem::directory_iterator(st.raw)) {
+    std::istringstream in(test::read_all(e.path()));
+    for (std::string line; std::getline(in, line);)
+      if (auto t = parse_iso8601(line.substr(0, line.find(',')))) killed_at = std::max(killed_at, *t);
+  }
+  ASSERT_GT(killed_at, kStart + 3 * 3600 * kNsPerSecond);
+  // The restart: its simulator goes on after the last frame received, so the reference server's
+  // clock is set there too.
+  ref.restart_clock(killed_at);
+  int asked_before_restart = 0;
+  for (const std::string& r : ref.requests())
+    if (r.find("dataStartDate=2013-02-20") != std::string::npos) ++asked_before_restart;
+  ASSERT_GE(asked_before_restart, 1);
+  {
+    auto s = open_store(st.db);
+    const auto days = s->fetch_days("SPT");
+    ASSERT_FALSE(days.empty());
+    EXPECT_EQ(days.front().minutes, 1440) << "the first run completed the day before its start";
+  }
+  {
+    Background serve(st.serve_args(), dir / "out2", dir / "err2");
+    ASSERT_TRUE(wait_for(30, [&] {
+      const auto last = last_minute(st.db);
+      return last && *last > killed_at + 3 * 3600 * kNsPerSecond;
+    })) << test::read_all(dir / "err2");
+    // Let the reference catch up with the last minutes before stopping.
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    ::kill(serve.pid(), SIGTERM);
+    ASSERT_EQ(serve.wait(20), 0) << test::read_all(dir / "err2");
+    const std::string log = test::read_all(dir / "err2");
+    EXPECT_NE(log.find("checkpoint: restored"), std::string::npos) << log;
+  }
+
+  auto s = open_store(st.db);
+  const auto minutes = s->minutes("TEST-1", kStart - kNsPerDay, kStart + 10 * kNsPerDay);
+  ASSERT_GT(minutes.size(), 6u * 60);
+  for (std::size_t i = 1; i < minutes.size(); ++i)
+    ASSERT_EQ(minutes[i].time - minutes[i - 1].time, 60 * kNsPerSecond)
+        << "a minute is missing after " << format_iso8601(minutes[i - 1].time) << "\nfirst run:\n"
+        << test::read_all(dir / "err1") << "\nsecond run:\n"
+        << test::read_all(dir / "err2");
+  // The day before the start was completed by the first run: the second never asks for it again.
+  int asked_after = 0;
+  for (const std::string& r : ref.requests())
+    if (r.find("dataStartDate=2013-02-20") != std::string::npos) ++asked_after;
+  EXPECT_EQ(asked_after, asked_before_restart);
+
+  // The replay: the raw journal (what the instrument sent, across the kill) through `moura compare`.
+  std::string raw;
+  for (const auto& e : std::filesystem::directory_iterator(st.raw)) {
+    const std::string text = test::read_all(e.path());
+    raw += raw.empty() ? text : text.substr(text.find('\n') + 1);
+  }
+  test::write_all(dir / "replay.csv", raw);
+  const TimeNs last = minutes.back().time;
+  test::write_all(dir / "ref.min", synthetic_iaga(st.config.simulator.field, "SPT", kStart / kNsPerDay, 1,
+                                                  last + 3600 * kNsPerSecond));
+  const auto r = test::run_moura(
+      "compare --config '" + st.config_path.string() + "' --raw '" + (dir / "replay.csv").string() +
+          "' --reference '" + (dir / "ref.min").string() + "' --out '" + (dir / "replay.json").string() + "'",
+      dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(test::read_all(dir / "replay.json"));
+  ASSERT_TRUE(j.contains("estimates")) << "moura compare lists its estimates";
+  std::map<std::pair<std::string, std::string>, nlohmann::json> replay;
+  for (const auto& e : j["estimates"])
+    replay[{e["axis"].get<std::string>(), e["time"].get<std::string>()}] = e;
+  const auto stored = s->estimates("TEST-1", kStart, last + kNsPerDay);
+  ASSERT_GE(stored.size(), 6u * 5);
+  std::size_t checked = 0, eq22 = 0;
+  for (const EstimateRow& e : stored) {
+    const auto it = replay.find({e.axis, format_iso8601(e.time)});
+    ASSERT_NE(it, replay.end()) << e.axis << " " << format_iso8601(e.time) << " is not in the replay";
+    const nlohmann::json& x = it->second;
+    EXPECT_EQ(x["n"].get<std::int64_t>(), e.n) << e.axis << " " << format_iso8601(e.time);
+    EXPECT_EQ(x["status"].get<std::string>(), e.status);
+    if (std::isfinite(e.eq22_ppm_per_c)) {
+      ++eq22;
+      // compare's JSON gives ppm/°C to 0.1.
+      EXPECT_NEAR(x["eq22_ppm_per_c"].get<double>(), e.eq22_ppm_per_c, 0.0501)
+          << e.axis << " " << format_iso8601(e.time);
+    } else {
+      EXPECT_TRUE(x["eq22_ppm_per_c"].is_null());
+    }
+    if (std::isfinite(e.per_c)) {
+      EXPECT_NEAR(x["per_c"].get<double>(), e.per_c, 1e-9) << e.axis << " " << format_iso8601(e.time);
+    }
+    ++checked;
+  }
+  EXPECT_EQ(checked, stored.size());
+  EXPECT_GT(eq22, stored.size() / 2) << "Eq. 22 was compared on most estimates";
+}
+
+}  // namespace
+}  // namespace moura
