@@ -11,6 +11,7 @@
 #include <string>
 
 #include <fmt/format.h>
+#include <spdlog/pattern_formatter.h>
 #include <spdlog/sinks/stdout_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -22,13 +23,53 @@
 
 namespace moura::cli {
 
+namespace {
+
+// `<N>`, the syslog priority journald reads at the start of a line on stderr (sd-daemon(3)), so that
+// `journalctl -p err` finds the service's errors.
+class SyslogPriority : public spdlog::custom_flag_formatter {
+ public:
+  void format(const spdlog::details::log_msg& msg, const std::tm&, spdlog::memory_buf_t& dest) override {
+    int p = 6;
+    switch (msg.level) {
+      case spdlog::level::trace:
+      case spdlog::level::debug:
+        p = 7;
+        break;
+      case spdlog::level::info:
+        p = 6;
+        break;
+      case spdlog::level::warn:
+        p = 4;
+        break;
+      case spdlog::level::err:
+        p = 3;
+        break;
+      case spdlog::level::critical:
+        p = 2;
+        break;
+      default:
+        break;
+    }
+    const char text[3] = {'<', static_cast<char>('0' + p), '>'};
+    dest.append(text, text + 3);
+  }
+  std::unique_ptr<custom_flag_formatter> clone() const override { return std::make_unique<SyslogPriority>(); }
+};
+
+}  // namespace
+
 void setup_logging(const std::string& level) {
   auto logger = spdlog::stderr_logger_mt("moura");
-  // Under systemd the journal stamps each line; by hand, a UTC time helps.
-  if (std::getenv("JOURNAL_STREAM"))
-    logger->set_pattern("<%l> %v");
-  else
+  // Under systemd the journal stamps each line and takes its priority from the prefix; by hand, a
+  // UTC time helps.
+  if (std::getenv("JOURNAL_STREAM")) {
+    auto f = std::make_unique<spdlog::pattern_formatter>();
+    f->add_flag<SyslogPriority>('*').set_pattern("%*%l: %v");
+    logger->set_formatter(std::move(f));
+  } else {
     logger->set_pattern("%Y-%m-%dT%H:%M:%S.%eZ %l %v", spdlog::pattern_time_type::utc);
+  }
   spdlog::set_default_logger(logger);
   spdlog::set_level(spdlog::level::from_str(level));
   spdlog::flush_on(spdlog::level::info);
