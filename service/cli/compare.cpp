@@ -13,6 +13,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -26,6 +27,7 @@
 #include "service/cli/shared.hpp"
 #include "service/config.hpp"
 #include "service/raw_frame_file.hpp"
+#include "service/rows.hpp"
 
 namespace moura::cli {
 
@@ -80,12 +82,19 @@ bool load_reference(const std::vector<std::string>& paths, Reference& out) {
 struct RunStats {
   std::uint64_t bad_lines = 0;
   std::uint64_t lines = 0;
+  // Every offset-drift estimate popped, in order, as the store's rows (service/rows.hpp): the same
+  // mapping as `moura serve`, so that a replay can be checked against what the live service stored.
+  std::vector<EstimateRow> estimates;
 };
 
 // One pass over the raw file through a Comparison. nullopt (reported) when the file cannot be read.
 std::optional<ComparisonResult> run_pass(const Config& config, const std::string& raw, const Reference& ref,
                                          bool report_bad_lines, RunStats& stats) {
   Comparison comparison(config, ref.code);
+  const auto take_estimates = [&] {
+    while (auto e = comparison.pop_offset_drift())
+      stats.estimates.push_back(estimate_row(config.instrument.name, *e));
+  };
   std::size_t next_ref = 0;
   constexpr std::uint64_t kShownBadLines = 20;
   RawFrameSink sink;
@@ -96,8 +105,7 @@ std::optional<ComparisonResult> run_pass(const Config& config, const std::string
       comparison.push_reference(p.time, p.x, p.y, p.z, p.f);
     }
     comparison.push_frame(f);
-    while (comparison.pop_offset_drift()) {
-    }
+    take_estimates();
     while (comparison.pop_storm()) {
     }
   };
@@ -117,8 +125,10 @@ std::optional<ComparisonResult> run_pass(const Config& config, const std::string
   for (; next_ref < ref.minutes.size(); ++next_ref) {
     const ReferencePoint& p = ref.minutes[next_ref];
     comparison.push_reference(p.time, p.x, p.y, p.z, p.f);
+    take_estimates();
   }
   comparison.finish();
+  take_estimates();  // the end of the run closes the last (partial) block
   return comparison.result();
 }
 
@@ -146,6 +156,21 @@ Json residual_json(const ResidualSummary& r) {
               {"rms_before_nt", num(r.rms_before_nt, 3)},
               {"mean_after_nt", num(r.mean_after_nt, 3)},
               {"rms_after_nt", num(r.rms_after_nt, 3)}};
+}
+
+// Fixed decimals like the rest, but enough for a live-against-replay check to compare tightly:
+// ΔOFFSET to 1e-12 °C⁻¹ (≥ 9 significant digits from 1e-3 °C⁻¹, every Table 5 value) and its
+// standard error to 1e-15 °C⁻¹ (≥ 9 digits from 1e-6 °C⁻¹ = 1 ppm/°C).
+Json estimate_json(const EstimateRow& e) {
+  return Json{{"time", format_iso8601(e.time)},
+              {"axis", e.axis},
+              {"eq22_ppm_per_c", num(e.eq22_ppm_per_c, 1)},
+              {"per_c", num(e.per_c, 12)},
+              {"stderr_per_c", num(e.stderr_per_c, 15)},
+              {"bias_nt", num(e.bias_nt, 3)},
+              {"temperature_span_c", num(e.temperature_span_c, 3)},
+              {"n", e.n},
+              {"status", e.status}};
 }
 
 Json agreement_json(const StormAgreementSummary& g, const char* a_name, const char* b_name) {
@@ -291,6 +316,10 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
     for (const StormEvent& e : s.events)
       storms.push_back(storm_json(e, s.latitude_scale));
   j["storms"] = storms;
+  Json estimates = Json::array();
+  for (const EstimateRow& e : stats.estimates)
+    estimates.push_back(estimate_json(e));
+  j["estimates"] = estimates;
   Json streams = Json::array();
   for (const StreamStorms& s : r.storms)
     streams.push_back(Json{{"source", s.source},
@@ -352,7 +381,8 @@ int run_compare(const CompareOptions& o) {
     corrected.comparison.clock_offset_s = first_pass_s;
     RunStats again;
     result = run_pass(corrected, o.raw, ref, false, again);
-    if (!result) return kFailure;  // the file was readable a moment ago
+    if (!result) return kFailure;                  // the file was readable a moment ago
+    stats.estimates = std::move(again.estimates);  // those of the result reported
     two_pass = true;
   }
   if (result->alignment.matched == 0)

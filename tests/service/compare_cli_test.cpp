@@ -4,8 +4,11 @@
 // docs/comparison.md; the same input gives the same bytes; bad input gives exit 2 and a location.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
+#include <cstdio>
 #include <regex>
+#include <string>
 
 #include <nlohmann/json.hpp>
 
@@ -110,6 +113,72 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   EXPECT_TRUE(sensor);
   EXPECT_EQ(j["storm_agreement_pairs"].size(), 3u);
   EXPECT_TRUE(j["storm_agreement"]["score"].is_number());
+  // Every offset-drift estimate of the run, six at the end of each hourly block and six at the end.
+  ASSERT_TRUE(j["estimates"].is_array());
+  EXPECT_EQ(j["estimates"].size() % 6, 0u);
+  EXPECT_GE(j["estimates"].size(), 23u * 6);
+  const auto& last_z2 = j["estimates"].back();
+  EXPECT_EQ(last_z2["axis"], "Z2");
+  EXPECT_TRUE(last_z2["per_c"].is_null());
+  EXPECT_EQ(last_z2["status"].get<std::string>().rfind("eq22 only: ", 0), 0u) << last_z2.dump();
+  EXPECT_EQ(last_z2["eq22_ppm_per_c"], z2["eq22_ppm_per_c"]);
+}
+
+// `estimates` lists what the live service stores (service/rows.hpp's estimate_row()), in order. With
+// 5-minute drift blocks (clusters of an hour) one day is enough for the regression to be valid.
+TEST_F(CompareCommand, EstimatesListEveryOffsetDriftEstimateInOrderWithFullPrecision) {
+  const auto config = dir_ / "blocks.toml";
+  test::write_all(config, test::read_all(shipped_config()) + "\n[comparison]\ndrift_block_s = 300\n");
+  const auto out = dir_ / "result.json";
+  const auto r = compare(config, raw_, out);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(test::read_all(out));
+  const auto& estimates = j["estimates"];
+  ASSERT_TRUE(estimates.is_array());
+  ASSERT_GE(estimates.size(), 287u * 6);
+  ASSERT_EQ(estimates.size() % 6, 0u);
+  constexpr std::array<const char*, 6> kAxes{"X1", "Y1", "Z1", "X2", "Y2", "Z2"};
+  std::array<std::string, 6> previous;  // per axis: `time` is the axis' latest sample
+  std::size_t ok = 0;
+  for (std::size_t k = 0; k < estimates.size(); ++k) {
+    const auto& e = estimates[k];
+    for (const char* key : {"time", "axis", "eq22_ppm_per_c", "per_c", "stderr_per_c", "bias_nt",
+                            "temperature_span_c", "n", "status"})
+      ASSERT_TRUE(e.contains(key)) << k << " " << key;
+    EXPECT_EQ(e["axis"], kAxes[k % 6]) << k;
+    const std::string time = e["time"].get<std::string>();
+    EXPECT_GT(time, previous[k % 6]) << k;  // ISO 8601 with Z: text order is time order
+    previous[k % 6] = time;
+    if (e["status"] == "ok") {
+      ++ok;
+      EXPECT_TRUE(e["per_c"].is_number() && e["stderr_per_c"].is_number() && e["bias_nt"].is_number()) << k;
+    } else {
+      EXPECT_TRUE(e["per_c"].is_null()) << k;
+      EXPECT_FALSE(e["status"].get<std::string>().empty()) << k;
+    }
+  }
+  // The first block has too few samples; most later ones are valid.
+  EXPECT_NE(estimates[0]["status"], "ok");
+  EXPECT_GT(ok, estimates.size() / 2);
+  // The last six are the run's final estimates, those of `axes` (there rounded to 7 decimals, here
+  // to 12 and 15: a live-against-replay check can compare at 1e-12 °C⁻¹).
+  for (std::size_t i = 0; i < 6; ++i) {
+    const auto& e = estimates[estimates.size() - 6 + i];
+    const auto& a = j["axes"][kAxes[i]]["offset_drift"];
+    ASSERT_EQ(e["status"], "ok") << kAxes[i] << ": " << e.dump();
+    ASSERT_TRUE(a["regression"]["valid"].get<bool>()) << kAxes[i];
+    const double per_c = e["per_c"].get<double>(), stderr_per_c = e["stderr_per_c"].get<double>();
+    EXPECT_NEAR(per_c, a["regression"]["per_c"].get<double>(), 0.51e-7) << kAxes[i];
+    EXPECT_NE(per_c, a["regression"]["per_c"].get<double>()) << kAxes[i] << ": more decimals than axes";
+    EXPECT_NEAR(stderr_per_c, a["regression"]["stderr_per_c"].get<double>(), 0.51e-7) << kAxes[i];
+    EXPECT_NEAR(per_c, std::round(per_c * 1e12) / 1e12, 1e-18) << kAxes[i];
+    EXPECT_EQ(e["n"], a["regression"]["n"]) << kAxes[i];
+    EXPECT_EQ(e["eq22_ppm_per_c"], a["eq22_ppm_per_c"]) << kAxes[i];
+    EXPECT_EQ(e["bias_nt"], a["regression"]["bias_nt"]) << kAxes[i];
+    EXPECT_EQ(e["temperature_span_c"], a["regression"]["temperature_span_c"]) << kAxes[i];
+  }
+  std::printf("%zu estimates, %zu valid; last Z2: %s\n", estimates.size(), ok,
+              estimates.back().dump().c_str());
 }
 
 TEST_F(CompareCommand, ReplayGivesByteIdenticalJson) {
