@@ -245,6 +245,7 @@ struct InputSettings {
 
 struct StationConfig {
   std::string name = "MOURA-1";  // the DDS key of everything this station publishes
+  double health_interval_s = 5;  // wall seconds between Health samples
   DdsSettings dds;
   StoreSettings store;
   ReferenceSettings reference;

@@ -464,6 +464,7 @@ void read_station(Section& root, StationConfig& out) {
   Section st = root.section("station", false);
   out.name = st.text("name", d.name);
   if (out.name.empty()) st.fail(st.node("name"), "name", "must not be empty (it keys every DDS sample)");
+  out.health_interval_s = st.positive("health_interval_s", d.health_interval_s);
   st.finish();
 
   Section dds = root.section("dds", false);
@@ -732,7 +733,7 @@ std::string to_toml(const Config& c) {
     comparison.insert("storm_geomagnetic_latitude_deg", *cc.storm_geomagnetic_latitude_deg);
   root.insert("comparison", std::move(comparison));
   const StationConfig& st = c.station;
-  root.insert("station", toml::table{{"name", st.name}});
+  root.insert("station", toml::table{{"name", st.name}, {"health_interval_s", st.health_interval_s}});
   root.insert("dds", toml::table{{"domain_id", st.dds.domain_id},
                                  {"config", st.dds.config},
                                  {"partition", st.dds.partition}});

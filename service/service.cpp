@@ -474,7 +474,7 @@ struct Service::Impl {
 
   void housekeeping() {
     const auto now = std::chrono::steady_clock::now();
-    if (now - last_health >= std::chrono::duration<double>(o.health_interval_s)) publish_health();
+    if (now - last_health >= std::chrono::duration<double>(config.station.health_interval_s)) publish_health();
     // Retention, once a day of the service's clock.
     const TimeNs t = clock.now();
     const std::int64_t day = floor_div(t, kNsPerDay);

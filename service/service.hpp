@@ -33,7 +33,6 @@ struct ServiceOptions {
   // The instrument the simulator's frames come from (default: the calibration itself). The demo
   // gives one with other ΔOFFSET coefficients, for the estimators to find.
   std::optional<InstrumentConfig> simulator_truth;
-  double health_interval_s = 5;  // wall seconds between Health samples
 };
 
 struct ServiceCounters {

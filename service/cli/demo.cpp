@@ -208,6 +208,7 @@ int run_demo(const DemoOptions& o) {
   st.input.start = format_iso8601(start);
   st.input.speed = o.days * 86400 / o.seconds;
   st.dds.domain_id = o.domain;
+  st.health_interval_s = 1;
 
   // The reference observatory: the same synthetic field, published 10 minutes after the fact.
   const std::string code = st.reference.observatory;
@@ -246,7 +247,6 @@ int run_demo(const DemoOptions& o) {
   ServiceOptions so;
   so.config = config;
   so.simulator_truth = truth;
-  so.health_interval_s = 1;
   std::unique_ptr<Service> service = Service::create(so, error);
   if (!service) {
     fmt::print(stderr, "{}\n", error);

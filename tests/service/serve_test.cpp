@@ -369,5 +369,187 @@ TEST(Serve, KillNineAndRestartLosesNothingAndMatchesTheReplay) {
   EXPECT_GT(eq22, stored.size() / 2) << "Eq. 22 was compared on most estimates";
 }
 
+// The reference server fails in the ways real ones do — 500, an HTML page with status 200, a body
+// cut short, a stall — and then works: the service goes on publishing samples throughout, says what
+// is wrong on Health, logs every attempt, and in the end stores the reference's minutes.
+TEST(Serve, MisbehavingReferenceServerIsSurvived) {
+  TempDir dir;
+  const double speed = 120;
+  Station st(dir, speed, "");
+  ReferenceServer ref(st.config.simulator.field, speed);
+  std::atomic<int> n{0};
+  ref.fault = [&](const std::string&) {
+    const int k = ++n;
+    if (k <= 2) return HttpReply{500, "text/plain", "internal error"};
+    if (k <= 4)
+      return HttpReply{200, "text/html", "<!DOCTYPE html><html><body>Service unavailable</body></html>"};
+    if (k == 5) {
+      HttpReply r{200, "text/plain", std::string(4000, 'x')};
+      r.mode = HttpReply::Mode::truncate;
+      return r;
+    }
+    if (k == 6) {
+      HttpReply r{200, "text/plain", std::string(4000, 'x')};
+      r.mode = HttpReply::Mode::stall;
+      r.stall_ms = 3000;
+      return r;
+    }
+    return HttpReply{0, "", ""};  // the real answer
+  };
+  st.config.station.reference.base_url = ref.base_url();
+  st.config.station.reference.poll_s = 120;  // one poll a wall second
+  st.config.station.health_interval_s = 0.5;
+  st.write();
+  auto p = participant();
+  std::string error;
+  dds::Reader samples(*p, *dds::find_topic("CalibratedSample"), error);
+  dds::Reader health(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(samples.ok() && health.ok()) << error;
+
+  ref.restart_clock(kStart);
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  // While the reference fails, samples keep coming and Health names the reference's trouble.
+  std::string detail;
+  const auto got = take<moura_Health, std::string>(
+      health, 15,
+      [&](const moura_Health& h) {
+        if (std::string(h.detail).find("reference") != std::string::npos) detail = h.detail;
+        return std::string(h.detail);
+      },
+      8);
+  EXPECT_FALSE(detail.empty()) << "Health never told of the failing reference";
+  const auto s = take<moura_CalibratedSample, TimeNs>(
+      samples, 10, [](const moura_CalibratedSample& x) { return x.time_ns; }, 50);
+  EXPECT_GE(s.size(), 50u);
+  ASSERT_TRUE(wait_for(40, [&] {
+    if (!std::filesystem::exists(st.db)) return false;
+    std::string e;
+    auto db = Store::open(st.db.string(), e, true);
+    return db && db->reference_minutes("SPT", kStart, kStart + kNsPerDay).size() >= 30;
+  })) << test::read_all(dir / "err");
+  ::kill(serve.pid(), SIGTERM);
+  EXPECT_EQ(serve.wait(20), 0) << test::read_all(dir / "err");
+
+  auto db = open_store(st.db);
+  const auto log = db->fetch_log(0, INT64_MAX);
+  std::string outcomes;
+  for (const FetchLogRow& r : log)
+    outcomes += r.outcome + "\n";
+  EXPECT_NE(outcomes.find("500"), std::string::npos) << outcomes;
+  EXPECT_NE(outcomes.find("HTML"), std::string::npos) << outcomes;
+  EXPECT_NE(outcomes.find("stall"), std::string::npos) << outcomes;
+  EXPECT_NE(outcomes.find("ok"), std::string::npos) << outcomes;
+  // What was stored is the reference's field, not a page or a truncated body.
+  for (const ReferenceRow& r : db->reference_minutes("SPT", kStart, kStart + kNsPerDay)) {
+    const Vector3 b = synthetic_field(st.config.simulator.field, r.time);
+    ASSERT_NEAR(r.x, b[0], 0.01);
+    ASSERT_NEAR(r.y, b[1], 0.01);
+  }
+}
+
+// SIGHUP: a broken file keeps the running configuration; a good one is applied where it can be,
+// and what would need a restart is named.
+TEST(Serve, SighupReloadsAndKeepsTheOldConfigWhenTheNewOneIsBad) {
+  TempDir dir;
+  Station st(dir, 60, "http://127.0.0.1:9/GIN_V1");  // nothing listens there: fetches fail, quickly
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  const auto log_has = [&](const std::string& text) {
+    return wait_for(10, [&] { return test::read_all(dir / "err").find(text) != std::string::npos; });
+  };
+  ASSERT_TRUE(log_has("moura serve: running")) << test::read_all(dir / "err");
+  const std::string good = test::read_all(st.config_path);
+  test::write_all(st.config_path, good + "\n[store]\nretention_days = -1\n");
+  ::kill(serve.pid(), SIGHUP);
+  EXPECT_TRUE(log_has("the running configuration is kept")) << test::read_all(dir / "err");
+  EXPECT_TRUE(serve.running());
+
+  st.config.station.reference.poll_s = 300;
+  st.config.station.dds.domain_id = st.config.station.dds.domain_id + 1;
+  st.write();
+  ::kill(serve.pid(), SIGHUP);
+  EXPECT_TRUE(log_has("[reference] changed")) << test::read_all(dir / "err");
+  EXPECT_TRUE(log_has("[dds] changed: needs a restart")) << test::read_all(dir / "err");
+  EXPECT_TRUE(serve.running());
+  ::kill(serve.pid(), SIGTERM);
+  EXPECT_EQ(serve.wait(20), 0) << test::read_all(dir / "err");
+}
+
+// A monitor that joins late gets the latest estimate of every axis and the storm state at once
+// (transient-local, keep-last 1 per key), equal to what the service stored.
+TEST(Serve, LateJoinerGetsTheLatestEstimatesAndStormState) {
+  TempDir dir;
+  const double speed = 7200;
+  Station st(dir, speed, "");
+  // A day and more of quiet field first: the detectors learn their baselines from it.
+  st.config.simulator.field.storm = true;
+  st.config.simulator.field.storm_onset = kStart + 30 * 3600 * kNsPerSecond;
+  ReferenceServer ref(st.config.simulator.field, speed);
+  st.config.station.reference.base_url = ref.base_url();
+  st.write();
+  ref.restart_clock(kStart);
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  ASSERT_TRUE(wait_for(45, [&] {
+    if (!std::filesystem::exists(st.db)) return false;
+    std::string e;
+    auto db = Store::open(st.db.string(), e, true);
+    return db && !db->storms("TEST-1", kStart, kStart + 10 * kNsPerDay).empty() &&
+           db->estimates("TEST-1", kStart, kStart + 10 * kNsPerDay).size() >= 12;
+  })) << test::read_all(dir / "err");
+
+  auto p = participant();
+  std::string error;
+  dds::Reader estimates(*p, *dds::find_topic("OffsetDriftEstimate"), error);
+  dds::Reader storms(*p, *dds::find_topic("StormEvent"), error);
+  ASSERT_TRUE(estimates.ok() && storms.ok()) << error;
+  struct Est {
+    std::string axis;
+    TimeNs time;
+    std::uint32_t n;
+    double eq22;
+  };
+  std::map<std::string, Est> latest;
+  const auto got = take<moura_OffsetDriftEstimate, Est>(
+      estimates, 5,
+      [&](const moura_OffsetDriftEstimate& e) {
+        Est x{e.axis, e.time_ns, e.n, e.eq22_ppm_per_c};
+        if (!latest.count(x.axis) || latest[x.axis].time < x.time) latest[x.axis] = x;
+        return x;
+      },
+      6);
+  ASSERT_EQ(latest.size(), 6u) << "every axis' estimate reaches the late joiner";
+  struct Storm {
+    std::string source, storm_class;
+    TimeNs onset;
+  };
+  const auto st_got = take<moura_StormEvent, Storm>(
+      storms, 5,
+      [](const moura_StormEvent& e) {
+        return Storm{e.source, e.storm_class, e.onset_ns};
+      },
+      1);
+  ASSERT_FALSE(st_got.empty()) << "the storm state reaches the late joiner";
+  ::kill(serve.pid(), SIGTERM);
+  ASSERT_EQ(serve.wait(20), 0) << test::read_all(dir / "err");
+
+  auto db = open_store(st.db);
+  for (const auto& [axis, e] : latest) {
+    bool found = false;
+    for (const EstimateRow& r : db->estimates("TEST-1", e.time, e.time + 1))
+      if (r.axis == axis) {
+        found = true;
+        EXPECT_EQ(static_cast<std::int64_t>(e.n), r.n) << axis;
+        if (std::isfinite(r.eq22_ppm_per_c)) {
+          EXPECT_DOUBLE_EQ(e.eq22, r.eq22_ppm_per_c) << axis;
+        }
+      }
+    EXPECT_TRUE(found) << axis << " at " << format_iso8601(e.time) << " is not stored";
+  }
+  for (const Storm& s : st_got) {
+    EXPECT_FALSE(s.storm_class.empty());
+    EXPECT_LT(std::abs(s.onset - st.config.simulator.field.storm_onset), 3 * 3600 * kNsPerSecond)
+        << s.source << " onset " << format_iso8601(s.onset);
+  }
+}
+
 }  // namespace
 }  // namespace moura
