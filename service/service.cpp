@@ -23,6 +23,7 @@
 #include "service/input.hpp"
 #include "service/journal.hpp"
 #include "service/reference_sync.hpp"
+#include "service/report.hpp"
 #include "service/rows.hpp"
 #include "service/sim_source.hpp"
 #include "service/store.hpp"
@@ -39,6 +40,7 @@ constexpr std::array<const char*, kAxisCount> kAxisNames{"X1", "Y1", "Z1", "X2",
 constexpr const char* kCheckpointMeta = "checkpoint.meta";
 constexpr const char* kCheckpointState = "checkpoint.comparison";
 constexpr int kCheckpointVersion = 1;
+constexpr const char* kReportState = "report.last_day";
 
 // Cumulative suppression counts, flattened: [axis × reason] then the whole-frame drops.
 constexpr std::size_t kFrameDrops = 5;  // malformed, crc, repeat, time_backwards, frames_missing
@@ -178,7 +180,9 @@ struct Service::Impl {
   TimeNs clock_at_health = 0;
   double frame_rate_hz = 0;
 
-  std::thread fusion_thread, reference_thread;
+  std::thread fusion_thread, reference_thread, report_thread;
+  std::int64_t next_report_day = INT64_MIN;
+  std::atomic<bool> report_running{false};
   bool stopped = false;
 
   void beat() {
@@ -472,9 +476,67 @@ struct Service::Impl {
     ++counters.checkpoints;
   }
 
+  // The nightly report: when the configured time of day has passed, the report of the day that
+  // ended is written on a thread of its own (from a read-only connection) and announced on DDS.
+  void schedule_report() {
+    ReportSettings rs;
+    {
+      std::lock_guard l(mu);
+      rs = report_settings;
+    }
+    if (!rs.enabled || report_running) return;
+    const TimeNs t = clock.now();
+    const std::int64_t day = floor_div(t, kNsPerDay);
+    const TimeNs at = (std::stoll(rs.time_utc.substr(0, 2)) * 60 + std::stoll(rs.time_utc.substr(3, 2))) *
+                      60 * kNsPerSecond;
+    const std::int64_t due = t - day * kNsPerDay >= at ? day - 1 : day - 2;  // the latest day due
+    // A station's first start: its first report is of the day it started (not of days before it ran).
+    if (next_report_day == INT64_MIN) next_report_day = day;
+    if (next_report_day > due) return;
+    const std::int64_t d = next_report_day++;
+    if (report_thread.joinable()) report_thread.join();
+    report_running = true;
+    report_thread = std::thread([this, d, rs] {
+      writer->flush(30);  // the day's rows, committed
+      const std::string date = format_iso8601(d * kNsPerDay).substr(0, 10);
+      std::string error;
+      std::unique_ptr<Store> reader = Store::open(config.station.store.path, error, true);
+      ReportOutcome r;
+      if (reader) {
+        ReportOptions ro;
+        ro.station = station;
+        ro.observatory = observatory;
+        ro.day = d;
+        ro.out_dir = (fs::path(rs.dir) / date).string();
+        ro.history_days = rs.history_days;
+        r = write_report(*reader, ro);
+      } else {
+        r.error = error;
+      }
+      if (r.ok) {
+        spdlog::info("report {}: {} ({} of 1440 minutes, {} reference minutes, {} storm(s))", date, r.html,
+                     r.moura_minutes, r.reference_minutes, r.storms);
+        moura_ReportAnnouncement a{};
+        a.station = text(station);
+        const std::string path = fs::absolute(r.html).string();
+        a.date = text(date);
+        a.path = text(path);
+        w_report->write(&a);
+        std::lock_guard l(mu);
+        ++counters.reports;
+      } else {
+        spdlog::log(r.bad_input ? spdlog::level::warn : spdlog::level::err, "report {}: {}", date, r.error);
+      }
+      writer->push([d](Store& s) { return s.put_state(kReportState, std::to_string(d)); });
+      report_running = false;
+    });
+  }
+
   void housekeeping() {
+    schedule_report();
     const auto now = std::chrono::steady_clock::now();
-    if (now - last_health >= std::chrono::duration<double>(config.station.health_interval_s)) publish_health();
+    if (now - last_health >= std::chrono::duration<double>(config.station.health_interval_s))
+      publish_health();
     // Retention, once a day of the service's clock.
     const TimeNs t = clock.now();
     const std::int64_t day = floor_div(t, kNsPerDay);
@@ -674,6 +736,7 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
       s.stored_reference = store->reference_minutes(s.observatory, from, INT64_MAX);
     }
   }
+  if (auto d = store->state(kReportState)) s.next_report_day = std::stoll(*d) + 1;
   s.writer = std::make_unique<StoreWriter>(std::move(store));
 
   if (!c.station.store.raw_dir.empty()) {
@@ -767,6 +830,7 @@ void Service::stop(double flush_s) {
   s.cv.notify_all();
   if (s.fusion_thread.joinable()) s.fusion_thread.join();
   if (s.reference_thread.joinable()) s.reference_thread.join();
+  if (s.report_thread.joinable()) s.report_thread.join();
   if (s.writer && !s.writer->flush(flush_s))
     spdlog::error("store: {} write(s) not committed at stop ({})", s.writer->backlog(), s.writer->state());
   s.writer.reset();
