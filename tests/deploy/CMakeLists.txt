@@ -12,7 +12,11 @@ add_test(NAME deploy.station_dds
 add_test(NAME deploy.package
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package.sh ${PROJECT_BINARY_DIR} ${PROJECT_VERSION} ${CMAKE_CPACK_COMMAND})
 
-set_tests_properties(deploy.unit_verify deploy.station_config deploy.station_dds PROPERTIES
+# A client built from the installed IDL only (domain 212) receives the samples of `moura serve`.
+add_test(NAME deploy.idl_subscriber
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/idl_subscriber.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} 212)
+
+set_tests_properties(deploy.unit_verify deploy.station_config deploy.station_dds deploy.idl_subscriber PROPERTIES
                      LABELS "integration;deploy" TIMEOUT 120)
 set_tests_properties(deploy.package PROPERTIES
                      LABELS "integration;deploy" TIMEOUT 600)
