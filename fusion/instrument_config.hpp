@@ -187,11 +187,22 @@ struct ComparisonConfig {
   bool operator==(const ComparisonConfig&) const = default;
 };
 
+// DDS Security (docs/security.md): the participant's X.509 identity and its signed governance and
+// permissions. Paths are absolute once loaded (a relative one is taken from the config file's folder).
+struct DdsSecuritySettings {
+  bool enabled = false;
+  std::string identity_ca, identity_certificate, private_key;  // PEM
+  std::string permissions_ca;                                  // PEM
+  std::string governance, permissions;                         // S/MIME-signed XML (.p7s)
+  bool operator==(const DdsSecuritySettings&) const = default;
+};
+
 // The station's service (moura serve, monitor): plain values, validated by the loader.
 struct DdsSettings {
   int domain_id = 0;
   std::string config;     // Cyclone XML inline or a file:// URI; empty: loopback only (the default)
   std::string partition;  // empty: the default partition; one per network of stations
+  DdsSecuritySettings security;
   bool operator==(const DdsSettings&) const = default;
 };
 

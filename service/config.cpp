@@ -2,6 +2,7 @@
 
 #include <cctype>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
 #include <set>
 #include <sstream>
@@ -200,6 +201,7 @@ class Section {
   }
 
   const toml::node* node(std::string_view key) const { return table_ ? table_->get(key) : nullptr; }
+  const std::string& file() const { return file_; }
 
   // Every key must have been taken: the others are unknown.
   void finish() const {
@@ -459,6 +461,41 @@ void read_comparison(Section& root, ComparisonConfig& out) {
   s.finish();
 }
 
+// `[dds.security]`. Relative paths are taken from the config file's folder (a service's cwd is
+// rarely where its certificates are) and stored absolute, so that to_toml reads back equal from
+// anywhere. The files must exist when enabled: a typo is caught here, not as a participant that
+// silently never matches.
+void read_dds_security(Section& dds, DdsSecuritySettings& out) {
+  Section s = dds.section("security", false);
+  out.enabled = s.boolean("enabled", false);
+  const std::filesystem::path folder = std::filesystem::path(s.file()).parent_path();
+  const auto path = [&](const char* key, std::string& field) {
+    field = s.text(key, std::string());
+    if (!field.empty()) {
+      std::filesystem::path p(field);
+      if (p.is_relative()) p = folder / p;
+      std::error_code ec;
+      const std::filesystem::path abs = std::filesystem::absolute(p, ec);
+      field = (ec ? p : abs).lexically_normal().string();
+    }
+    if (!out.enabled) return;
+    if (field.empty()) {
+      if (s.has(key)) s.fail(s.node(key), key, "must name a file when enabled = true");
+      s.missing(key, "missing (a file is required when enabled = true)");
+      return;
+    }
+    std::error_code ec;
+    if (!std::filesystem::is_regular_file(field, ec)) s.fail(s.node(key), key, "no such file: " + field);
+  };
+  path("identity_ca", out.identity_ca);
+  path("identity_certificate", out.identity_certificate);
+  path("private_key", out.private_key);
+  path("permissions_ca", out.permissions_ca);
+  path("governance", out.governance);
+  path("permissions", out.permissions);
+  s.finish();
+}
+
 void read_station(Section& root, StationConfig& out) {
   const StationConfig d;
   Section st = root.section("station", false);
@@ -471,6 +508,7 @@ void read_station(Section& root, StationConfig& out) {
   out.dds.domain_id = static_cast<int>(dds.integer("domain_id", d.dds.domain_id, 0, 232));
   out.dds.config = dds.text("config", d.dds.config);
   out.dds.partition = dds.text("partition", d.dds.partition);
+  read_dds_security(dds, out.dds.security);
   dds.finish();
 
   Section store = root.section("store", false);
@@ -734,9 +772,17 @@ std::string to_toml(const Config& c) {
   root.insert("comparison", std::move(comparison));
   const StationConfig& st = c.station;
   root.insert("station", toml::table{{"name", st.name}, {"health_interval_s", st.health_interval_s}});
+  const DdsSecuritySettings& sec = st.dds.security;
   root.insert("dds", toml::table{{"domain_id", st.dds.domain_id},
                                  {"config", st.dds.config},
-                                 {"partition", st.dds.partition}});
+                                 {"partition", st.dds.partition},
+                                 {"security", toml::table{{"enabled", sec.enabled},
+                                                          {"identity_ca", sec.identity_ca},
+                                                          {"identity_certificate", sec.identity_certificate},
+                                                          {"private_key", sec.private_key},
+                                                          {"permissions_ca", sec.permissions_ca},
+                                                          {"governance", sec.governance},
+                                                          {"permissions", sec.permissions}}}});
   root.insert("store", toml::table{{"path", st.store.path},
                                    {"retention_days", st.store.retention_days},
                                    {"frame_samples", st.store.frame_samples},

@@ -3,9 +3,11 @@
 #include <chrono>
 #include <csignal>
 #include <cstring>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include <fmt/format.h>
@@ -36,6 +38,7 @@ struct MonitorOptions {
   int domain = 0;
   std::string dds_config;
   std::string partition;
+  dds::Security security;  // from the flags; any one of them given: a secure one-off client
 };
 
 std::string flat(const nlohmann::json& j) {
@@ -123,14 +126,30 @@ int run_monitor(const MonitorOptions& o) {
       fmt::print(stderr, "{}\n", r.error->to_string());
       return kBadInput;
     }
-    cfg.domain_id = station.station.dds.domain_id;
-    if (!station.station.dds.config.empty()) cfg.config = station.station.dds.config;
-    cfg.partition = station.station.dds.partition;
+    cfg = dds::to_dds_config(station.station.dds);
   }
   // Options given on the command line win over the config's.
   if (o.domain_given || o.config_file.empty()) cfg.domain_id = o.domain;
   if (o.dds_config_given) cfg.config = o.dds_config;
   if (o.partition_given || o.config_file.empty()) cfg.partition = o.partition;
+  const dds::Security& flags = o.security;
+  if (flags.enabled) {
+    dds::Security& s = cfg.security;
+    s.enabled = true;
+    for (auto [flag, from, to] :
+         {std::tuple{"--identity-ca", &flags.identity_ca, &s.identity_ca},
+          {"--identity-certificate", &flags.identity_certificate, &s.identity_certificate},
+          {"--private-key", &flags.private_key, &s.private_key},
+          {"--permissions-ca", &flags.permissions_ca, &s.permissions_ca},
+          {"--governance", &flags.governance, &s.governance},
+          {"--permissions", &flags.permissions, &s.permissions}}) {
+      if (!from->empty()) *to = std::filesystem::absolute(*from).string();
+      if (to->empty()) {
+        fmt::print(stderr, "{}: missing (DDS Security needs all six files; see docs/security.md)\n", flag);
+        return kBadInput;
+      }
+    }
+  }
   std::string error;
   auto p = dds::Participant::create(cfg, error);
   if (!p) {
@@ -162,11 +181,19 @@ int run_monitor(const MonitorOptions& o) {
     auto r = std::make_unique<dds::Reader>(*p, *t, error);
     if (!r->ok()) {
       fmt::print(stderr, "{}\n", error);
+      // A client permitted only some topics still prints those, unless it asked for this one.
+      const bool refused =
+          error.find(dds::error_text(DDS_RETCODE_NOT_ALLOWED_BY_SECURITY)) != std::string::npos;
+      if (refused && o.topics.empty()) continue;
       return kFailure;
     }
     const dds_entity_t cond = dds_create_readcondition(r->handle(), DDS_ANY_STATE);
     dds_waitset_attach(ws, cond, static_cast<dds_attach_t>(readers.size()));
     readers.push_back(std::move(r));
+  }
+  if (readers.empty()) {
+    fmt::print(stderr, "no topic this client may read\n");
+    return kFailure;
   }
   const auto start = std::chrono::steady_clock::now();
   long received = 0;
@@ -223,7 +250,22 @@ void add_monitor_command(CLI::App& app, int& exit_code) {
   cmd->add_option("--dds-config", o->dds_config,
                   "Cyclone DDS config, inline XML or file:// URI (default: loopback only)");
   cmd->add_option("--partition", o->partition, "DDS partition (a network of stations)");
+  // A one-off secure client: these win over [dds.security] of --config; with any of them given,
+  // DDS Security is on and the rest come from the config.
+  const char* sec_group = "DDS Security (docs/security.md)";
+  dds::Security& sec = o->security;
+  for (auto [flag, field, what] :
+       {std::tuple{"--identity-ca", &sec.identity_ca, "the CA of the identities (PEM)"},
+        {"--identity-certificate", &sec.identity_certificate, "this client's certificate (PEM)"},
+        {"--private-key", &sec.private_key, "its private key (PEM)"},
+        {"--permissions-ca", &sec.permissions_ca, "the CA that signed governance and permissions (PEM)"},
+        {"--governance", &sec.governance, "the signed governance document (.p7s)"},
+        {"--permissions", &sec.permissions, "this client's signed permissions (.p7s)"}})
+    cmd->add_option(flag, *field, what)->check(CLI::ExistingFile)->group(sec_group);
   cmd->callback([o, cmd, &exit_code] {
+    for (const char* f : {"--identity-ca", "--identity-certificate", "--private-key", "--permissions-ca",
+                          "--governance", "--permissions"})
+      if (cmd->count(f) > 0) o->security.enabled = true;
     o->domain_given = cmd->count("--domain") > 0;
     o->dds_config_given = cmd->count("--dds-config") > 0;
     o->partition_given = cmd->count("--partition") > 0;

@@ -3,7 +3,10 @@
 #include <map>
 #include <mutex>
 
+#include <dds/security/dds_security_api_defs.h>
 #include <fmt/format.h>
+
+#include "fusion/instrument_config.hpp"
 
 namespace moura::dds {
 
@@ -66,6 +69,41 @@ dds_qos_t* make_qos(const TopicSpec& spec) {
   return q;
 }
 
+DdsConfig to_dds_config(const DdsSettings& settings) {
+  DdsConfig c;
+  c.domain_id = settings.domain_id;
+  if (!settings.config.empty()) c.config = settings.config;
+  c.partition = settings.partition;
+  const DdsSecuritySettings& s = settings.security;
+  c.security = Security{s.enabled,        s.identity_ca, s.identity_certificate, s.private_key,
+                        s.permissions_ca, s.governance,  s.permissions};
+  return c;
+}
+
+dds_qos_t* make_security_qos(const Security& s) {
+  dds_qos_t* q = dds_create_qos();
+  // The plugins by name: Debian's loader finds them in its own folder (DDS-SECURITY.md).
+  dds_qset_prop(q, DDS_SEC_PROP_AUTH_LIBRARY_PATH, "dds_security_auth");
+  dds_qset_prop(q, DDS_SEC_PROP_AUTH_LIBRARY_INIT, "init_authentication");
+  dds_qset_prop(q, DDS_SEC_PROP_AUTH_LIBRARY_FINALIZE, "finalize_authentication");
+  dds_qset_prop(q, DDS_SEC_PROP_ACCESS_LIBRARY_PATH, "dds_security_ac");
+  dds_qset_prop(q, DDS_SEC_PROP_ACCESS_LIBRARY_INIT, "init_access_control");
+  dds_qset_prop(q, DDS_SEC_PROP_ACCESS_LIBRARY_FINALIZE, "finalize_access_control");
+  dds_qset_prop(q, DDS_SEC_PROP_CRYPTO_LIBRARY_PATH, "dds_security_crypto");
+  dds_qset_prop(q, DDS_SEC_PROP_CRYPTO_LIBRARY_INIT, "init_crypto");
+  dds_qset_prop(q, DDS_SEC_PROP_CRYPTO_LIBRARY_FINALIZE, "finalize_crypto");
+  // Values are URIs; Cyclone takes everything after `file:` as the path, unescaped, so a path
+  // needs no quoting here (and none of it ever passes through XML or a shell).
+  const auto file = [](const std::string& path) { return "file:" + path; };
+  dds_qset_prop(q, DDS_SEC_PROP_AUTH_IDENTITY_CA, file(s.identity_ca).c_str());
+  dds_qset_prop(q, DDS_SEC_PROP_AUTH_IDENTITY_CERT, file(s.identity_certificate).c_str());
+  dds_qset_prop(q, DDS_SEC_PROP_AUTH_PRIV_KEY, file(s.private_key).c_str());
+  dds_qset_prop(q, DDS_SEC_PROP_ACCESS_PERMISSIONS_CA, file(s.permissions_ca).c_str());
+  dds_qset_prop(q, DDS_SEC_PROP_ACCESS_GOVERNANCE, file(s.governance).c_str());
+  dds_qset_prop(q, DDS_SEC_PROP_ACCESS_PERMISSIONS, file(s.permissions).c_str());
+  return q;
+}
+
 std::unique_ptr<Participant> Participant::create(const DdsConfig& config, std::string& error) {
   std::unique_ptr<Participant> p(new Participant);
   p->domain_id_ = config.domain_id;
@@ -84,9 +122,14 @@ std::unique_ptr<Participant> Participant::create(const DdsConfig& config, std::s
     }
     ++it->second.second;
   }
-  p->participant_ = dds_create_participant(static_cast<dds_domainid_t>(config.domain_id), nullptr, nullptr);
+  dds_qos_t* pq = config.security.enabled ? make_security_qos(config.security) : nullptr;
+  p->participant_ = dds_create_participant(static_cast<dds_domainid_t>(config.domain_id), pq, nullptr);
+  if (pq) dds_delete_qos(pq);
   if (p->participant_ < 0) {
-    error = "DDS participant: " + error_text(p->participant_);
+    // Cyclone's log (stderr) says which file or check failed; a grant that does not name this
+    // certificate's subject, or a governance without this domain, end here too.
+    error = "DDS participant: " + error_text(p->participant_) +
+            (config.security.enabled ? " (DDS Security: see docs/security.md)" : "");
     p->participant_ = 0;
     return nullptr;
   }
