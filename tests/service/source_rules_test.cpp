@@ -1,0 +1,326 @@
+// Rules the sources of service/, intermagnet/ and fusion/ keep, checked by reading them (so that a
+// change that breaks one fails here, not in an audit): nothing there starts another program, so no
+// configuration string can reach a shell; SQL is compiled-in text with bound parameters, never
+// formatted; TLS is always verified and no configuration key can turn that off.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cctype>
+#include <filesystem>
+#include <regex>
+#include <string>
+#include <vector>
+
+#include "intermagnet/http.hpp"
+#include "service/config.hpp"
+#include "test_support.hpp"
+
+namespace moura::test {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Source {
+  std::string path;  // relative to the source tree
+  std::string code;  // comments blanked out, string literals kept
+  std::string bare;  // comments and string literals blanked out
+};
+
+// Blanks comments (and, for `bare`, the insides of string and character literals) with spaces, so
+// that offsets still line up and a rule never trips on prose or on text the code prints.
+void strip(const std::string& in, std::string& code, std::string& bare) {
+  code = bare = in;
+  enum { normal, line_comment, block_comment, string, character, raw } st = normal;
+  std::string raw_end;
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    const char c = in[i], n = i + 1 < in.size() ? in[i + 1] : '\0';
+    switch (st) {
+      case normal:
+        if (c == '/' && n == '/') {
+          st = line_comment;
+        } else if (c == '/' && n == '*') {
+          st = block_comment;
+        } else if (c == 'R' && n == '"' && (i == 0 || !std::isalnum(static_cast<unsigned char>(in[i - 1])))) {
+          const std::size_t open = in.find('(', i + 2);
+          raw_end = ")" + in.substr(i + 2, open - i - 2) + "\"";
+          st = raw;
+          i = open;
+          continue;
+        } else if (c == '"') {
+          st = string;
+          continue;
+        } else if (c == '\'') {
+          st = character;
+          continue;
+        } else {
+          continue;
+        }
+        code[i] = bare[i] = ' ';
+        break;
+      case line_comment:
+        if (c == '\n') {
+          st = normal;
+          continue;
+        }
+        code[i] = bare[i] = ' ';
+        break;
+      case block_comment:
+        if (c == '*' && n == '/') {
+          code[i] = code[i + 1] = bare[i] = bare[i + 1] = ' ';
+          ++i;
+          st = normal;
+          continue;
+        }
+        if (c != '\n') code[i] = bare[i] = ' ';
+        break;
+      case string:
+      case character:
+        if (c == '\\') {
+          bare[i] = ' ';
+          if (i + 1 < in.size()) bare[i + 1] = ' ';
+          ++i;
+          continue;
+        }
+        if (c == (st == string ? '"' : '\'')) {
+          st = normal;
+          continue;
+        }
+        bare[i] = ' ';
+        break;
+      case raw:
+        if (in.compare(i, raw_end.size(), raw_end) == 0) {
+          i += raw_end.size() - 1;
+          st = normal;
+          continue;
+        }
+        if (c != '\n') bare[i] = ' ';
+        break;
+    }
+  }
+}
+
+const std::vector<Source>& sources() {
+  static const std::vector<Source> all = [] {
+    std::vector<Source> out;
+    const fs::path root = MOURA_SOURCE_DIR;
+    for (const char* dir : {"service", "intermagnet", "fusion"})
+      for (const auto& e : fs::recursive_directory_iterator(root / dir)) {
+        const std::string ext = e.path().extension().string();
+        if (!e.is_regular_file() ||
+            (ext != ".cpp" && ext != ".hpp" && ext != ".h" && ext != ".c" && ext != ".in"))
+          continue;
+        Source s;
+        s.path = fs::relative(e.path(), root).string();
+        strip(read_all(e.path()), s.code, s.bare);
+        out.push_back(std::move(s));
+      }
+    return out;
+  }();
+  return all;
+}
+
+std::size_t line_of(const std::string& text, std::size_t offset) {
+  return 1 +
+         static_cast<std::size_t>(std::count(text.begin(), text.begin() + static_cast<long>(offset), '\n'));
+}
+
+// Every match of `re` in `text` as "path:line: match".
+std::vector<std::string> find(const Source& s, const std::string& text, const std::regex& re) {
+  std::vector<std::string> out;
+  for (auto it = std::sregex_iterator(text.begin(), text.end(), re); it != std::sregex_iterator(); ++it)
+    out.push_back(s.path + ":" + std::to_string(line_of(text, static_cast<std::size_t>(it->position()))) +
+                  ": " + it->str());
+  return out;
+}
+
+std::string joined(const std::vector<std::string>& v) {
+  std::string s;
+  for (const auto& x : v)
+    s += "  " + x + "\n";
+  return s;
+}
+
+// The arguments of each call of a function whose name matches `name` (a regex), split at top-level
+// commas, with the call's offset.
+struct Call {
+  std::size_t offset;
+  std::vector<std::string> args;
+};
+std::vector<Call> calls(const Source& s, const std::string& name) {
+  std::vector<Call> out;
+  const std::regex re("\\b(" + name + ")\\s*\\(");
+  for (auto it = std::sregex_iterator(s.bare.begin(), s.bare.end(), re); it != std::sregex_iterator(); ++it) {
+    std::size_t i = static_cast<std::size_t>(it->position() + it->length());
+    int depth = 1;
+    Call c{static_cast<std::size_t>(it->position()), {""}};
+    for (; i < s.bare.size() && depth > 0; ++i) {
+      const char b = s.bare[i];
+      if (b == '(' || b == '{' || b == '[') ++depth;
+      if (b == ')' || b == '}' || b == ']') --depth;
+      if (depth == 0) break;
+      if (depth == 1 && b == ',') {
+        c.args.emplace_back();
+        continue;
+      }
+      c.args.back() += s.code[i];  // the text with its literals
+    }
+    for (auto& a : c.args) {
+      a.erase(0, a.find_first_not_of(" \n\t"));
+      a.erase(a.find_last_not_of(" \n\t") + 1);
+    }
+    out.push_back(std::move(c));
+  }
+  return out;
+}
+
+TEST(SourceRules, TheSourcesAreFound) {
+  EXPECT_GT(sources().size(), 40u);
+  bool store = false;
+  for (const auto& s : sources())
+    store = store || s.path == "service/store.cpp";
+  EXPECT_TRUE(store);
+}
+
+// No shell, and no other program either: the service opens files, sockets and a serial line, and
+// spawns nothing, so no string of a config file can end up on a command line.
+TEST(SourceRules, NothingStartsAProgramOrAShell) {
+  const std::regex spawn(
+      R"(\b(std\s*::\s*)?(system|popen|fork|vfork|execl|execlp|execle|execv|execvp|execvpe|execve|fexecve|)"
+      R"(posix_spawn|posix_spawnp|wordexp)\s*\()");
+  const std::regex shell(R"re("(/bin/sh|/bin/bash|sh|bash)"|"-c")re");
+  std::vector<std::string> found;
+  for (const auto& s : sources()) {
+    for (auto& f : find(s, s.bare, spawn))
+      found.push_back(f);
+    for (auto& f : find(s, s.code, shell))
+      found.push_back(f);
+  }
+  EXPECT_TRUE(found.empty()) << "a program or shell is started:\n" << joined(found);
+}
+
+// The rule's own check: it does catch what it looks for, and not prose about it.
+TEST(SourceRules, TheSpawnRuleCatchesWhatItLooksFor) {
+  std::string code, bare;
+  strip(
+      "// std::system(cmd) is never used\nint x = std::system(cmd.c_str()); auto p = popen(\"a\", \"r\");\n"
+      "const char* s = \"system(\";\n",
+      code, bare);
+  const std::regex spawn(R"(\b(std\s*::\s*)?(system|popen)\s*\()");
+  Source s{"x.cpp", code, bare};
+  const auto f = find(s, s.bare, spawn);
+  ASSERT_EQ(f.size(), 2u) << joined(f);
+  EXPECT_EQ(f[0], "x.cpp:2: std::system(");
+}
+
+// SQL is compiled-in text: every statement given to SQLite is a string literal, or a `sql` that was
+// initialised with one; values go in through sqlite3_bind_*. Nothing formats or concatenates SQL
+// around a value. The one exception: the migrations, compiled-in scripts run with their schema
+// number (an integer) by sqlite3_exec. Returns what breaks the rule; counts the statements seen.
+std::vector<std::string> sql_problems(const Source& s, int& statements) {
+  const std::regex literal(R"(^("([^"\\]|\\.)*"\s*)+$)");
+  const std::regex identifier(R"(^sql$)");
+  const std::regex sql_keyword(R"(\b(SELECT|INSERT|UPDATE|DELETE|REPLACE|WHERE|VALUES|CREATE|DROP)\b)");
+  std::vector<std::string> bad;
+  const auto where = [&](std::size_t offset) {
+    return s.path + ":" + std::to_string(line_of(s.code, offset));
+  };
+  for (const Call& c : calls(s, "sqlite3_prepare|sqlite3_prepare_v2|sqlite3_prepare_v3|sqlite3_exec")) {
+    ++statements;
+    if (c.args.size() < 2) {
+      bad.push_back(where(c.offset) + ": cannot read the call");
+      continue;
+    }
+    const std::string& sql = c.args[1];
+    if (std::regex_match(sql, literal) || std::regex_match(sql, identifier)) continue;
+    const std::size_t fn = s.code.rfind("bool Store::migrate(", c.offset);
+    const bool migration = s.path == "service/store.cpp" && sql == "sql.c_str()" && fn != std::string::npos &&
+                           s.code.find("kMigrations[i]", fn) < c.offset;
+    if (!migration) bad.push_back(where(c.offset) + ": SQL is `" + sql + "`, not a literal");
+  }
+  // A `sql` is a literal.
+  const std::regex sql_var(R"(\bconst\s+char\s*\*\s*sql\s*=\s*([^;]*);)");
+  for (auto it = std::sregex_iterator(s.code.begin(), s.code.end(), sql_var); it != std::sregex_iterator();
+       ++it) {
+    std::string init = (*it)[1].str();
+    init.erase(init.find_last_not_of(" \n\t") + 1);
+    if (!std::regex_match(init, literal))
+      bad.push_back(where(static_cast<std::size_t>(it->position())) + ": sql = " + init);
+  }
+  // The Store's statement cache and the report's reader take `const char*` only.
+  for (const Call& c : calls(s, "prepare|column"))
+    if (!c.args.empty() && c.args[0].find(".c_str()") != std::string::npos)
+      bad.push_back(where(c.offset) + ": a statement from a std::string");
+  // No SQL made by formatting or concatenation, and none of SQLite's own printf.
+  for (const Call& c : calls(s, "format|sqlite3_mprintf|sqlite3_snprintf|sqlite3_vmprintf"))
+    for (const auto& a : c.args)
+      if (std::regex_search(a, sql_keyword) && a.find('"') != std::string::npos)
+        bad.push_back(where(c.offset) + ": SQL formatted: " + a.substr(0, 80));
+  const std::regex concat(R"re(("([^"\\]|\\.)*"\s*\+|\+\s*"([^"\\]|\\.)*"))re");
+  for (auto it = std::sregex_iterator(s.code.begin(), s.code.end(), concat); it != std::sregex_iterator();
+       ++it)
+    if (std::regex_search(it->str(), sql_keyword))
+      bad.push_back(where(static_cast<std::size_t>(it->position())) + ": SQL concatenated: " + it->str());
+  return bad;
+}
+
+TEST(SourceRules, SqlIsLiteralTextWithBoundParameters) {
+  std::vector<std::string> bad;
+  int statements = 0;
+  for (const auto& s : sources())
+    for (auto& b : sql_problems(s, statements))
+      bad.push_back(b);
+  EXPECT_GT(statements, 5) << "the rule found no statements: it reads the calls wrong";
+  EXPECT_TRUE(bad.empty()) << joined(bad);
+}
+
+TEST(SourceRules, TheSqlRuleCatchesWhatItLooksFor) {
+  std::string code, bare;
+  strip(R"(static const char* sql = "SELECT x FROM t WHERE a = ?";
+sqlite3_prepare_v2(db, sql, -1, &st, nullptr);
+sqlite3_exec(db, "COMMIT", nullptr, nullptr, nullptr);
+const std::string q = fmt::format("SELECT * FROM t WHERE station = '{}'", name);
+sqlite3_prepare_v2(db, q.c_str(), -1, &st, nullptr);
+const char* sql = built.c_str();
+std::string w = " WHERE station = '" + name + "'";
+)",
+        code, bare);
+  Source s{"x.cpp", code, bare};
+  int statements = 0;
+  const auto bad = sql_problems(s, statements);
+  EXPECT_EQ(statements, 3);
+  ASSERT_EQ(bad.size(), 4u) << joined(bad);
+  EXPECT_EQ(bad[0], "x.cpp:5: SQL is `q.c_str()`, not a literal");
+  EXPECT_EQ(bad[1], "x.cpp:6: sql = built.c_str()");
+  EXPECT_NE(bad[2].find("x.cpp:4: SQL formatted"), std::string::npos) << bad[2];
+  EXPECT_NE(bad[3].find("x.cpp:7: SQL concatenated"), std::string::npos) << bad[3];
+}
+
+// TLS: intermagnet/http is the one HTTP client; it verifies peer and host unless told not to, and
+// only code (tests of a plain-HTTP server) can tell it: no source of the service mentions the
+// switch, and the loader refuses any key for it.
+TEST(SourceRules, TlsVerificationCannotBeTurnedOffByConfiguration) {
+  EXPECT_TRUE(intermagnet::HttpOptions{}.verify_tls);
+  std::vector<std::string> found;
+  const std::regex tls(R"(\bverify_tls\b|CURLOPT_SSL_VERIFY\w+|CURLOPT_PROXY_SSL_VERIFY\w+|curl_easy_init)");
+  for (const auto& s : sources())
+    for (auto& f : find(s, s.bare, tls))
+      if (s.path != "intermagnet/http.hpp" && s.path != "intermagnet/http.cpp") found.push_back(f);
+  EXPECT_TRUE(found.empty()) << "TLS is set up outside intermagnet/http:\n" << joined(found);
+  const Source* http = nullptr;
+  for (const auto& s : sources())
+    if (s.path == "intermagnet/http.cpp") http = &s;
+  ASSERT_TRUE(http);
+  EXPECT_NE(http->bare.find("CURLOPT_SSL_VERIFYPEER, o.verify_tls ? 1L : 0L"), std::string::npos);
+  EXPECT_NE(http->bare.find("CURLOPT_SSL_VERIFYHOST, o.verify_tls ? 2L : 0L"), std::string::npos);
+
+  const std::string shipped = read_all(fs::path(MOURA_SOURCE_DIR) / "config" / "moura-qm.toml");
+  for (const char* key : {"verify_tls = false", "insecure = true", "ssl_verify = false"}) {
+    Config c;
+    const ConfigResult r = parse_config(shipped + "[reference]\n" + key + "\n", "x.toml", c);
+    ASSERT_FALSE(r) << key;
+    EXPECT_NE(r.error->reason.find("unknown key"), std::string::npos) << r.error->to_string();
+  }
+}
+
+}  // namespace
+}  // namespace moura::test
