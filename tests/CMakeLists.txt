@@ -29,6 +29,14 @@ target_compile_definitions(moura_test_support INTERFACE
 moura_add_test_dir(intermagnet unit moura_intermagnet)
 moura_add_test_dir(fusion unit moura_fusion moura_intermagnet)
 moura_add_test_dir(service integration moura_service)
+# The DDS Security tests (an openssl PKI, secure participants) also answer to `ctest -L security`.
+# Their names are known only once gtest has listed them, so the label is added by a file ctest
+# includes after the discovered tests.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/security_labels.cmake
+     "foreach(t IN LISTS service_dds_security_test_TESTS)\n"
+     "  set_tests_properties(\"\${t}\" PROPERTIES LABELS \"integration;security\")\n"
+     "endforeach()\n")
+set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/security_labels.cmake)
 add_subdirectory(deploy)
 
 if(MOURA_FUZZ_TESTS)
