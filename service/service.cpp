@@ -222,6 +222,7 @@ struct Service::Impl {
       drain_references();
       const input::Status st = source->next(line, 0.05);
       if (st == input::Status::line) {
+        input_recovered();
         if (skip_input_lines > 0) {
           --skip_input_lines;
           ++input_lines;
@@ -255,6 +256,15 @@ struct Service::Impl {
     if (ended) spdlog::info("input {} ended after {} line(s)", source->name(), input_lines);
     done = true;
     cv.notify_all();
+  }
+
+  // Lines come again (a TCP link back, a followed file that reappeared): Health stops naming the
+  // input's old trouble. A journal that cannot be written keeps its error until it can.
+  void input_recovered() {
+    std::lock_guard l(mu);
+    if (input_error.empty() || !source->error().empty() || (journal && !journal->error().empty())) return;
+    spdlog::info("input {}: receiving again", source->name());
+    input_error.clear();
   }
 
   void handle_line(std::string_view line, bool replaying) {
@@ -749,7 +759,11 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
   if (s.replay_from && s.replay_from->file.empty()) s.replay_from->offset = 0;
 
   // DDS.
-  s.participant = dds::Participant::create(dds::to_dds_config(c.station.dds), error);
+  dds::DdsConfig dc;
+  dc.domain_id = c.station.dds.domain_id;
+  if (!c.station.dds.config.empty()) dc.config = c.station.dds.config;
+  dc.partition = c.station.dds.partition;
+  s.participant = dds::Participant::create(dc, error);
   if (!s.participant) return nullptr;
   const auto make = [&](const char* name, std::unique_ptr<dds::Writer>& w) {
     w = std::make_unique<dds::Writer>(*s.participant, *dds::find_topic(name), error);
