@@ -547,8 +547,15 @@ struct Service::Impl {
     const auto now = std::chrono::steady_clock::now();
     if (now - last_health >= std::chrono::duration<double>(config.station.health_interval_s))
       publish_health();
-    // Retention, once a day of the service's clock.
-    const TimeNs t = clock.now();
+    // Retention, once a day, counted back from the data's time or the clock's, whichever is earlier:
+    // a system clock stepped years ahead, or old frames fed through a file input, must not prune
+    // the store and the journal empty.
+    TimeNs t;
+    {
+      std::lock_guard l(mu);
+      if (!have_frame) return;
+      t = std::min(clock.now(), last_frame_time);
+    }
     const std::int64_t day = floor_div(t, kNsPerDay);
     if (day != pruned_day) {
       pruned_day = day;
