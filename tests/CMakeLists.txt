@@ -6,15 +6,26 @@ include(GoogleTest)
 set(MOURA_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The shared folder with data/ and reference/")
 
 # moura_add_test_dir(<dir> <label> <libraries...>)
+# A file whose name is in MOURA_TEST_LABEL_<name> (e.g. MOURA_TEST_LABEL_fault_test) gets that label
+# instead, and the TIMEOUT in MOURA_TEST_TIMEOUT_<name> (seconds) when set: `ctest -L fault` picks it.
 function(moura_add_test_dir dir label)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cpp)
   foreach(src ${sources})
     get_filename_component(name ${src} NAME_WE)
     set(target ${dir}_${name})
+    set(test_label ${label})
+    if(DEFINED MOURA_TEST_LABEL_${name})
+      set(test_label ${MOURA_TEST_LABEL_${name}})
+    endif()
+    set(extra)
+    if(DEFINED MOURA_TEST_TIMEOUT_${name})
+      set(extra TIMEOUT ${MOURA_TEST_TIMEOUT_${name}})
+    endif()
     add_executable(${target} ${src})
     target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main moura_test_support)
     gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60
-                         PROPERTIES LABELS "${label}" ENVIRONMENT "MOURA_BINARY=$<TARGET_FILE:moura>")
+                         PROPERTIES LABELS "${test_label}" ENVIRONMENT "MOURA_BINARY=$<TARGET_FILE:moura>"
+                                    ${extra})
   endforeach()
 endfunction()
 
@@ -28,6 +39,11 @@ target_compile_definitions(moura_test_support INTERFACE
 
 moura_add_test_dir(intermagnet unit moura_intermagnet)
 moura_add_test_dir(fusion unit moura_fusion moura_intermagnet)
+# The service under faults (kill -9, a full disk, a locked store, …) and under load: labels of their own.
+set(MOURA_TEST_LABEL_fault_test fault)
+set(MOURA_TEST_TIMEOUT_fault_test 240)
+set(MOURA_TEST_LABEL_load_test load)
+set(MOURA_TEST_TIMEOUT_load_test 300)
 moura_add_test_dir(service integration moura_service)
 # The DDS Security tests (an openssl PKI, secure participants) also answer to `ctest -L security`.
 # Their names are known only once gtest has listed them, so the label is added by a file ctest

@@ -16,157 +16,12 @@
 #include <nlohmann/json.hpp>
 
 #include "fusion/reference_field.hpp"
-#include "service/config.hpp"
-#include "service/dds/dds.hpp"
-#include "service/http_server.hpp"
-#include "service/store.hpp"
-#include "service/synthetic_reference.hpp"
-#include "test_support.hpp"
+#include "service/serve_support.hpp"
 
 namespace moura {
 namespace {
 
-using test::Background;
-using test::TempDir;
-using Clock = std::chrono::steady_clock;
-
-constexpr TimeNs kStart = 1361404800LL * kNsPerSecond;  // 2013-02-21T00:00:00Z
-
-Config shipped_config() {
-  Config c;
-  const std::string path = std::string(MOURA_SOURCE_DIR) + "/config/moura-qm.toml";
-  const ConfigResult r = parse_config(test::read_all(path), path, c);
-  EXPECT_TRUE(r) << (r.error ? r.error->to_string() : "");
-  return c;
-}
-
-// The reference observatory: the synthetic field, published 10 minutes after the fact on a clock
-// that runs like the service's (`speed` times the wall clock from `start`).
-class ReferenceServer {
- public:
-  ReferenceServer(const SyntheticFieldConfig& field, double speed) : field_(field), speed_(speed) {}
-  std::function<HttpReply(const std::string&)> fault;  // when set and it answers, that answer is given
-  std::string base_url() const { return server_.base_url() + "/GIN_V1"; }
-  std::vector<std::string> requests() const { return server_.requests(); }
-  void restart_clock(TimeNs at) {
-    std::lock_guard l(mu_);
-    origin_ = at;
-    wall0_ = Clock::now();
-  }
-  TimeNs now() const {
-    std::lock_guard l(mu_);
-    return origin_ +
-           static_cast<TimeNs>(std::chrono::duration<double>(Clock::now() - wall0_).count() * speed_ * 1e9);
-  }
-
- private:
-  HttpReply answer(const std::string& target) {
-    if (fault) {
-      HttpReply r = fault(target);
-      if (r.status != 0) return r;
-    }
-    const auto req = parse_gin_request(target);
-    if (!req) return HttpReply{404, "text/plain", "no such request\n"};
-    return HttpReply{200, "text/plain",
-                     synthetic_iaga(field_, "SPT", req->first_day, req->days, now() - 600 * kNsPerSecond)};
-  }
-  SyntheticFieldConfig field_;
-  double speed_;
-  mutable std::mutex mu_;
-  TimeNs origin_ = kStart;
-  Clock::time_point wall0_ = Clock::now();
-  HttpServer server_{[this](const std::string& t) { return answer(t); }};
-};
-
-struct Station {
-  TempDir& dir;
-  Config config;
-  std::filesystem::path config_path, db, raw;
-  Station(TempDir& d, double speed, const std::string& base_url) : dir(d), config(shipped_config()) {
-    StationConfig& st = config.station;
-    st.name = "TEST-1";
-    db = dir / "moura.db";
-    raw = dir / "raw";
-    st.store.path = db.string();
-    st.store.raw_dir = raw.string();
-    st.store.checkpoint_s = 600;
-    st.report.dir = (dir / "reports").string();
-    st.dds.domain_id = test::test_domain_id();
-    st.input.kind = "simulator";
-    st.input.start = "2013-02-21T00:00:00Z";
-    st.input.speed = speed;
-    st.reference.base_url = base_url;
-    st.reference.poll_s = 600;
-    st.reference.backfill_days = 1;
-    st.reference.attempts = 2;
-    st.reference.backoff_initial_s = 0.1;
-    st.reference.backoff_max_s = 0.2;
-    st.reference.stall_s = 1;
-    st.reference.total_timeout_s = 5;
-    write();
-  }
-  void write() {
-    config_path = dir / "station.toml";
-    test::write_all(config_path, to_toml(config));
-  }
-  std::vector<std::string> serve_args() const { return {"serve", "--config", config_path.string()}; }
-};
-
-std::unique_ptr<dds::Participant> participant() {
-  dds::DdsConfig c;
-  c.domain_id = test::test_domain_id();
-  std::string error;
-  auto p = dds::Participant::create(c, error);
-  EXPECT_TRUE(p) << error;
-  return p;
-}
-
-// Takes samples of one topic until `enough` says so or the time is up. Strings in a sample point
-// into the reader's loan: `copy` makes what the test keeps while the sample is still lent.
-template <class T, class Out>
-std::vector<Out> take(dds::Reader& r, double seconds, const std::function<Out(const T&)>& copy,
-                      std::size_t enough) {
-  std::vector<Out> out;
-  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-  while (Clock::now() < end && out.size() < enough) {
-    void* buf[64] = {};
-    dds_sample_info_t info[64];
-    const dds_return_t n = dds_take(r.handle(), buf, info, 64, 64);
-    for (dds_return_t i = 0; i < n; ++i)
-      if (info[i].valid_data) out.push_back(copy(*static_cast<const T*>(buf[i])));
-    if (n > 0)
-      dds_return_loan(r.handle(), buf, n);
-    else
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  return out;
-}
-
-std::unique_ptr<Store> open_store(const std::filesystem::path& db) {
-  std::string error;
-  auto s = Store::open(db.string(), error, true);
-  EXPECT_TRUE(s) << error;
-  return s;
-}
-
-// The store's latest minute, when the service has made the file and stored one.
-std::optional<TimeNs> last_minute(const std::filesystem::path& db, bool need_checkpoint = false) {
-  if (!std::filesystem::exists(db)) return std::nullopt;
-  std::string error;
-  auto s = Store::open(db.string(), error, true);
-  if (!s) return std::nullopt;
-  if (need_checkpoint && !s->state("checkpoint.meta")) return std::nullopt;
-  return s->last_minute("TEST-1");
-}
-
-bool wait_for(double seconds, const std::function<bool()>& done) {
-  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-  while (Clock::now() < end) {
-    if (done()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(200));
-  }
-  return done();
-}
+using namespace test;  // the fixtures of serve_support.hpp
 
 TEST(Serve, BadConfigIsOneLineAndExitTwo) {
   TempDir dir;
@@ -447,32 +302,7 @@ TEST(Serve, MisbehavingReferenceServerIsSurvived) {
   }
 }
 
-// SIGHUP: a broken file keeps the running configuration; a good one is applied where it can be,
-// and what would need a restart is named.
-TEST(Serve, SighupReloadsAndKeepsTheOldConfigWhenTheNewOneIsBad) {
-  TempDir dir;
-  Station st(dir, 60, "http://127.0.0.1:9/GIN_V1");  // nothing listens there: fetches fail, quickly
-  Background serve(st.serve_args(), dir / "out", dir / "err");
-  const auto log_has = [&](const std::string& text) {
-    return wait_for(10, [&] { return test::read_all(dir / "err").find(text) != std::string::npos; });
-  };
-  ASSERT_TRUE(log_has("moura serve: running")) << test::read_all(dir / "err");
-  const std::string good = test::read_all(st.config_path);
-  test::write_all(st.config_path, good + "\n[store]\nretention_days = -1\n");
-  ::kill(serve.pid(), SIGHUP);
-  EXPECT_TRUE(log_has("the running configuration is kept")) << test::read_all(dir / "err");
-  EXPECT_TRUE(serve.running());
-
-  st.config.station.reference.poll_s = 300;
-  st.config.station.dds.domain_id = st.config.station.dds.domain_id + 1;
-  st.write();
-  ::kill(serve.pid(), SIGHUP);
-  EXPECT_TRUE(log_has("[reference] changed")) << test::read_all(dir / "err");
-  EXPECT_TRUE(log_has("[dds] changed: needs a restart")) << test::read_all(dir / "err");
-  EXPECT_TRUE(serve.running());
-  ::kill(serve.pid(), SIGTERM);
-  EXPECT_EQ(serve.wait(20), 0) << test::read_all(dir / "err");
-}
+// SIGHUP with a bad file, and a good one: Fault.BadConfigOnReloadKeepsTheOldOne (fault_test.cpp).
 
 // A monitor that joins late gets the latest estimate of every axis and the storm state at once
 // (transient-local, keep-last 1 per key), equal to what the service stored.
