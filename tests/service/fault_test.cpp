@@ -1,0 +1,611 @@
+// `moura serve` under the faults a station meets (ctest label `fault`; docs/reliability.md): kill -9
+// at random points, the reference observatory down for a day, a full disk, the store locked by
+// another process, the instrument's clock stepping, the instrument link dropping, a subscriber
+// crashing, a bad file on reload. The real binary, loopback only, every process dies with the test,
+// every wait bounded.
+#include <gtest/gtest.h>
+#include <netinet/in.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/mount.h>
+#include <sys/socket.h>
+
+#include <cerrno>
+#include <cstring>
+#include <random>
+#include <set>
+
+#include "fusion/reference_field.hpp"
+#include "fusion/simulator.hpp"
+#include "service/serve_support.hpp"
+
+namespace moura {
+namespace {
+
+using namespace test;  // the fixtures of serve_support.hpp
+
+// The minutes of the store, in time order; every one of them checked against the replay of the raw
+// journal through the Comparison the service runs: equal, none missing, none twice.
+void expect_store_matches_replay(const Station& st, const std::vector<std::string>& lines,
+                                 TimeNs from = INT64_MIN, TimeNs to = INT64_MAX) {
+  auto s = open_store(st.db);
+  const auto stored = s->minutes("TEST-1", from, to);
+  const auto replay = replay_minutes(st.config, lines);
+  ASSERT_FALSE(stored.empty());
+  std::set<TimeNs> seen;
+  std::size_t differ = 0;
+  for (const MinuteRow& m : stored) {
+    EXPECT_TRUE(seen.insert(m.time).second) << format_iso8601(m.time) << " stored twice";
+    const auto it = replay.find(m.time);
+    if (it == replay.end()) {
+      ADD_FAILURE() << format_iso8601(m.time) << " is stored but not in the replay";
+      continue;
+    }
+    const std::string d = row_difference(m, it->second);
+    if (!d.empty() && ++differ <= 5) ADD_FAILURE() << format_iso8601(m.time) << ": " << d;
+  }
+  EXPECT_EQ(differ, 0u);
+  std::size_t missing = 0;
+  for (const auto& [t, row] : replay)
+    if (t >= from && t < to && !seen.count(t) && ++missing <= 5)
+      ADD_FAILURE() << format_iso8601(t) << " is in the replay but not stored";
+  EXPECT_EQ(missing, 0u);
+}
+
+// Minutes one after the other from the first to the last (a gap is a lost minute).
+void expect_contiguous(const std::vector<MinuteRow>& minutes, const std::string& context) {
+  ASSERT_FALSE(minutes.empty()) << context;
+  for (std::size_t i = 1; i < minutes.size(); ++i)
+    ASSERT_EQ(minutes[i].time - minutes[i - 1].time, 60 * kNsPerSecond)
+        << "a minute is missing after " << format_iso8601(minutes[i - 1].time) << "\n"
+        << context;
+}
+
+// Health samples taken for up to `seconds` until one satisfies `want`; true when one did.
+bool health_says(dds::Reader& health, double seconds, const std::function<bool(const moura_Health&)>& want,
+                 std::string* last = nullptr) {
+  const auto end = Clock::now() + std::chrono::duration<double>(seconds);
+  while (Clock::now() < end) {
+    void* buf[16] = {};
+    dds_sample_info_t info[16];
+    const dds_return_t n = dds_take(health.handle(), buf, info, 16, 16);
+    bool ok = false;
+    for (dds_return_t i = 0; i < n; ++i) {
+      if (!info[i].valid_data) continue;
+      const auto& h = *static_cast<const moura_Health*>(buf[i]);
+      if (last) *last = std::string(h.store_state) + " | " + h.detail;
+      ok = ok || want(h);
+    }
+    if (n > 0) dds_return_loan(health.handle(), buf, n);
+    if (ok) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+// CalibratedSample seq numbers taken within `seconds` (at least `enough` of them if they come).
+std::vector<std::uint32_t> sample_seqs(dds::Reader& samples, double seconds, std::size_t enough) {
+  return take<moura_CalibratedSample, std::uint32_t>(
+      samples, seconds, [](const moura_CalibratedSample& s) { return s.seq; }, enough);
+}
+
+std::string log_of(const TempDir& dir, const std::string& name) {
+  return read_all(dir / name);
+}
+
+// Raw frame lines of the simulator at 1 Hz from `from`, `n` of them, counters from `seq` on; the
+// field is the synthetic one at each frame's own time.
+std::string frames(Simulator& sim, const Config& c, TimeNs from, int n) {
+  std::string out;
+  for (int k = 0; k < n; ++k) {
+    const TimeNs t = from + k * kNsPerSecond;
+    sim.append_lines(out, sim.next(t, synthetic_field(c.simulator.field, t)));
+  }
+  return out;
+}
+
+// kill -9 at random moments (seeded; MOURA_FAULT_SEED repeats a run), six times, each restart
+// resuming from its checkpoint and the journal; at the end every stored minute equals the replay of
+// everything the instrument sent, none missing, none twice.
+TEST(Fault, KillNineAtRandomPointsLosesNoMinute) {
+  const char* env = std::getenv("MOURA_FAULT_SEED");
+  const std::uint64_t seed =
+      env ? std::stoull(env)
+          : static_cast<std::uint64_t>(std::chrono::system_clock::now().time_since_epoch().count());
+  std::printf("kill -9 points: MOURA_FAULT_SEED=%llu\n", static_cast<unsigned long long>(seed));
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> delay_s(0.05, 2.5);
+
+  TempDir dir;
+  const double speed = 3600;
+  Station st(dir, speed, "");
+  ReferenceServer ref(st.config.simulator.field, speed);
+  st.config.station.reference.base_url = ref.base_url();
+  st.write();
+  ref.restart_clock(kStart);
+
+  constexpr int kKills = 6;
+  std::optional<TimeNs> before;
+  for (int run = 0; run <= kKills; ++run) {
+    const std::string err = "err" + std::to_string(run);
+    Background serve(st.serve_args(), dir / ("out" + std::to_string(run)), dir / err);
+    if (run == 0) {
+      ASSERT_TRUE(wait_for(30, [&] { return last_minute(st.db, true).has_value(); })) << log_of(dir, err);
+    } else {
+      ASSERT_TRUE(
+          wait_for(30, [&] { return log_of(dir, err).find("checkpoint: restored") != std::string::npos; }))
+          << "restart " << run << " did not resume from its checkpoint:\n"
+          << log_of(dir, err);
+    }
+    if (run == kKills) {
+      // The last run goes on for an hour of data and stops cleanly.
+      ASSERT_TRUE(wait_for(30, [&] {
+        const auto last = last_minute(st.db);
+        return last && *last > *before + 3600 * kNsPerSecond;
+      })) << log_of(dir, err);
+      ::kill(serve.pid(), SIGTERM);
+      ASSERT_EQ(serve.wait(20), 0) << log_of(dir, err);
+      break;
+    }
+    const double d = delay_s(rng);
+    std::this_thread::sleep_for(std::chrono::duration<double>(d));
+    ::kill(serve.pid(), SIGKILL);
+    serve.wait(10);
+    const auto last = last_minute(st.db);
+    std::printf("run %d: killed after %.2f s, last stored minute %s\n", run, d,
+                last ? format_iso8601(*last).c_str() : "none");
+    if (before && last) {
+      EXPECT_GE(*last, *before) << "stored minutes went back";
+    }
+    if (last) before = last;
+    // The simulator of the next run goes on after the last frame received: so does the reference.
+    const auto lines = journal_lines(st.raw);
+    RawFrame f;
+    if (!lines.empty() && !parse_raw_frame(lines.back(), f)) ref.restart_clock(f.time);
+  }
+  ASSERT_TRUE(before);
+
+  std::string logs;
+  for (int run = 0; run <= kKills; ++run)
+    logs += "run " + std::to_string(run) + ":\n" + log_of(dir, "err" + std::to_string(run));
+  auto s = open_store(st.db);
+  expect_contiguous(s->minutes("TEST-1", INT64_MIN, INT64_MAX), logs);
+  expect_store_matches_replay(st, journal_lines(st.raw));
+}
+
+// The reference observatory answers 503, then closes connections without a word, for a simulated
+// day; when it is back every missing day is fetched: each day of the backfill window is complete in
+// the store and its cursor says so.
+TEST(Fault, ReferenceDownForADayIsBackfilled) {
+  TempDir dir;
+  const double speed = 7200;
+  Station st(dir, speed, "");
+  ReferenceServer ref(st.config.simulator.field, speed);
+  const TimeNs down_from = kStart + 2 * 3600 * kNsPerSecond, down_to = down_from + kNsPerDay;
+  std::atomic<int> refused{0};
+  ref.fault = [&](const std::string&) {
+    const TimeNs t = ref.now();
+    if (t < down_from || t >= down_to) return HttpReply{0, "", ""};
+    ++refused;
+    if (t < down_from + kNsPerDay / 2) return HttpReply{503, "text/plain", "service unavailable\n"};
+    HttpReply r;
+    r.mode = HttpReply::Mode::close_silently;
+    return r;
+  };
+  st.config.station.reference.base_url = ref.base_url();
+  st.config.station.reference.backfill_days = 3;
+  st.config.station.health_interval_s = 0.5;
+  st.write();
+  auto p = participant();
+  std::string error;
+  dds::Reader health(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(health.ok()) << error;
+
+  ref.restart_clock(kStart);
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  std::string last;
+  EXPECT_TRUE(health_says(
+      health, 30,
+      [](const moura_Health& h) { return std::string(h.detail).find("reference") != std::string::npos; },
+      &last))
+      << "Health never told of the reference being down: " << last;
+  // Back at down_to; then a few hours more for the backfill to complete the day of the outage.
+  const std::int64_t first_day = kStart / kNsPerDay - 3, outage_day = down_from / kNsPerDay;
+  ASSERT_TRUE(wait_for(60, [&] {
+    if (ref.now() < down_to + 3 * 3600 * kNsPerSecond || !std::filesystem::exists(st.db)) return false;
+    std::string e;
+    auto db = Store::open(st.db.string(), e, true);
+    if (!db) return false;
+    int complete = 0;
+    for (const FetchDayRow& r : db->fetch_days("SPT"))
+      if (r.day >= first_day && r.day <= outage_day && r.minutes >= 1440) ++complete;
+    return complete == outage_day - first_day + 1;
+  })) << log_of(dir, "err");
+  ::kill(serve.pid(), SIGTERM);
+  ASSERT_EQ(serve.wait(20), 0) << log_of(dir, "err");
+  EXPECT_GT(refused.load(), 0);
+
+  auto db = open_store(st.db);
+  for (std::int64_t d = first_day; d <= outage_day; ++d) {
+    const auto minutes = db->reference_minutes("SPT", d * kNsPerDay, (d + 1) * kNsPerDay);
+    EXPECT_EQ(minutes.size(), 1440u) << "day " << format_iso8601(d * kNsPerDay).substr(0, 10);
+  }
+  // The day after the outage has its minutes up to what the server had published.
+  const auto after = db->reference_minutes("SPT", down_to, down_to + 3 * 3600 * kNsPerSecond);
+  EXPECT_GE(after.size(), 150u);
+  std::string outcomes;
+  for (const FetchLogRow& r : db->fetch_log(0, INT64_MAX))
+    outcomes += r.outcome + "\n";
+  EXPECT_NE(outcomes.find("503"), std::string::npos) << outcomes;
+  // And the comparisons of the outage's minutes were made with the backfilled reference (an hour
+  // well inside the outage: its minutes waited less than the aligner's horizon of a day).
+  const TimeNs inside = down_from + 4 * 3600 * kNsPerSecond;
+  const auto cmp = db->comparisons("TEST-1", inside, inside + 3600 * kNsPerSecond);
+  std::size_t matched = 0;
+  for (const ComparisonRow& c : cmp)
+    if (std::isfinite(c.reference[0])) ++matched;
+  EXPECT_GE(matched, 55u) << "of " << cmp.size();
+}
+
+// A filesystem of its own for the store (tmpfs, as root; the test skips without the right to mount).
+class SmallFilesystem {
+ public:
+  SmallFilesystem(const std::filesystem::path& at, const std::string& size) : at_(at) {
+    std::filesystem::create_directories(at);
+    const std::string opts = "size=" + size + ",mode=0755";
+    if (::mount("tmpfs", at.c_str(), "tmpfs", MS_NOSUID | MS_NODEV, opts.c_str()) == 0)
+      mounted_ = true;
+    else
+      why_ = std::string("mount -t tmpfs: ") + std::strerror(errno);
+  }
+  ~SmallFilesystem() {
+    if (mounted_) ::umount2(at_.c_str(), MNT_DETACH);
+  }
+  bool mounted() const { return mounted_; }
+  const std::string& why() const { return why_; }
+  // Writes a file until the filesystem is full.
+  void fill(const std::filesystem::path& file) {
+    FILE* f = std::fopen(file.c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::setvbuf(f, nullptr, _IONBF, 0);
+    const std::string block(4096, 'x');
+    while (std::fwrite(block.data(), 1, block.size(), f) == block.size()) {
+    }
+    std::fclose(f);
+  }
+
+ private:
+  std::filesystem::path at_;
+  bool mounted_ = false;
+  std::string why_;
+};
+
+// The disk holding the store fills up: samples keep going out on DDS, Health says "disk full", and
+// when space returns the minutes queued meanwhile are stored, none lost.
+TEST(Fault, DiskFullKeepsPublishingAndStoresAgain) {
+  TempDir dir;
+  SmallFilesystem small(dir / "small", "8m");
+  if (!small.mounted())
+    GTEST_SKIP() << "needs a filesystem of its own (root, CAP_SYS_ADMIN): " << small.why();
+  const double speed = 600;
+  Station st(dir, speed, "http://127.0.0.1:9/GIN_V1");  // no reference: only the store matters here
+  st.db = dir / "small" / "moura.db";
+  st.config.station.store.path = st.db.string();
+  st.config.station.health_interval_s = 0.5;
+  st.write();
+  auto p = participant();
+  std::string error;
+  dds::Reader samples(*p, *dds::find_topic("CalibratedSample"), error);
+  dds::Reader health(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(samples.ok() && health.ok()) << error;
+
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  ASSERT_TRUE(wait_for(30, [&] { return last_minute(st.db, true).has_value(); })) << log_of(dir, "err");
+  small.fill(dir / "small" / "filler");
+  std::string last;
+  ASSERT_TRUE(health_says(
+      health, 30, [](const moura_Health& h) { return std::string(h.store_state) == "disk full"; }, &last))
+      << "Health: " << last << "\n"
+      << log_of(dir, "err");
+  const TimeNs full_at = last_minute(st.db).value_or(-1);
+  // Full for a while: samples go on meanwhile.
+  sample_seqs(samples, 0.1, 100000);  // what came before
+  const auto during = sample_seqs(samples, 3, 100000);
+  EXPECT_GE(during.size(), 600u) << "samples stopped while the disk was full";
+  EXPECT_TRUE(serve.running());
+  EXPECT_EQ(last_minute(st.db).value_or(-1), full_at) << "minutes were stored on a full disk?";
+
+  std::filesystem::remove(dir / "small" / "filler");
+  EXPECT_TRUE(health_says(
+      health, 30, [](const moura_Health& h) { return std::string(h.store_state) == "ok"; }, &last))
+      << "Health: " << last;
+  ASSERT_TRUE(wait_for(30, [&] {
+    const auto l = last_minute(st.db);
+    return l && *l > full_at + 3600 * kNsPerSecond;
+  })) << log_of(dir, "err");
+  ::kill(serve.pid(), SIGTERM);
+  ASSERT_EQ(serve.wait(20), 0) << log_of(dir, "err");
+  auto s = open_store(st.db);
+  expect_contiguous(s->minutes("TEST-1", INT64_MIN, INT64_MAX), log_of(dir, "err"));
+  expect_store_matches_replay(st, journal_lines(st.raw));
+}
+
+// Another process holds the database's write lock (BEGIN EXCLUSIVE): Health says "locked", the
+// service goes on; after the lock is released the minutes held back arrive, none lost.
+TEST(Fault, LockedDatabaseSaysLockedThenStores) {
+  TempDir dir;
+  const double speed = 600;
+  Station st(dir, speed, "http://127.0.0.1:9/GIN_V1");
+  st.config.station.health_interval_s = 0.5;
+  st.write();
+  auto p = participant();
+  std::string error;
+  dds::Reader samples(*p, *dds::find_topic("CalibratedSample"), error);
+  dds::Reader health(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(samples.ok() && health.ok()) << error;
+
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  ASSERT_TRUE(wait_for(30, [&] { return last_minute(st.db, true).has_value(); })) << log_of(dir, "err");
+  sqlite3* other = nullptr;
+  ASSERT_EQ(sqlite3_open_v2(st.db.c_str(), &other, SQLITE_OPEN_READWRITE, nullptr), SQLITE_OK);
+  sqlite3_busy_timeout(other, 10000);
+  ASSERT_EQ(sqlite3_exec(other, "BEGIN EXCLUSIVE", nullptr, nullptr, nullptr), SQLITE_OK)
+      << sqlite3_errmsg(other);
+  const TimeNs locked_at = last_minute(st.db).value_or(-1);
+  std::string last;
+  const bool said = health_says(
+      health, 30, [](const moura_Health& h) { return std::string(h.store_state) == "locked"; }, &last);
+  sample_seqs(samples, 0.1, 100000);
+  const auto during = sample_seqs(samples, 2, 100000);
+  const TimeNs still = last_minute(st.db).value_or(-1);
+  ASSERT_EQ(sqlite3_exec(other, "ROLLBACK", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(other);
+  EXPECT_TRUE(said) << "Health: " << last;
+  EXPECT_GE(during.size(), 400u) << "samples stopped while the store was locked";
+  EXPECT_LE(still - locked_at, 120 * kNsPerSecond) << "minutes were committed through another's lock?";
+
+  EXPECT_TRUE(health_says(
+      health, 30, [](const moura_Health& h) { return std::string(h.store_state) == "ok"; }, &last))
+      << "Health: " << last;
+  ASSERT_TRUE(wait_for(30, [&] {
+    const auto l = last_minute(st.db);
+    return l && *l > still + 3600 * kNsPerSecond;
+  })) << log_of(dir, "err");
+  ::kill(serve.pid(), SIGTERM);
+  ASSERT_EQ(serve.wait(20), 0) << log_of(dir, "err");
+  auto s = open_store(st.db);
+  expect_contiguous(s->minutes("TEST-1", INT64_MIN, INT64_MAX), log_of(dir, "err"));
+  expect_store_matches_replay(st, journal_lines(st.raw));
+}
+
+// The instrument's clock steps back ten minutes, then forward two hours (a file of frames made by the
+// simulator, read by `moura serve` with input kind "file"): the frames from before the last one are
+// dropped and counted as time_backwards, nothing crashes, the minutes stored are the replay's and,
+// after the steps, the field's.
+TEST(Fault, InstrumentClockStepsBackAndForward) {
+  TempDir dir;
+  Station st(dir, 1, "http://127.0.0.1:9/GIN_V1");
+  Simulator sim(st.config.instrument, st.config.simulator);
+  const TimeNs step_back_at = kStart + 2 * 3600 * kNsPerSecond;
+  const TimeNs back_to = step_back_at - 600 * kNsPerSecond;
+  const TimeNs forward_to = back_to + 1800 * kNsPerSecond + 2 * 3600 * kNsPerSecond;
+  std::string text(kRawFrameHeader);
+  text += '\n';
+  text += frames(sim, st.config, kStart, 7200);
+  text += frames(sim, st.config, back_to, 1800);
+  text += frames(sim, st.config, forward_to, 3600);
+  write_all(dir / "frames.csv", text);
+  st.config.station.input.kind = "file";
+  st.config.station.input.path = (dir / "frames.csv").string();
+  st.config.station.input.start = "";
+  st.write();
+
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  ASSERT_EQ(serve.wait(60), 0) << log_of(dir, "err");
+  EXPECT_NE(log_of(dir, "err").find("the input ended"), std::string::npos) << log_of(dir, "err");
+
+  auto s = open_store(st.db);
+  std::int64_t backwards = -1;
+  for (const auto& [axis, reason, n] : s->suppressions("TEST-1", kStart / kNsPerDay, kStart / kNsPerDay + 1))
+    if (axis == "frame" && reason == "time_backwards") backwards = n;
+  EXPECT_EQ(backwards, 600) << "the frames before the last one received are dropped and counted";
+  expect_store_matches_replay(st, journal_lines(st.raw));
+  // Minutes after each step: the field the frames carried (the minute filter averages the noise).
+  const auto after_back = s->minutes("TEST-1", step_back_at, back_to + 1800 * kNsPerSecond);
+  const auto after_forward = s->minutes("TEST-1", forward_to, forward_to + 3600 * kNsPerSecond);
+  EXPECT_GE(after_back.size(), 18u);
+  EXPECT_GE(after_forward.size(), 55u);
+  for (const auto* part : {&after_back, &after_forward})
+    for (const MinuteRow& m : *part) {
+      const Vector3 truth = synthetic_field(st.config.simulator.field, m.time);
+      for (std::size_t k = 0; k < 3; ++k)
+        if (std::isfinite(m.b1[k])) {
+          EXPECT_NEAR(m.b1[k], truth[k], 10.0) << format_iso8601(m.time) << " axis " << k;
+        }
+    }
+  // Nothing stored in the span the clock skipped over.
+  EXPECT_TRUE(s->minutes("TEST-1", back_to + 1801 * kNsPerSecond, forward_to - 60 * kNsPerSecond).empty());
+}
+
+// An instrument server on 127.0.0.1 (the service is its TCP client).
+class TcpInstrument {
+ public:
+  TcpInstrument() { listen_on(0); }
+  ~TcpInstrument() { drop(); }
+  int port() const { return port_; }
+  void listen_on(int port) {
+    fd_ = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+    int one = 1;
+    ::setsockopt(fd_, SOL_SOCKET, SO_REUSEADDR, &one, sizeof one);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = htons(static_cast<std::uint16_t>(port));
+    ASSERT_EQ(::bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof a), 0) << std::strerror(errno);
+    ASSERT_EQ(::listen(fd_, 4), 0);
+    socklen_t len = sizeof a;
+    ::getsockname(fd_, reinterpret_cast<sockaddr*>(&a), &len);
+    port_ = ntohs(a.sin_port);
+  }
+  bool accept(double seconds) {
+    pollfd p{fd_, POLLIN, 0};
+    if (::poll(&p, 1, static_cast<int>(seconds * 1000)) <= 0) return false;
+    client_ = ::accept4(fd_, nullptr, nullptr, SOCK_CLOEXEC);
+    return client_ >= 0;
+  }
+  // Sends the text in pieces, `per_s` lines a second.
+  void send_lines(const std::string& text, int per_s) {
+    std::size_t at = 0;
+    while (at < text.size()) {
+      std::size_t end = at;
+      for (int k = 0; k < per_s / 20 && end != std::string::npos; ++k)
+        end = text.find('\n', end + 1);
+      end = end == std::string::npos ? text.size() : end + 1;
+      ASSERT_GT(::send(client_, text.data() + at, end - at, MSG_NOSIGNAL), 0);
+      at = end;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+  }
+  // The link drops: the connection is closed and nothing listens until listen_on().
+  void drop() {
+    if (client_ >= 0) ::close(client_);
+    if (fd_ >= 0) ::close(fd_);
+    client_ = fd_ = -1;
+  }
+
+ private:
+  int fd_ = -1, client_ = -1, port_ = 0;
+};
+
+// The instrument link drops (the server closes and refuses for a while) and returns: the service
+// reconnects by itself, Health names the input meanwhile and clears once frames come again, and the
+// frames after the return are published and stored.
+TEST(Fault, InstrumentLinkDropsAndReturns) {
+  TempDir dir;
+  Station st(dir, 1, "http://127.0.0.1:9/GIN_V1");
+  TcpInstrument instrument;
+  st.config.station.input.kind = "tcp";
+  st.config.station.input.host = "127.0.0.1";
+  st.config.station.input.port = instrument.port();
+  st.config.station.input.start = "";
+  st.config.station.health_interval_s = 0.3;
+  st.write();
+  auto p = participant();
+  std::string error;
+  dds::Reader samples(*p, *dds::find_topic("CalibratedSample"), error);
+  dds::Reader health(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(samples.ok() && health.ok()) << error;
+  Simulator sim(st.config.instrument, st.config.simulator);
+
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  ASSERT_TRUE(instrument.accept(20)) << log_of(dir, "err");
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // the service's writers meet the test's readers
+  instrument.send_lines(frames(sim, st.config, kStart, 300), 400);
+  const auto before = sample_seqs(samples, 10, 300);
+  EXPECT_GE(before.size(), 290u);
+
+  const int port = instrument.port();
+  instrument.drop();
+  const std::string name = "input: 127.0.0.1:" + std::to_string(port);
+  std::string last;
+  EXPECT_TRUE(health_says(
+      health, 10,
+      [&](const moura_Health& h) { return std::string(h.detail).find(name) != std::string::npos; }, &last))
+      << "Health: " << last;
+  std::this_thread::sleep_for(std::chrono::seconds(2));  // refused meanwhile
+  instrument.listen_on(port);
+  ASSERT_TRUE(instrument.accept(40)) << "the service did not reconnect\n" << log_of(dir, "err");
+  instrument.send_lines(frames(sim, st.config, kStart + 300 * kNsPerSecond, 300), 400);
+  const auto after = sample_seqs(samples, 10, 300);
+  ASSERT_GE(after.size(), 290u);
+  EXPECT_GT(after.front(), before.back());
+  EXPECT_TRUE(health_says(
+      health, 5,
+      [&](const moura_Health& h) { return std::string(h.detail).find("input") == std::string::npos; }, &last))
+      << "Health still names the input after it came back: " << last;
+  ::kill(serve.pid(), SIGTERM);
+  ASSERT_EQ(serve.wait(20), 0) << log_of(dir, "err");
+  EXPECT_NE(log_of(dir, "err").find("closed by the other end"), std::string::npos) << log_of(dir, "err");
+  expect_store_matches_replay(st, journal_lines(st.raw));
+  auto s = open_store(st.db);
+  EXPECT_GE(s->minutes("TEST-1", kStart, kStart + 600 * kNsPerSecond).size(), 8u);
+}
+
+// A subscriber (`moura monitor`) is killed with -9 while it reads: the service goes on, and another
+// subscriber misses no sample.
+TEST(Fault, CrashedSubscriberLeavesTheOthersUnharmed) {
+  TempDir dir;
+  Station st(dir, 60, "http://127.0.0.1:9/GIN_V1");
+  st.config.station.health_interval_s = 0.5;
+  st.write();
+  auto p = participant();
+  std::string error;
+  dds::Reader samples(*p, *dds::find_topic("CalibratedSample"), error);
+  dds::Reader health(*p, *dds::find_topic("Health"), error);
+  ASSERT_TRUE(samples.ok() && health.ok()) << error;
+
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  std::vector<std::uint32_t> seqs;
+  for (int round = 0; round < 2; ++round) {
+    Background monitor(
+        {"monitor", "--config", st.config_path.string(), "--topic", "CalibratedSample", "--json"},
+        dir / "monitor.out", dir / "monitor.err");
+    ASSERT_TRUE(wait_for(20, [&] { return read_all(dir / "monitor.out").size() > 8192; }))
+        << read_all(dir / "monitor.err") << log_of(dir, "err");
+    const auto s = sample_seqs(samples, 0.5, 100000);
+    seqs.insert(seqs.end(), s.begin(), s.end());
+    ::kill(monitor.pid(), SIGKILL);
+    EXPECT_EQ(monitor.wait(5), 128 + SIGKILL);
+    const auto after = sample_seqs(samples, 3, 100000);
+    seqs.insert(seqs.end(), after.begin(), after.end());
+  }
+  ASSERT_GE(seqs.size(), 300u);
+  std::size_t gaps = 0;
+  for (std::size_t i = 1; i < seqs.size(); ++i)
+    if (seqs[i] != seqs[i - 1] + 1) ++gaps;
+  EXPECT_EQ(gaps, 0u) << "the other subscriber missed samples";
+  EXPECT_TRUE(serve.running());
+  std::string last;
+  EXPECT_TRUE(health_says(
+      health, 5, [](const moura_Health& h) { return std::string(h.store_state) == "ok"; }, &last))
+      << last;
+  ::kill(serve.pid(), SIGTERM);
+  EXPECT_EQ(serve.wait(20), 0) << log_of(dir, "err");
+}
+
+// SIGHUP: a broken file keeps the running configuration (the service goes on with it); a good one is
+// applied where it can be, and what would need a restart is named.
+TEST(Fault, BadConfigOnReloadKeepsTheOldOne) {
+  TempDir dir;
+  Station st(dir, 60, "http://127.0.0.1:9/GIN_V1");  // nothing listens there: fetches fail, quickly
+  auto p = participant();
+  std::string error;
+  dds::Reader samples(*p, *dds::find_topic("CalibratedSample"), error);
+  ASSERT_TRUE(samples.ok()) << error;
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  const auto log_has = [&](const std::string& text) {
+    return wait_for(10, [&] { return log_of(dir, "err").find(text) != std::string::npos; });
+  };
+  ASSERT_TRUE(log_has("moura serve: running")) << log_of(dir, "err");
+  const std::string good = read_all(st.config_path);
+  write_all(st.config_path, good + "\n[store]\nretention_days = -1\n");
+  ::kill(serve.pid(), SIGHUP);
+  EXPECT_TRUE(log_has("the running configuration is kept")) << log_of(dir, "err");
+  EXPECT_TRUE(serve.running());
+  // Still serving, on the domain it started with.
+  sample_seqs(samples, 0.1, 100000);
+  EXPECT_GE(sample_seqs(samples, 5, 60).size(), 60u);
+
+  st.config.station.reference.poll_s = 300;
+  st.config.station.dds.domain_id = st.config.station.dds.domain_id + 1;
+  st.write();
+  ::kill(serve.pid(), SIGHUP);
+  EXPECT_TRUE(log_has("[reference] changed")) << log_of(dir, "err");
+  EXPECT_TRUE(log_has("[dds] changed: needs a restart")) << log_of(dir, "err");
+  EXPECT_TRUE(serve.running());
+  ::kill(serve.pid(), SIGTERM);
+  EXPECT_EQ(serve.wait(20), 0) << log_of(dir, "err");
+}
+
+}  // namespace
+}  // namespace moura
