@@ -330,7 +330,8 @@ TEST(Serve, LateJoinerGetsTheLatestEstimatesAndStormState) {
   std::string error;
   dds::Reader estimates(*p, *dds::find_topic("OffsetDriftEstimate"), error);
   dds::Reader storms(*p, *dds::find_topic("StormEvent"), error);
-  ASSERT_TRUE(estimates.ok() && storms.ok()) << error;
+  dds::Reader reports(*p, *dds::find_topic("ReportAnnouncement"), error);
+  ASSERT_TRUE(estimates.ok() && storms.ok() && reports.ok()) << error;
   struct Est {
     std::string axis;
     TimeNs time;
@@ -358,6 +359,19 @@ TEST(Serve, LateJoinerGetsTheLatestEstimatesAndStormState) {
       },
       1);
   ASSERT_FALSE(st_got.empty()) << "the storm state reaches the late joiner";
+  // The nightly report of the first day was written at 00:30 of the next (simulated) and announced.
+  const auto announced = take<moura_ReportAnnouncement, std::pair<std::string, std::string>>(
+      reports, 5,
+      [](const moura_ReportAnnouncement& a) {
+        return std::make_pair(std::string(a.date), std::string(a.path));
+      },
+      1);
+  ASSERT_FALSE(announced.empty()) << "no ReportAnnouncement reached the late joiner";
+  EXPECT_GE(announced.back().first, "2013-02-21");
+  EXPECT_TRUE(std::filesystem::exists(announced.back().second)) << announced.back().second;
+  const auto report = nlohmann::json::parse(
+      test::read_all(std::filesystem::path(announced.back().second).parent_path() / "report.json"));
+  EXPECT_EQ(report["station"], "TEST-1") << report.dump().substr(0, 400);
   ::kill(serve.pid(), SIGTERM);
   ASSERT_EQ(serve.wait(20), 0) << test::read_all(dir / "err");
 
