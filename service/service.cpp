@@ -766,11 +766,7 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
   if (s.replay_from && s.replay_from->file.empty()) s.replay_from->offset = 0;
 
   // DDS.
-  dds::DdsConfig dc;
-  dc.domain_id = c.station.dds.domain_id;
-  if (!c.station.dds.config.empty()) dc.config = c.station.dds.config;
-  dc.partition = c.station.dds.partition;
-  s.participant = dds::Participant::create(dc, error);
+  s.participant = dds::Participant::create(dds::to_dds_config(c.station.dds), error);
   if (!s.participant) return nullptr;
   const auto make = [&](const char* name, std::unique_ptr<dds::Writer>& w) {
     w = std::make_unique<dds::Writer>(*s.participant, *dds::find_topic(name), error);
