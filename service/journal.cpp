@@ -110,7 +110,7 @@ bool RawJournal::switch_to(std::int64_t day) {
 bool RawJournal::append(std::string_view line, std::int64_t day) {
   // A line from an earlier day than the open file's (a clock step back) stays in the open file: the
   // journal keeps the order the lines came in.
-  if ((fd_ < 0 || day > day_) && !switch_to(std::max(day, day_ == INT64_MIN ? day : day_))) return false;
+  if ((fd_ < 0 || day > day_) && !switch_to(std::max(day, day_))) return false;
   std::string buf;
   buf.reserve(line.size() + 1);
   buf.append(line);

@@ -280,7 +280,7 @@ struct Service::Impl {
       const std::int64_t key =
           floor_div(f.time, static_cast<std::int64_t>(store_settings.checkpoint_s * 1e9));
       if (have_frame && key != checkpoint_key && !replaying) checkpoint();
-      if (key != checkpoint_key) checkpoint_key = key;
+      checkpoint_key = key;
       last_day = floor_div(f.time, kNsPerDay);
     }
     if (!replaying && journal && !journal->append(line, last_day)) {
