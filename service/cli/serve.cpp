@@ -82,11 +82,7 @@ SignalSet::SignalSet() {
   sigaddset(&set_, SIGHUP);
   // Blocked in this thread before any other starts, so every thread inherits the mask and the
   // signals are taken here, synchronously, with sigtimedwait.
-  pthread_sigmask(SIG_BLOCK, &set_, &old_);
-}
-
-SignalSet::~SignalSet() {
-  pthread_sigmask(SIG_SETMASK, &old_, nullptr);
+  pthread_sigmask(SIG_BLOCK, &set_, nullptr);
 }
 
 int SignalSet::wait(double seconds) {

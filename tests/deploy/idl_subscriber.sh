@@ -41,8 +41,8 @@ export CYCLONEDDS_URI="file://$src/deploy/dds/loopback.xml"
 timeout 60 "$tmp/prefix/bin/moura" serve --config "$tmp/station.toml" > "$tmp/serve.out" 2> "$tmp/serve.err" &
 pid=$!
 timeout 40 "$tmp/client/subscriber" "$domain" 20 30 > "$tmp/samples.txt" || { cat "$tmp/serve.err"; fail "the client received fewer than 20 samples"; }
-kill -TERM "$pid"; wait "$pid" || { cat "$tmp/serve.err"; pid=""; fail "moura serve did not stop cleanly"; }
-pid=""
+kill -TERM "$pid"; rc=0; wait "$pid" || rc=$?; pid=""
+[ "$rc" -eq 0 ] || { cat "$tmp/serve.err"; fail "moura serve did not stop cleanly (exit status $rc)"; }
 head -3 "$tmp/samples.txt"
 [ "$(wc -l < "$tmp/samples.txt")" -eq 20 ] || fail "expected 20 lines"
 awk '$1 != "IDL-TEST" { exit 1 }' "$tmp/samples.txt" || fail "a sample of another station"
