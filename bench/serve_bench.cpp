@@ -3,8 +3,10 @@
 //     latency percentiles (ddsperf prints half the round trip, i.e. a one-way latency);
 //  2. the real `moura serve` with a TCP input: a server here on 127.0.0.1 writes raw frame lines made
 //     by moura::Simulator (frame time = now) at 10 Hz and 1 kHz, and a DDS reader here takes the
-//     CalibratedSamples. Latency = receive time − the time the line was written (matched by seq);
-//     pooled p50/p99/max and, like for like with ddsperf, per-second windows;
+//     CalibratedSamples. Latency, as the issue defines it, from the service's reading of the frame
+//     (the sample's received_ns, host UTC) to its receipt here; and, to show the TCP hop, from the
+//     bench's write of the line (matched by seq). Pooled p50/p99/max and, like for like with
+//     ddsperf, per-second windows;
 //  3. the service's CPU at 10 Hz (utime + stime from /proc/<pid>/stat over the 10 Hz run);
 //  4. its resident memory through a simulated week (the simulator input sped up, a reference server
 //     here serving the synthetic field), VmRSS every wall second.
@@ -454,11 +456,15 @@ class Taker {
 };
 
 // ------------------------------------------------------------------ latency through moura serve
+struct Latencies {
+  Stats pooled;
+  std::vector<Stats> seconds;
+};
 struct ServeLatency {
   bool ok = false;
   std::string error;
-  Stats pooled;
-  std::vector<Stats> seconds;
+  Latencies from_read;   // the service's reading of the line → receipt here (the issue's measure)
+  Latencies from_write;  // the bench's write of the line → receipt here (adds the TCP hop)
   std::size_t sent = 0, received = 0;
   double cpu_percent = NAN, cpu_window_s = 0;
   long rss_kb = 0;
@@ -491,9 +497,11 @@ ServeLatency run_serve_latency(int domain, double rate_hz, int seconds, int warm
 
   const std::size_t total = static_cast<std::size_t>(rate_hz * (warm + seconds));
   const std::size_t first_measured = static_cast<std::size_t>(rate_hz * warm);
-  std::vector<std::int64_t> written(total + 16, 0), received(total + 16, 0);
+  std::vector<std::int64_t> written(total + 16, 0), received(total + 16, 0), after_read(total + 16, 0);
   Taker<moura_CalibratedSample> taker(reader, [&](const moura_CalibratedSample& s, std::int64_t t) {
-    if (s.seq < received.size() && received[s.seq] == 0) received[s.seq] = t;
+    if (s.seq >= received.size() || received[s.seq] != 0) return;
+    received[s.seq] = t;
+    after_read[s.seq] = system_ns() - s.received_ns;
   });
   const auto fail = [&](std::string why) {
     taker.stop();
@@ -538,22 +546,30 @@ ServeLatency run_serve_latency(int domain, double rate_hz, int seconds, int warm
   if (code != 0) fmt::print("  (moura serve exited with {})\n", code);
 
   // Pooled over the measured frames, and per second of writing (as ddsperf reports).
-  std::vector<double> all;
-  std::vector<std::vector<double>> per_second(static_cast<std::size_t>(seconds));
+  std::vector<double> all[2];
+  std::vector<std::vector<double>> per_second[2];
+  for (auto& p : per_second)
+    p.resize(static_cast<std::size_t>(seconds));
   for (std::size_t k = first_measured; k < total; ++k) {
     if (written[k] == 0) continue;
     ++r.sent;
     if (received[k] == 0) continue;
     ++r.received;
-    const double us = static_cast<double>(received[k] - written[k]) * 1e-3;
-    all.push_back(us);
+    const double us[2] = {static_cast<double>(after_read[k]) * 1e-3,
+                          static_cast<double>(received[k] - written[k]) * 1e-3};
     const std::size_t w = static_cast<std::size_t>(static_cast<double>(k - first_measured) / rate_hz);
-    if (w < per_second.size()) per_second[w].push_back(us);
+    for (int m = 0; m < 2; ++m) {
+      all[m].push_back(us[m]);
+      if (w < per_second[m].size()) per_second[m][w].push_back(us[m]);
+    }
   }
-  r.pooled = stats_of(all);
-  for (auto& w : per_second)
-    if (!w.empty()) r.seconds.push_back(stats_of(std::move(w)));
-  r.ok = !all.empty();
+  Latencies* out[2] = {&r.from_read, &r.from_write};
+  for (int m = 0; m < 2; ++m) {
+    out[m]->pooled = stats_of(all[m]);
+    for (auto& w : per_second[m])
+      if (!w.empty()) out[m]->seconds.push_back(stats_of(std::move(w)));
+  }
+  r.ok = !all[0].empty();
   if (!r.ok) r.error = "no sample came back\n" + tail(dir / "serve.err");
   std::error_code ec;
   fs::remove_all(dir, ec);
@@ -739,20 +755,26 @@ int main(int argc, char** argv) {
     }
     fmt::print(
         "\nLatency (µs; ddsperf: half the round trip; per-second windows: median of the windows' p50 "
-        "and p99, largest max)\n");
+        "and p99, largest max). moura from reading the frame (the goal's measure), and from the bench's "
+        "write of the line (adding the TCP hop)\n");
     fmt::print(
-        "| rate | ddsperf p50 / p99 / max | moura p50 / p99 / max (per second) | moura pooled p50 / p99 / "
-        "max | samples | ratio p99 (per second) | ratio pooled p99 / ddsperf p99 "
-        "|\n|---|---|---|---|---|---|---|\n");
+        "| rate | measure | ddsperf p50 / p99 / max | moura p50 / p99 / max (per second) "
+        "| moura pooled p50 / p99 / max | samples | ratio p99 (per second) "
+        "| ratio pooled p99 / ddsperf p99 |\n|---|---|---|---|---|---|---|---|\n");
     for (const Row& row : rows) {
       if (!row.dds.ok || !row.moura.ok) continue;
-      const Windows d = windows_of(row.dds.seconds), m = windows_of(row.moura.seconds);
-      fmt::print(
-          "| {:.0f} Hz | {:.0f} / {:.0f} / {:.0f} | {:.0f} / {:.0f} / {:.0f} | {:.0f} / {:.0f} / {:.0f} | "
-          "{}/{} | {:.2f} | {:.2f} |\n",
-          row.rate, d.p50, d.p99, d.max, m.p50, m.p99, m.max, row.moura.pooled.p50, row.moura.pooled.p99,
-          row.moura.pooled.max, row.moura.received, row.moura.sent, m.p99 / d.p99,
-          row.moura.pooled.p99 / d.p99);
+      const Windows d = windows_of(row.dds.seconds);
+      for (const auto& [what, l] :
+           {std::pair<const char*, const Latencies*>{"from reading", &row.moura.from_read},
+            {"from the TCP write", &row.moura.from_write}}) {
+        const Windows m = windows_of(l->seconds);
+        fmt::print(
+            "| {:.0f} Hz | {} | {:.0f} / {:.0f} / {:.0f} | {:.0f} / {:.0f} / {:.0f} | {:.0f} / {:.0f} / "
+            "{:.0f} | "
+            "{}/{} | {:.2f} | {:.2f} |\n",
+            row.rate, what, d.p50, d.p99, d.max, m.p50, m.p99, m.max, l->pooled.p50, l->pooled.p99,
+            l->pooled.max, row.moura.received, row.moura.sent, m.p99 / d.p99, l->pooled.p99 / d.p99);
+      }
     }
     for (const Row& row : rows)
       if (row.moura.ok)

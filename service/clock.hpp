@@ -9,6 +9,13 @@
 
 namespace moura {
 
+// The host's clock (UTC), whatever the service's clock is.
+inline TimeNs host_utc_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
 class ServiceClock {
  public:
   // The system clock.
@@ -18,10 +25,7 @@ class ServiceClock {
       : simulated_(true), origin_(origin), speed_(speed), start_(std::chrono::steady_clock::now()) {}
 
   TimeNs now() const {
-    if (!simulated_)
-      return std::chrono::duration_cast<std::chrono::nanoseconds>(
-                 std::chrono::system_clock::now().time_since_epoch())
-          .count();
+    if (!simulated_) return host_utc_ns();
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
     return origin_ + static_cast<TimeNs>(wall * speed_ * 1e9);
   }

@@ -150,6 +150,8 @@ struct Service::Impl {
   // Fusion thread state.
   std::uint64_t input_lines = 0;  // lines taken from the input (file inputs resume after them)
   TimeNs last_frame_time = 0;
+  TimeNs line_received = 0;            // host UTC when the line being handled was taken from the input
+  std::vector<SampleRow> sample_rows;  // published, not yet handed to the store
   std::uint32_t last_seq = 0;
   bool have_frame = false;
   std::int64_t last_day = 0;
@@ -222,6 +224,7 @@ struct Service::Impl {
       drain_references();
       const input::Status st = source->next(line, 0.05);
       if (st == input::Status::line) {
+        line_received = host_utc_ns();
         input_recovered();
         if (skip_input_lines > 0) {
           --skip_input_lines;
@@ -232,6 +235,7 @@ struct Service::Impl {
         // Take what else is there at once, without the housekeeping between lines.
         for (int k = 0; k < 255 && !stopping; ++k) {
           if (source->next(line, 0) != input::Status::line) break;
+          line_received = host_utc_ns();
           if (skip_input_lines > 0) {
             --skip_input_lines;
             ++input_lines;
@@ -283,12 +287,7 @@ struct Service::Impl {
       checkpoint_key = key;
       last_day = floor_div(f.time, kNsPerDay);
     }
-    if (!replaying && journal && !journal->append(line, last_day)) {
-      std::lock_guard l(mu);
-      if (input_error != journal->error()) spdlog::error("raw journal: {}", journal->error());
-      input_error = journal->error();
-    }
-    std::lock_guard l(mu);
+    std::unique_lock l(mu);
     ++counters.lines;
     if (replaying) ++counters.replayed_lines;
     if (e) {
@@ -300,6 +299,20 @@ struct Service::Impl {
       last_frame_time = f.time;
       last_seq = f.seq;
       have_frame = true;
+    }
+    // The frame's CalibratedSample goes out at once; then the line goes into the raw journal, and
+    // only then is anything made from it handed to the store. A crash in between loses what is in
+    // memory only, which the checkpoint and the journal make again, and at most this one sample's
+    // line, which a crash just before the read would have lost as well.
+    publish_samples_locked(replaying);
+    if (!replaying && journal) {
+      l.unlock();
+      const bool written = journal->append(line, last_day);
+      l.lock();
+      if (!written) {
+        if (input_error != journal->error()) spdlog::error("raw journal: {}", journal->error());
+        input_error = journal->error();
+      }
     }
     drain_outputs_locked(replaying);
   }
@@ -324,14 +337,20 @@ struct Service::Impl {
     drain_outputs_locked(replaying);
   }
 
-  void drain_outputs_locked(bool replaying) {
+  // The calibrated samples on DDS (not in a replay); their rows wait for drain_outputs_locked.
+  void publish_samples_locked(bool replaying) {
     while (auto s = comparison->pop_sample()) {
       if (!replaying) publish_sample(*s);
-      if (store_settings.frame_samples) {
-        SampleRow r{station, s->time, s->seq, s->b[0], s->b[1], s->flags};
-        writer->push([r](Store& st) { return st.put_sample(r); });
-      }
+      if (store_settings.frame_samples)
+        sample_rows.push_back({station, s->time, s->seq, s->b[0], s->b[1], s->flags});
     }
+  }
+
+  void drain_outputs_locked(bool replaying) {
+    publish_samples_locked(replaying);
+    for (SampleRow& r : sample_rows)
+      writer->push([r = std::move(r)](Store& st) { return st.put_sample(r); });
+    sample_rows.clear();
     bool new_minute = false;
     while (auto m = comparison->pop_minute()) {
       new_minute = true;
@@ -424,6 +443,7 @@ struct Service::Impl {
     d.beta_deg = s.beta_deg;
     d.g = s.g;
     d.flags = s.flags;
+    d.received_ns = line_received;
     if (w_sample->write(&d) == DDS_RETCODE_OK) ++counters.samples_published;
   }
 

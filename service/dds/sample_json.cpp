@@ -51,7 +51,8 @@ json to_json(const TopicSpec& spec, const void* sample) {
               {"alpha_deg", num(s->alpha_deg)},
               {"beta_deg", num(s->beta_deg)},
               {"g", num(s->g)},
-              {"flags", s->flags}});
+              {"flags", s->flags},
+              {"received_ns", s->received_ns}});
   } else if (name == "MinuteSample") {
     const auto* s = static_cast<const moura_MinuteSample*>(sample);
     j.update({{"station", str(s->station)},

@@ -52,6 +52,12 @@ TEST(Serve, SamplesArriveOnDdsWithTheField) {
   ASSERT_TRUE(samples.ok() && health.ok() && reference.ok()) << error;
 
   ref.restart_clock(kStart);
+  const auto host_ns = [] {
+    return std::chrono::duration_cast<std::chrono::nanoseconds>(
+               std::chrono::system_clock::now().time_since_epoch())
+        .count();
+  };
+  const std::int64_t started = host_ns();
   Background serve(st.serve_args(), dir / "out", dir / "err");
   std::set<std::string> stations;
   const auto got = take<moura_CalibratedSample, moura_CalibratedSample>(
@@ -63,13 +69,18 @@ TEST(Serve, SamplesArriveOnDdsWithTheField) {
         return c;
       },
       120);
+  const std::int64_t taken = host_ns();
   ASSERT_GE(got.size(), 120u) << test::read_all(dir / "err");
   EXPECT_EQ(stations, std::set<std::string>{"TEST-1"});
   double worst = 0;
   for (std::size_t i = 0; i < got.size(); ++i) {
     const moura_CalibratedSample& s = got[i];
+    // When the service took the frame's line: on the host's clock, within the test's span.
+    EXPECT_GE(s.received_ns, started);
+    EXPECT_LE(s.received_ns, taken);
     if (i > 0) {
       EXPECT_GT(s.time_ns, got[i - 1].time_ns);
+      EXPECT_GE(s.received_ns, got[i - 1].received_ns);
     }
     const Vector3 truth = synthetic_field(st.config.simulator.field, s.time_ns);
     for (std::size_t k = 0; k < 3; ++k) {
