@@ -94,7 +94,7 @@ bool sensor_mean(const std::array<Vector3, 2>& b, Eigen::Vector3d& out) {
 // The CRC is there so that a damaged blob is refused before cereal reads a garbage length and
 // allocates for it; the length, so that a truncated one says so.
 constexpr std::array<char, 8> kStateMagic{'M', 'O', 'U', 'R', 'A', 'C', 'M', 'P'};
-constexpr std::uint32_t kStateVersion = 1;
+constexpr std::uint32_t kStateVersion = 2;
 constexpr std::size_t kStateHeader = 24;
 
 void put_le(std::string& out, std::uint64_t v, int bytes) {

@@ -168,27 +168,41 @@ void StormDetector::process(TimeNs t, double h) {
   const bool hour_valid = hour_.size() >= 10 && t - hour_.front().t >= 45 * kNsPerMinute;
   const double hour_mean = hour_valid ? hour_sum_ / static_cast<double>(hour_.size()) : 0.0;
 
-  if (!quiet || open_) last_disturbed_ = t;
-  // Sudden commencement: a rise of ≥ sc_min_nt within 5 minutes from a quiet sample.
-  sc_window_.push_back({t, h, quiet});
-  while (sc_window_.front().t < t - kScWindow)
+  // Sudden commencement: a rise of ≥ sc_min_nt within 5 minutes from a quiet sample, after
+  // sc_quiet_before_h without a disturbed one. The samples of the rise itself are disturbed when it
+  // is large: what counts is the time before its start.
+  const bool calm = quiet && !open_;
+  sc_window_.push_back({t, h, calm});
+  while (sc_window_.front().t < t - kScWindow) {
+    if (!sc_window_.front().quiet) disturbed_before_window_ = sc_window_.front().t;
     sc_window_.pop_front();
-  if (sc_candidate_ && t - sc_candidate_->time <= kScWindow) {
-    const auto base = std::find_if(sc_window_.begin(), sc_window_.end(),
-                                   [&](const ScPoint& p) { return p.t == sc_candidate_->time; });
-    if (base != sc_window_.end())
-      sc_candidate_->amplitude_nt = std::max(sc_candidate_->amplitude_nt, h - base->h);
+  }
+  if (sc_candidate_ && t <= sc_growth_end_) {
+    // The rise goes on for a few minutes after it is seen (a filtered step is spread out).
+    sc_candidate_->amplitude_nt = std::max(sc_candidate_->amplitude_nt, h - sc_base_h_);
   } else if (!open_) {
     if (sc_candidate_ && seconds(t - sc_candidate_->time) > o_.sc_max_lead_h * 3600) sc_candidate_.reset();
-    const auto lowest = std::min_element(sc_window_.begin(), sc_window_.end(),
-                                         [](const ScPoint& a, const ScPoint& b) { return a.h < b.h; });
-    // The largest rise of the last sc_max_lead_h wins: a storm has one commencement, noise many.
+    // The lowest sample, the latest of equals: a flat stretch before the rise is not its start.
+    auto lowest = sc_window_.begin();
+    for (auto p = sc_window_.begin(); p != sc_window_.end(); ++p)
+      if (p->h <= lowest->h) lowest = p;
     const double rise = h - lowest->h;
-    // …and from a quiet magnetosphere: after sc_quiet_before_h of quiet, else it is an electrojet.
-    const bool quiet_before = seconds(lowest->t - last_disturbed_) >= o_.sc_quiet_before_h * 3600;
+    TimeNs disturbed = disturbed_before_window_;
+    for (auto p = sc_window_.begin(); p != lowest; ++p)
+      if (!p->quiet) disturbed = p->t;
+    // …from a quiet magnetosphere: after sc_quiet_before_h of quiet, else it is an electrojet.
+    const bool quiet_before = seconds(lowest->t - disturbed) >= o_.sc_quiet_before_h * 3600;
+    // The largest rise of the last sc_max_lead_h wins: a storm has one commencement, noise many.
     if (lowest->quiet && quiet_before && rise >= o_.sc_min_nt &&
-        (!sc_candidate_ || rise > sc_candidate_->amplitude_nt))
-      sc_candidate_ = SuddenCommencement{lowest->t, rise};
+        (!sc_candidate_ || rise > sc_candidate_->amplitude_nt)) {
+      // Its start: the first sample more than a tenth of the rise above the lowest one.
+      auto start = lowest;
+      while (start != std::prev(sc_window_.end()) && start->h - lowest->h <= 0.1 * rise)
+        ++start;
+      sc_candidate_ = SuddenCommencement{start->t, rise};
+      sc_base_h_ = lowest->h;
+      sc_growth_end_ = t + kScWindow;
+    }
   }
 
   if (!open_) {

@@ -46,7 +46,8 @@ std::optional<StormClass> classify(double delta_h_nt, const StormThresholds& t =
 
 struct SuddenCommencement {
   TimeNs time = 0;          // start of the rise
-  double amplitude_nt = 0;  // rise of H within 5 minutes (station nT, unscaled)
+  double amplitude_nt = 0;  // rise of H from the lowest of the 5 minutes before, to its top in the
+                            // 5 minutes after it was seen (station nT, unscaled)
 };
 
 struct StormEvent {
@@ -161,15 +162,17 @@ class StormDetector {
       ar(t, h, quiet);
     }
   };
-  std::deque<ScPoint> sc_window_;
+  std::deque<ScPoint> sc_window_;                   // ScPoint::quiet: |ΔH| < quiet_nt and no event open
+  TimeNs disturbed_before_window_ = INT64_MIN / 2;  // the latest disturbed sample that left it
   std::optional<SuddenCommencement> sc_candidate_;
+  double sc_base_h_ = 0;      // H at the candidate's lowest sample
+  TimeNs sc_growth_end_ = 0;  // the candidate's amplitude grows until then
   TimeNs last_above_onset_ = 0;
   std::optional<StormEvent> open_;
   std::optional<TimeNs> recovered_since_;
   bool confirmed_ = false;
   TimeNs opened_at_ = 0;
   std::optional<StormEvent> none_;
-  TimeNs last_disturbed_ = INT64_MIN / 2;
   std::deque<StormEvent> closed_;
   std::size_t gaps_ = 0;
 
@@ -178,8 +181,9 @@ class StormDetector {
   void serialize(Archive& ar) {
     ar(raw_, warmed_, warm_h_, sum_tan_i_, n_tan_i_, first_t_, have_first_, scale_, lat_deg_);
     ar(level_, sq_, sq_known_, held_sq_, recentred_day_, last_t_, have_last_, last_dh_);
-    ar(hour_, hour_sum_, recent_h_, sc_window_, sc_candidate_, last_above_onset_);
-    ar(open_, recovered_since_, confirmed_, opened_at_, last_disturbed_, closed_, gaps_);
+    ar(hour_, hour_sum_, recent_h_, sc_window_, disturbed_before_window_, sc_candidate_, sc_base_h_,
+       sc_growth_end_, last_above_onset_);
+    ar(open_, recovered_since_, confirmed_, opened_at_, closed_, gaps_);
   }
 };
 

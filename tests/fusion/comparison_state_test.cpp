@@ -525,7 +525,14 @@ TEST_F(DamagedCheckpoint, TruncatedCorruptForeignOrOtherVersionBlobsAreRefusedAn
   expect_refused("{\"schema\": \"moura.compare/1\"}", "not a moura comparison checkpoint", "JSON");
   expect_refused(std::string(blob_.size(), '\xa5'), "not a moura comparison checkpoint", "noise");
 
-  for (std::uint32_t version : {0u, 2u, 0x01000000u}) {
+  // The format version this build writes, from the blob: the one before it and the one after are
+  // refused, as are nonsense ones.
+  std::uint32_t current = 0;
+  for (int i = 0; i < 4; ++i)
+    current |= static_cast<std::uint32_t>(static_cast<unsigned char>(blob_[8 + static_cast<std::size_t>(i)]))
+               << (8 * i);
+  ASSERT_GE(current, 1u);
+  for (std::uint32_t version : {0u, current - 1, current + 1, 0x01000000u}) {
     std::string other = blob_;
     for (int i = 0; i < 4; ++i)
       other[8 + static_cast<std::size_t>(i)] = static_cast<char>((version >> (8 * i)) & 0xff);

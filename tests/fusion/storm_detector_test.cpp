@@ -8,6 +8,8 @@
 #include <cmath>
 #include <numbers>
 
+#include "fusion/minute_filter.hpp"
+#include "fusion/reference_field.hpp"
 #include "fusion/synthetic_field.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
@@ -142,6 +144,44 @@ TEST(StormDetector, FlagsSimulatedStormsWithClassOnsetMinimumAndCommencement) {
     EXPECT_EQ(e.onset, e.sudden_commencement->time);
     ASSERT_TRUE(e.end);
     EXPECT_GT(*e.end, e.minimum_time);
+  }
+}
+
+// A commencement larger than the quiet level (its own samples are disturbed), noise-free: as the
+// reference observatory's minutes show it (a step between two minutes) and as the instrument's
+// minutes do (one-second samples through the INTERMAGNET filter, which spreads the step over
+// about three minutes). Both must be found, at the step, with the whole step as amplitude.
+TEST(StormDetector, FindsALargeCommencementWithItsWholeAmplitude) {
+  SyntheticFieldConfig c;
+  c.storm = true;
+  c.storm_onset = kStart + 2 * kDay + 6 * 3600 * kNsPerSecond;
+  c.storm_commencement_nt = 40;  // above StormDetectorOptions::quiet_nt (25)
+  const TimeNs end = kStart + 4 * kDay;
+  std::vector<FieldSample> minutes, filtered;
+  for (TimeNs t = kStart; t < end; t += kNsPerMinute) {
+    const Vector3 b = synthetic_field(c, t);
+    minutes.push_back({t, b[0], b[1], b[2]});
+  }
+  MinuteFilter filter(3);
+  for (TimeNs t = kStart; t < end; t += kNsPerSecond) {
+    const Vector3 b = synthetic_field(c, t);
+    filter.push(t, b);
+    while (auto m = filter.pop())
+      filtered.push_back({m->time, m->value[0], m->value[1], m->value[2]});
+  }
+  for (const auto& [name, field] : {std::pair{"minutes", &minutes}, std::pair{"filtered", &filtered}}) {
+    StormDetector d({.source = "SIM"});
+    const auto events = run(d, *field);
+    ASSERT_EQ(events.size(), 1u) << name;
+    const StormEvent& e = events[0];
+    ASSERT_TRUE(e.sudden_commencement) << name;
+    std::printf("%s: SC %+.1f min from the step, %.2f nT\n", name,
+                static_cast<double>(e.sudden_commencement->time - c.storm_onset) / kNsPerMinute,
+                e.sudden_commencement->amplitude_nt);
+    EXPECT_LE(std::llabs(e.sudden_commencement->time - c.storm_onset), kNsPerMinute) << name;
+    // The step less its decay (e-folding 2 h) and the Sq change over the minutes of the rise.
+    EXPECT_NEAR(e.sudden_commencement->amplitude_nt, 40, 1.5) << name;
+    EXPECT_EQ(e.onset, e.sudden_commencement->time) << name;
   }
 }
 
