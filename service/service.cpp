@@ -111,9 +111,12 @@ std::unique_ptr<input::LineSource> open_input(const InputSettings& in, std::stri
   return nullptr;
 }
 
+// A DDS string field points into `s` until the sample is written: never a temporary, whose buffer
+// is gone by then (a temporary's text, read by dds_write, was an AddressSanitizer finding).
 char* text(const std::string& s) {
   return const_cast<char*>(s.c_str());
 }
+char* text(std::string&&) = delete;
 
 }  // namespace
 
@@ -676,7 +679,7 @@ struct Service::Impl {
           d.y = m.y;
           d.z = m.z;
           d.f = m.f;
-          d.data_type = text(std::string());
+          d.data_type = const_cast<char*>("");
           w_reference->write(&d);
         }
         {
