@@ -32,9 +32,11 @@ ClientConfig config_for(const HttpServer& s, const std::string& obs = "ESK") {
   return c;
 }
 
+// The client keeps the function it is given, which points at this object: `fn` on a named Slept
+// only (a temporary's `delays` would be gone before the first sleep).
 struct Slept {
   std::vector<double> delays;
-  ReferenceClient::Sleep fn() {
+  ReferenceClient::Sleep fn() & {
     return [this](double s) { delays.push_back(s); };
   }
 };
@@ -145,7 +147,8 @@ TEST(ReferenceClient, AStalledServerIsAbandonedWithinTheStallLimit) {
   });
   ClientConfig c = config_for(server);
   c.attempts = 1;
-  ReferenceClient client(c, Slept().fn());
+  Slept slept;
+  ReferenceClient client(c, slept.fn());
   const auto t0 = std::chrono::steady_clock::now();
   const FetchResult r = client.fetch_chunk(day_of("2003-10-29T00:00:00Z"), 1);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -162,7 +165,8 @@ TEST(ReferenceClient, ASlowButLiveServerIsWaitedFor) {
     r.delay_ms = 400;
     return r;
   });
-  ReferenceClient client(config_for(server), Slept().fn());
+  Slept slept;
+  ReferenceClient client(config_for(server), slept.fn());
   const FetchResult r = client.fetch_chunk(day_of("2003-10-29T00:00:00Z"), 1);
   EXPECT_TRUE(r.ok);
   EXPECT_GE(r.attempts[0].seconds, 0.35);
@@ -173,11 +177,12 @@ TEST(ReferenceClient, PartialDaysAreCountedAndOtherObservatoriesRefused) {
   std::string body = esk_day();
   body = body.substr(0, body.find("2003-10-29 10:00:00.000"));  // the morning only
   HttpServer server([&](const std::string&) { return HttpReply{200, "text/plain", body}; });
-  ReferenceClient client(config_for(server), Slept().fn());
+  Slept slept;
+  ReferenceClient client(config_for(server), slept.fn());
   FetchResult r = client.fetch_chunk(day_of("2003-10-29T00:00:00Z"), 1);
   ASSERT_TRUE(r.ok);
   EXPECT_EQ(r.complete_minutes_per_day, std::vector<int>{600});
-  ReferenceClient spt(config_for(server, "SPT"), Slept().fn());
+  ReferenceClient spt(config_for(server, "SPT"), slept.fn());
   r = spt.fetch_chunk(day_of("2003-10-29T00:00:00Z"), 1);
   EXPECT_FALSE(r.ok);
   EXPECT_NE(r.error->reason.find("not SPT"), std::string::npos);
@@ -189,7 +194,8 @@ TEST(ReferenceClient, LongRangesAreChunked) {
   HttpServer server([&](const std::string&) { return HttpReply{200, "text/plain", body}; });
   ClientConfig c = config_for(server);
   c.chunk_days = 2;
-  ReferenceClient client(c, Slept().fn());
+  Slept slept;
+  ReferenceClient client(c, slept.fn());
   const auto results = client.fetch_range(day_of("2003-10-28T00:00:00Z"), 5);
   ASSERT_EQ(results.size(), 3u);
   const auto reqs = server.requests();
@@ -210,7 +216,8 @@ TEST(ReferenceClient, HapiCsv) {
   HttpServer server([&](const std::string&) { return HttpReply{200, "text/csv", body}; });
   ClientConfig c = config_for(server, "SPT");
   c.api = Api::hapi;
-  ReferenceClient client(c, Slept().fn());
+  Slept slept;
+  ReferenceClient client(c, slept.fn());
   const FetchResult r = client.fetch_chunk(day_of("2013-06-28T00:00:00Z"), 1);
   ASSERT_TRUE(r.ok) << r.error->to_string();
   ASSERT_EQ(r.minutes.size(), 3u);
