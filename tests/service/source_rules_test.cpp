@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <regex>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "intermagnet/http.hpp"
@@ -212,13 +213,45 @@ TEST(SourceRules, TheSpawnRuleCatchesWhatItLooksFor) {
   EXPECT_EQ(f[0], "x.cpp:2: std::system(");
 }
 
+// The string literals of this rule are found by hand, not with a std::regex such as
+// `"([^"\\]|\\.)*"`: libstdc++'s matcher recurses once or more per character it repeats over, and
+// the long literals of the sources (the schema, the report's page) overflowed the stack of a build
+// under AddressSanitizer, whose frames are larger.
+
+// True when `text` is one or more ordinary string literals and the blanks between them, nothing else.
+bool only_literals(const std::string& text) {
+  if (text.empty()) return false;
+  std::size_t i = 0;
+  while (i < text.size()) {
+    if (text[i] != '"') return false;
+    for (++i; i < text.size() && text[i] != '"'; ++i)
+      if (text[i] == '\\') ++i;
+    if (i >= text.size()) return false;
+    ++i;
+    while (i < text.size() && std::isspace(static_cast<unsigned char>(text[i])))
+      ++i;
+  }
+  return true;
+}
+
+// The string literals of a source, ordinary and raw, as [first, last] offsets of their quotes: in
+// `bare` the only quotes left are the literals' own, in pairs.
+std::vector<std::pair<std::size_t, std::size_t>> literal_spans(const Source& s) {
+  std::vector<std::pair<std::size_t, std::size_t>> out;
+  for (std::size_t a = s.bare.find('"'); a != std::string::npos;) {
+    const std::size_t b = s.bare.find('"', a + 1);
+    if (b == std::string::npos) break;
+    out.emplace_back(a, b);
+    a = s.bare.find('"', b + 1);
+  }
+  return out;
+}
+
 // SQL is compiled-in text: every statement given to SQLite is a string literal, or a `sql` that was
 // initialised with one; values go in through sqlite3_bind_*. Nothing formats or concatenates SQL
 // around a value. The one exception: the migrations, compiled-in scripts run with their schema
 // number (an integer) by sqlite3_exec. Returns what breaks the rule; counts the statements seen.
 std::vector<std::string> sql_problems(const Source& s, int& statements) {
-  const std::regex literal(R"(^("([^"\\]|\\.)*"\s*)+$)");
-  const std::regex identifier(R"(^sql$)");
   const std::regex sql_keyword(R"(\b(SELECT|INSERT|UPDATE|DELETE|REPLACE|WHERE|VALUES|CREATE|DROP)\b)");
   std::vector<std::string> bad;
   const auto where = [&](std::size_t offset) {
@@ -231,19 +264,22 @@ std::vector<std::string> sql_problems(const Source& s, int& statements) {
       continue;
     }
     const std::string& sql = c.args[1];
-    if (std::regex_match(sql, literal) || std::regex_match(sql, identifier)) continue;
+    if (only_literals(sql) || sql == "sql") continue;
     const std::size_t fn = s.code.rfind("bool Store::migrate(", c.offset);
     const bool migration = s.path == "service/store.cpp" && sql == "sql.c_str()" && fn != std::string::npos &&
                            s.code.find("kMigrations[i]", fn) < c.offset;
     if (!migration) bad.push_back(where(c.offset) + ": SQL is `" + sql + "`, not a literal");
   }
   // A `sql` is a literal.
-  const std::regex sql_var(R"(\bconst\s+char\s*\*\s*sql\s*=\s*([^;]*);)");
+  const std::regex sql_var(R"(\bconst\s+char\s*\*\s*sql\s*=\s*)");
   for (auto it = std::sregex_iterator(s.code.begin(), s.code.end(), sql_var); it != std::sregex_iterator();
        ++it) {
-    std::string init = (*it)[1].str();
+    const std::size_t from = static_cast<std::size_t>(it->position() + it->length());
+    const std::size_t semicolon = s.code.find(';', from);
+    if (semicolon == std::string::npos) continue;
+    std::string init = s.code.substr(from, semicolon - from);
     init.erase(init.find_last_not_of(" \n\t") + 1);
-    if (!std::regex_match(init, literal))
+    if (!only_literals(init))
       bad.push_back(where(static_cast<std::size_t>(it->position())) + ": sql = " + init);
   }
   // The Store's statement cache and the report's reader take `const char*` only.
@@ -255,11 +291,26 @@ std::vector<std::string> sql_problems(const Source& s, int& statements) {
     for (const auto& a : c.args)
       if (std::regex_search(a, sql_keyword) && a.find('"') != std::string::npos)
         bad.push_back(where(c.offset) + ": SQL formatted: " + a.substr(0, 80));
-  const std::regex concat(R"re(("([^"\\]|\\.)*"\s*\+|\+\s*"([^"\\]|\\.)*"))re");
-  for (auto it = std::sregex_iterator(s.code.begin(), s.code.end(), concat); it != std::sregex_iterator();
-       ++it)
-    if (std::regex_search(it->str(), sql_keyword))
-      bad.push_back(where(static_cast<std::size_t>(it->position())) + ": SQL concatenated: " + it->str());
+  // A literal with a `+` before or after it.
+  const auto blank = [&](std::size_t i) { return std::isspace(static_cast<unsigned char>(s.code[i])) != 0; };
+  for (const auto& [a, b] : literal_spans(s)) {
+    std::size_t first = a, last = b;
+    std::size_t before = a > 0 && s.code[a - 1] == 'R' ? a - 1 : a;
+    while (before > 0 && blank(before - 1))
+      --before;
+    std::size_t after = b + 1;
+    while (after < s.code.size() && blank(after))
+      ++after;
+    if (before > 0 && s.code[before - 1] == '+')
+      first = before - 1;
+    else if (after < s.code.size() && s.code[after] == '+')
+      last = after;
+    else
+      continue;
+    const std::string text = s.code.substr(first, last - first + 1);
+    if (std::regex_search(text, sql_keyword))
+      bad.push_back(where(first) + ": SQL concatenated: " + text);
+  }
   return bad;
 }
 
