@@ -202,6 +202,9 @@ struct DdsSettings {
   int domain_id = 0;
   std::string config;     // Cyclone XML inline or a file:// URI; empty: loopback only (the default)
   std::string partition;  // empty: the default partition; one per network of stations
+  // Seconds of CalibratedSample (of data time, at the frame rate) the writer keeps for a subscriber
+  // that has not acknowledged them: a stalled client or link that comes back within it loses nothing.
+  double sample_history_s = 30;
   DdsSecuritySettings security;
   bool operator==(const DdsSettings&) const = default;
 };

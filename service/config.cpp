@@ -508,6 +508,10 @@ void read_station(Section& root, StationConfig& out) {
   out.dds.domain_id = static_cast<int>(dds.integer("domain_id", d.dds.domain_id, 0, 232));
   out.dds.config = dds.text("config", d.dds.config);
   out.dds.partition = dds.text("partition", d.dds.partition);
+  out.dds.sample_history_s = dds.positive("sample_history_s", d.dds.sample_history_s);
+  if (out.dds.sample_history_s < 1 || out.dds.sample_history_s > 3600)
+    dds.fail(dds.node("sample_history_s"), "sample_history_s",
+             fmt::format("must be in [1, 3600] s (is {})", out.dds.sample_history_s));
   read_dds_security(dds, out.dds.security);
   dds.finish();
 
@@ -776,6 +780,7 @@ std::string to_toml(const Config& c) {
   root.insert("dds", toml::table{{"domain_id", st.dds.domain_id},
                                  {"config", st.dds.config},
                                  {"partition", st.dds.partition},
+                                 {"sample_history_s", st.dds.sample_history_s},
                                  {"security", toml::table{{"enabled", sec.enabled},
                                                           {"identity_ca", sec.identity_ca},
                                                           {"identity_certificate", sec.identity_certificate},

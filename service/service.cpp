@@ -791,11 +791,15 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
   // DDS.
   s.participant = dds::Participant::create(dds::to_dds_config(c.station.dds), error);
   if (!s.participant) return nullptr;
-  const auto make = [&](const char* name, std::unique_ptr<dds::Writer>& w) {
-    w = std::make_unique<dds::Writer>(*s.participant, *dds::find_topic(name), error);
+  const auto make = [&](const char* name, std::unique_ptr<dds::Writer>& w, int history = 0) {
+    w = std::make_unique<dds::Writer>(*s.participant, *dds::find_topic(name), error, history);
     return w->ok();
   };
-  if (!make("CalibratedSample", s.w_sample) || !make("MinuteSample", s.w_minute) ||
+  // A keep-last writer never blocks the station; a subscriber silent for longer than this loses the oldest.
+  const int sample_history = dds::sample_history(c);
+  spdlog::info("DDS: CalibratedSample history {} sample(s) ([dds] sample_history_s {})", sample_history,
+               c.station.dds.sample_history_s);
+  if (!make("CalibratedSample", s.w_sample, sample_history) || !make("MinuteSample", s.w_minute) ||
       !make("ReferenceMinute", s.w_reference) || !make("Comparison", s.w_comparison) ||
       !make("OffsetDriftEstimate", s.w_estimate) || !make("StormEvent", s.w_storm) ||
       !make("Health", s.w_health) || !make("ReportAnnouncement", s.w_report))

@@ -1,5 +1,7 @@
 #include "service/dds/dds.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <map>
 #include <mutex>
 
@@ -36,14 +38,16 @@ std::string error_text(dds_return_t rc) {
 
 const std::vector<TopicSpec>& topics() {
   static const std::vector<TopicSpec> t = {
-      {"CalibratedSample", &moura_CalibratedSample_desc, false, 1000},
-      {"MinuteSample", &moura_MinuteSample_desc, false, 64},
-      {"ReferenceMinute", &moura_ReferenceMinute_desc, false, 1440},
-      {"Comparison", &moura_Comparison_desc, false, 64},
-      {"OffsetDriftEstimate", &moura_OffsetDriftEstimate_desc, true, 1},
-      {"StormEvent", &moura_StormEvent_desc, true, 1},
-      {"Health", &moura_Health_desc, true, 1},
-      {"ReportAnnouncement", &moura_ReportAnnouncement_desc, true, 1},
+      // The station sizes its CalibratedSample writer from [dds] sample_history_s (this is the
+      // floor); a reader keeps 60 s at 100 Hz, and holds memory only for what it has not taken.
+      {"CalibratedSample", &moura_CalibratedSample_desc, false, kMinSampleHistory, 6000},
+      {"MinuteSample", &moura_MinuteSample_desc, false, 64, 64},
+      {"ReferenceMinute", &moura_ReferenceMinute_desc, false, 1440, 1440},
+      {"Comparison", &moura_Comparison_desc, false, 64, 64},
+      {"OffsetDriftEstimate", &moura_OffsetDriftEstimate_desc, true, 1, 1},
+      {"StormEvent", &moura_StormEvent_desc, true, 1, 1},
+      {"Health", &moura_Health_desc, true, 1, 1},
+      {"ReportAnnouncement", &moura_ReportAnnouncement_desc, true, 1, 1},
   };
   return t;
 }
@@ -54,10 +58,10 @@ const TopicSpec* find_topic(std::string_view name) {
   return nullptr;
 }
 
-dds_qos_t* make_qos(const TopicSpec& spec) {
+dds_qos_t* make_qos(const TopicSpec& spec, int history) {
   dds_qos_t* q = dds_create_qos();
   dds_qset_reliability(q, DDS_RELIABILITY_RELIABLE, DDS_SECS(1));
-  dds_qset_history(q, DDS_HISTORY_KEEP_LAST, spec.history);
+  dds_qset_history(q, DDS_HISTORY_KEEP_LAST, history);
   if (spec.state) {
     dds_qset_durability(q, DDS_DURABILITY_TRANSIENT_LOCAL);
     // Needed by the writer to keep the latest sample per key for late joiners.
@@ -78,6 +82,12 @@ DdsConfig to_dds_config(const DdsSettings& settings) {
   c.security = Security{s.enabled,        s.identity_ca, s.identity_certificate, s.private_key,
                         s.permissions_ca, s.governance,  s.permissions};
   return c;
+}
+
+int sample_history(const Config& c) {
+  const double rate = c.station.input.kind == "simulator" ? c.simulator.rate_hz : kInstrumentMaxRateHz;
+  const double depth = std::ceil(c.station.dds.sample_history_s * rate);
+  return static_cast<int>(std::clamp<double>(depth, kMinSampleHistory, kMaxSampleHistory));
 }
 
 dds_qos_t* make_security_qos(const Security& s) {
@@ -163,7 +173,7 @@ Participant::~Participant() {
 dds_entity_t Participant::topic(const TopicSpec& spec) {
   for (const auto& [s, t] : topics_)
     if (s == &spec) return t;
-  dds_qos_t* q = make_qos(spec);
+  dds_qos_t* q = make_qos(spec, spec.history);
   const dds_entity_t t = dds_create_topic(participant_, spec.descriptor, spec.name, q, nullptr);
   dds_delete_qos(q);
   if (t > 0) topics_.emplace_back(&spec, t);
@@ -174,13 +184,15 @@ namespace {
 
 // A writer (from the publisher) or a reader (from the subscriber) of a topic with its QoS; 0 and
 // `error` set when it cannot be made.
-dds_entity_t create_endpoint(Participant& p, const TopicSpec& spec, bool writer, std::string& error) {
+dds_entity_t create_endpoint(Participant& p, const TopicSpec& spec, bool writer, int history,
+                             std::string& error) {
   const dds_entity_t t = p.topic(spec);
   if (t < 0) {
     error = fmt::format("DDS topic {}: {}", spec.name, error_text(t));
     return 0;
   }
-  dds_qos_t* q = make_qos(spec);
+  if (history <= 0) history = writer ? spec.history : spec.reader_history;
+  dds_qos_t* q = make_qos(spec, history);
   const dds_entity_t e = writer ? dds_create_writer(p.publisher(), t, q, nullptr)
                                 : dds_create_reader(p.subscriber(), t, q, nullptr);
   dds_delete_qos(q);
@@ -193,8 +205,8 @@ dds_entity_t create_endpoint(Participant& p, const TopicSpec& spec, bool writer,
 
 }  // namespace
 
-Writer::Writer(Participant& p, const TopicSpec& spec, std::string& error)
-    : writer_(create_endpoint(p, spec, true, error)) {}
+Writer::Writer(Participant& p, const TopicSpec& spec, std::string& error, int history)
+    : writer_(create_endpoint(p, spec, true, history, error)) {}
 
 Writer::~Writer() {
   if (writer_ > 0) dds_delete(writer_);
@@ -206,8 +218,8 @@ int Writer::matched() const {
   return static_cast<int>(st.current_count);
 }
 
-Reader::Reader(Participant& p, const TopicSpec& spec, std::string& error)
-    : spec_(&spec), reader_(create_endpoint(p, spec, false, error)) {}
+Reader::Reader(Participant& p, const TopicSpec& spec, std::string& error, int history)
+    : spec_(&spec), reader_(create_endpoint(p, spec, false, history, error)) {}
 
 Reader::~Reader() {
   if (reader_ > 0) dds_delete(reader_);

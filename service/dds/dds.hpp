@@ -14,7 +14,8 @@
 
 namespace moura {
 struct DdsSettings;  // fusion/instrument_config.hpp: the [dds] section
-}
+struct Config;
+}  // namespace moura
 
 namespace moura::dds {
 
@@ -44,16 +45,30 @@ struct DdsConfig {
 // The participant's settings from the station's [dds] (an empty `config` means loopback only).
 DdsConfig to_dds_config(const DdsSettings& settings);
 
+// The depth of the station's CalibratedSample writer: `[dds] sample_history_s` of frames at the
+// input's rate (the simulator's `rate_hz`, else kInstrumentMaxRateHz), never fewer than
+// kMinSampleHistory nor more than kMaxSampleHistory. Cyclone 0.10.2 keeps that many samples in the
+// writer whether acknowledged or not (2–8 kB each, measured), and never blocks a keep-last writer.
+inline constexpr int kMinSampleHistory = 1000;
+inline constexpr int kMaxSampleHistory = 500000;
+inline constexpr double kInstrumentMaxRateHz = 100;
+int sample_history(const Config& config);
+
 // The participant QoS carrying `security` as Cyclone's `dds.sec.*` properties (caller deletes).
 dds_qos_t* make_security_qos(const Security& security);
 
-// Samples are reliable keep-last (depth `history`); state topics (estimates, storm events, health,
-// reports) are reliable, transient-local, keep-last 1 per key so that a late joiner sees the latest.
+// Samples are reliable keep-last; state topics (estimates, storm events, health, reports) are
+// reliable, transient-local, keep-last 1 per key so that a late joiner sees the latest.
+// `history` is the writer's depth: what it still has to resend to a reader that has not acknowledged
+// (beyond it a reader that went silent loses the oldest). `reader_history` is our readers' own depth
+// (moura monitor, the demo): how long a client may leave samples untaken before the oldest are
+// overwritten. History is not request/offered, so any client may choose its own.
 struct TopicSpec {
   const char* name;
   const dds_topic_descriptor_t* descriptor;
   bool state;
   int history;
+  int reader_history;
 };
 const std::vector<TopicSpec>& topics();
 const TopicSpec* find_topic(std::string_view name);
@@ -80,12 +95,14 @@ class Participant {
   std::vector<std::pair<const TopicSpec*, dds_entity_t>> topics_;
 };
 
-// The QoS of a topic's writers and readers (as above).
-dds_qos_t* make_qos(const TopicSpec& spec);
+// The QoS of a topic's writers and readers (as above), keep-last `history` deep.
+dds_qos_t* make_qos(const TopicSpec& spec, int history);
 
 class Writer {
  public:
-  Writer(Participant& p, const TopicSpec& spec, std::string& error);
+  // `history` > 0: the depth instead of the topic's (the station's CalibratedSample, `[dds]
+  // sample_history_s`).
+  Writer(Participant& p, const TopicSpec& spec, std::string& error, int history = 0);
   ~Writer();
   bool ok() const { return writer_ > 0; }
   // Returns the DDS return code (0 ok).
@@ -100,7 +117,8 @@ class Writer {
 
 class Reader {
  public:
-  Reader(Participant& p, const TopicSpec& spec, std::string& error);
+  // `history` > 0: the depth instead of the topic's `reader_history`.
+  Reader(Participant& p, const TopicSpec& spec, std::string& error, int history = 0);
   ~Reader();
   bool ok() const { return reader_ > 0; }
   dds_entity_t handle() const { return reader_; }

@@ -224,7 +224,7 @@ TEST(Config, StationSectionsDefaultToLoopbackAndRoundTrip) {
   EXPECT_EQ(c.station.input.kind, "simulator");
   const std::string text =
       test::read_all(kQm) +
-      "[station]\nname = \"TOLEDO\"\n[dds]\ndomain_id = 7\npartition = \"iberia\"\n"
+      "[station]\nname = \"TOLEDO\"\n[dds]\ndomain_id = 7\npartition = \"iberia\"\nsample_history_s = 120\n"
       "[store]\npath = \"/var/lib/moura/moura.db\"\nretention_days = 90.0\n"
       "[reference]\napi = \"hapi\"\nbackfill_days = 10\n"
       "[input]\nkind = \"serial\"\npath = \"/dev/ttyUSB0\"\nbaud = 9600\nparity = \"E\"\n";
@@ -234,6 +234,8 @@ TEST(Config, StationSectionsDefaultToLoopbackAndRoundTrip) {
   EXPECT_EQ(s.station.name, "TOLEDO");
   EXPECT_EQ(s.station.dds.domain_id, 7);
   EXPECT_EQ(s.station.dds.partition, "iberia");
+  EXPECT_EQ(s.station.dds.sample_history_s, 120.0);
+  EXPECT_EQ(c.station.dds.sample_history_s, 30.0) << "the default";
   EXPECT_EQ(s.station.store.retention_days, 90.0);
   EXPECT_EQ(s.station.reference.api, "hapi");
   EXPECT_EQ(s.station.input.baud, 9600);
@@ -253,6 +255,8 @@ TEST(Config, StationSectionErrorsAreLocated) {
         Case{"[reference]\napi = \"ftp\"\n", "reference.api: \"ftp\" is not one of"},
         Case{"[dds]\ndomian_id = 3\n", "dds.domian_id: unknown key"},
         Case{"[dds]\ndomain_id = 300\n", "dds.domain_id: must be in [0, 232]"},
+        Case{"[dds]\nsample_history_s = 0.5\n", "dds.sample_history_s: must be in [1, 3600] s"},
+        Case{"[dds]\nsample_history_s = \"30\"\n", "dds.sample_history_s: must be a number"},
         Case{"[reference]\nbase_url = \"file:///etc\"\n", "must be an http:// or https:// URL"}}) {
     Config out;
     const ConfigResult r = parse_config(qm + c.text, "s.toml", out);

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "fusion/instrument_config.hpp"
 #include "service/dds/sample_json.hpp"
 #include "test_support.hpp"
 
@@ -165,6 +166,47 @@ TEST(Dds, MonitorRefusesAnUnknownTopic) {
       run_moura("monitor --topic Nope --count 1 --domain " + std::to_string(test_domain_id()), dir);
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find("CalibratedSample"), std::string::npos);
+}
+
+std::int32_t history_depth(dds_entity_t e) {
+  dds_qos_t* q = dds_create_qos();
+  dds_history_kind_t kind{};
+  std::int32_t depth = -1;
+  if (dds_get_qos(e, q) != DDS_RETCODE_OK || !dds_qget_history(q, &kind, &depth) ||
+      kind != DDS_HISTORY_KEEP_LAST)
+    depth = -1;
+  dds_delete_qos(q);
+  return depth;
+}
+
+// [dds] sample_history_s is seconds of frames at the input's rate, within the floor (the old fixed
+// depth) and the ceiling; the writer gets it, and moura's readers keep their own 6000.
+TEST(Dds, CalibratedSampleHistoriesAreSizedInSecondsOfFrames) {
+  Config c;
+  c.station.input.kind = "simulator";
+  c.simulator.rate_hz = 100;
+  c.station.dds.sample_history_s = 30;
+  EXPECT_EQ(dds::sample_history(c), 3000);
+  c.simulator.rate_hz = 1;
+  EXPECT_EQ(dds::sample_history(c), dds::kMinSampleHistory) << "never fewer than the old depth";
+  c.simulator.rate_hz = 1000;
+  c.station.dds.sample_history_s = 3600;
+  EXPECT_EQ(dds::sample_history(c), dds::kMaxSampleHistory);
+  c.station.input.kind = "serial";
+  c.station.dds.sample_history_s = 60;
+  EXPECT_EQ(dds::sample_history(c), 6000) << "the instrument's inputs are sized for 100 Hz";
+
+  auto p = participant(test_domain_id());
+  ASSERT_TRUE(p);
+  std::string error;
+  const dds::TopicSpec& spec = *dds::find_topic("CalibratedSample");
+  dds::Writer w(*p, spec, error, 4321);
+  dds::Reader r(*p, spec, error);
+  dds::Reader deep(*p, spec, error, 50000);
+  ASSERT_TRUE(w.ok() && r.ok() && deep.ok()) << error;
+  EXPECT_EQ(history_depth(w.handle()), 4321);
+  EXPECT_EQ(history_depth(r.handle()), 6000);
+  EXPECT_EQ(history_depth(deep.handle()), 50000);
 }
 
 TEST(Dds, TheDefaultConfigurationIsLoopbackOnly) {
