@@ -4,7 +4,8 @@
 //
 // The test runs a sped-up span that fits CI (MOURA_LOAD_HOURS, default 1 simulated hour, at
 // MOURA_LOAD_SPEED, default 100× real time = 10 000 frames a second); bench/serve_load_24h.sh runs
-// the full simulated day with the same test.
+// the full simulated day with the same test. A third test stalls subscribers on purpose, for longer
+// than the service's old fixed history covered, and they must still miss nothing.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -31,12 +32,26 @@ double wall_s() {
   return std::chrono::duration<double>(Clock::now().time_since_epoch()).count();
 }
 
+// Both histories are sized for a stall of this many wall seconds: the service's CalibratedSample writer
+// (`[dds] sample_history_s`, in seconds of data: times the speed-up) and the subscribers' readers.
+constexpr double kStallCoverS = 2;
+
+double sample_history_s(double speed) {
+  return kStallCoverS * speed;
+}
+int subscriber_depth(double speed) {
+  return static_cast<int>(kStallCoverS * 100 * speed);  // at 100 Hz
+}
+
 // One subscriber: a participant of its own with readers of the sample and minute topics (reliable,
-// keep-last) and of the state topics, on a thread of its own that takes as it comes.
+// keep-last; the CalibratedSample reader `sample_depth` deep, a client's own choice) and of the state
+// topics, on a thread of its own that takes as it comes.
 struct Subscriber {
+  explicit Subscriber(int sample_depth)
+      : samples{*p, *dds::find_topic("CalibratedSample"), error, sample_depth} {}
   std::unique_ptr<dds::Participant> p = participant();
   std::string error;
-  dds::Reader samples{*p, *dds::find_topic("CalibratedSample"), error};
+  dds::Reader samples;
   dds::Reader minutes{*p, *dds::find_topic("MinuteSample"), error};
   dds::Reader health{*p, *dds::find_topic("Health"), error};
   dds::Reader estimates{*p, *dds::find_topic("OffsetDriftEstimate"), error};
@@ -48,6 +63,21 @@ struct Subscriber {
   // Per received sample, every tenth: (data time, wall receive time − data time / speed).
   std::vector<std::pair<TimeNs, double>> skew;
   double speed = 1;
+  // The taking thread sleeps `stall_s`, `stalls` times, the first `stall_first_s` after its first
+  // sample and then every `stall_every_s` (wall): a client descheduled or busy while samples arrive.
+  double stall_first_s = 0, stall_every_s = 0, stall_s = 0;
+  int stalls = 0, stalled = 0;
+
+  // Cyclone's own account of the CalibratedSample reader. 0.10.2 counts neither a sample its reader
+  // history overwrote nor one the writer no longer had (a GAP): only the seq numbers show those.
+  std::uint32_t samples_lost() const {
+    dds_sample_lost_status_t st{};
+    return dds_get_sample_lost_status(samples.handle(), &st) == DDS_RETCODE_OK ? st.total_count : ~0u;
+  }
+  std::uint32_t samples_rejected() const {
+    dds_sample_rejected_status_t st{};
+    return dds_get_sample_rejected_status(samples.handle(), &st) == DDS_RETCODE_OK ? st.total_count : ~0u;
+  }
 
   std::atomic<bool> stop{false};
   std::thread thread;
@@ -73,7 +103,17 @@ struct Subscriber {
   }
 
   void run() {
+    double first = 0, next_stall = 0;
     while (!stop) {
+      if (stalled < stalls && first > 0 && wall_s() >= next_stall) {
+        std::this_thread::sleep_for(std::chrono::duration<double>(stall_s));
+        ++stalled;
+        next_stall = wall_s() + stall_every_s;
+      }
+      if (first == 0 && received > 0) {
+        first = wall_s();
+        next_stall = first + stall_first_s;
+      }
       int n = drain<moura_CalibratedSample>(samples, [&](const moura_CalibratedSample& s) {
         const double now = wall_s();
         if (received > 0 && s.seq != last_seq + 1) {
@@ -119,11 +159,12 @@ TEST(Load, HundredHertzWithEightSubscribers) {
   st.config.station.reference.base_url = ref.base_url();
   st.config.simulator.rate_hz = 100;
   st.config.station.health_interval_s = 1;
+  st.config.station.dds.sample_history_s = sample_history_s(speed);
   st.write();
 
   std::vector<std::unique_ptr<Subscriber>> subs;
   for (int i = 0; i < kSubscribers; ++i) {
-    subs.push_back(std::make_unique<Subscriber>());
+    subs.push_back(std::make_unique<Subscriber>(subscriber_depth(speed)));
     ASSERT_TRUE(subs.back()->samples.ok() && subs.back()->minutes.ok()) << subs.back()->error;
     subs.back()->start(speed);
   }
@@ -159,6 +200,8 @@ TEST(Load, HundredHertzWithEightSubscribers) {
     EXPECT_EQ(s.gaps, 0u) << "subscriber " << i << " missed " << s.missing << " samples in " << s.gaps
                           << " gap(s)";
     EXPECT_EQ(s.received, static_cast<std::uint64_t>(s.last_seq - s.first_seq) + 1) << "subscriber " << i;
+    EXPECT_EQ(s.samples_lost(), 0u) << "subscriber " << i;
+    EXPECT_EQ(s.samples_rejected(), 0u) << "subscriber " << i;
     EXPECT_LE(s.first_seq, 100u * 5) << "subscriber " << i << " came late (discovery)";
     EXPECT_EQ(s.minute_gaps, 0u) << "subscriber " << i;
     EXPECT_GE(s.minutes_received, static_cast<std::uint64_t>(hours * 60) - 3) << "subscriber " << i;
@@ -168,6 +211,17 @@ TEST(Load, HundredHertzWithEightSubscribers) {
   // sample of the run (the service's clock origin is not visible to the test); in quarters of the run.
   std::printf("load: %.1f simulated h at %g x (%.0f frames/s), %d subscribers, %.1f s wall\n", hours, speed,
               100 * speed, kSubscribers, wall);
+  std::uint64_t missing = 0, lost = 0, rejected = 0;
+  for (auto& s : subs) {
+    missing += s->missing;
+    lost += s->samples_lost();
+    rejected += s->samples_rejected();
+  }
+  std::printf(
+      "load: histories %d samples (writer), %d (each reader); samples missing %llu, "
+      "sample_lost %llu, sample_rejected %llu (all subscribers)\n",
+      dds::sample_history(st.config), subscriber_depth(speed), static_cast<unsigned long long>(missing),
+      static_cast<unsigned long long>(lost), static_cast<unsigned long long>(rejected));
   std::array<std::vector<double>, 4> quarter;
   for (auto& s : subs)
     for (const auto& [t, k] : s->skew) {
@@ -181,20 +235,120 @@ TEST(Load, HundredHertzWithEightSubscribers) {
                 percentile(quarter[q], 0.5), percentile(quarter[q], 0.9), p99[q], percentile(quarter[q], 1.0),
                 quarter[q].size());
   }
-  std::array<long, 4> rss_q{};
+  std::array<std::vector<double>, 4> rss_q;  // MiB
   for (const auto& [t, kib] : rss) {
     const double f = static_cast<double>(t - kStart) / static_cast<double>(end - kStart);
-    long& m = rss_q[std::clamp(static_cast<int>(f * 4), 0, 3)];
-    m = std::max(m, kib);
+    rss_q[std::clamp(static_cast<int>(f * 4), 0, 3)].push_back(static_cast<double>(kib) / 1024);
   }
-  std::printf("load: service VmRSS MiB, max per quarter: %.1f %.1f %.1f %.1f\n", rss_q[0] / 1024.0,
-              rss_q[1] / 1024.0, rss_q[2] / 1024.0, rss_q[3] / 1024.0);
+  std::array<double, 4> rss_max{}, rss_median{};
+  for (int q = 0; q < 4; ++q) {
+    rss_max[q] = percentile(rss_q[q], 1.0);
+    rss_median[q] = percentile(rss_q[q], 0.5);
+  }
+  std::printf("load: service VmRSS MiB, max per quarter: %.1f %.1f %.1f %.1f; median %.1f %.1f %.1f %.1f\n",
+              rss_max[0], rss_max[1], rss_max[2], rss_max[3], rss_median[0], rss_median[1], rss_median[2],
+              rss_median[3]);
   std::fflush(stdout);
   // Flat: the last quarter no worse than the second (past the start-up) beyond what a shared machine's
-  // scheduling explains; memory bounded by the comparison's windows, not the run.
+  // scheduling explains; memory bounded by the comparison's windows and the writer's history, not the
+  // run. The history fills within seconds and its memory then comes and goes by tens of MiB at these
+  // rates, so the last quarter's median is held against the first half's.
   EXPECT_LT(percentile(quarter[3], 0.5), 100.0) << "the service falls behind the frames";
   EXPECT_LT(p99[3], 2 * p99[1] + 50) << "latency grows over the run";
-  EXPECT_LT(rss_q[3], rss_q[1] + 32 * 1024) << "memory grows over the run";
+  EXPECT_LT(rss_median[3], std::max(rss_median[0], rss_median[1]) + 32) << "memory grows over the run";
+}
+
+// A participant whose CalibratedSample listener sleeps `stall_s`, `stalls` times, the first
+// `first_s` after its first sample and then every `every_s` (wall). Listeners run on Cyclone's receive
+// thread, which every participant of this process shares: while it sleeps none of them hears anything,
+// the socket's buffer overflows, and what the kernel dropped must come again from the service's writer.
+class ReceiveStall {
+ public:
+  ReceiveStall(double first_s, double every_s, double stall_s, int stalls)
+      : first_s_(first_s), every_s_(every_s), stall_s_(stall_s), stalls_(stalls) {
+    dds_listener_t* l = dds_create_listener(this);
+    dds_lset_data_available(l, &ReceiveStall::on_data);
+    reader_ =
+        dds_create_reader(p_->subscriber(), p_->topic(*dds::find_topic("CalibratedSample")), nullptr, l);
+    dds_delete_listener(l);
+  }
+  ~ReceiveStall() {
+    if (reader_ > 0) dds_delete(reader_);
+  }
+  bool ok() const { return reader_ > 0; }
+  int stalled() const { return stalled_; }
+
+ private:
+  static void on_data(dds_entity_t reader, void* arg) {
+    auto* self = static_cast<ReceiveStall*>(arg);
+    void* buf[256] = {};
+    dds_sample_info_t info[256];
+    const dds_return_t n = dds_take(reader, buf, info, 256, 256);
+    if (n > 0) dds_return_loan(reader, buf, n);
+    const double now = wall_s();
+    if (self->next_ == 0) self->next_ = now + self->first_s_;
+    if (self->stalled_ < self->stalls_ && now >= self->next_) {
+      std::this_thread::sleep_for(std::chrono::duration<double>(self->stall_s_));
+      ++self->stalled_;
+      self->next_ = wall_s() + self->every_s_;
+    }
+  }
+  std::unique_ptr<dds::Participant> p_ = participant();
+  double first_s_, every_s_, stall_s_;
+  int stalls_;
+  std::atomic<int> stalled_{0};
+  double next_ = 0;  // only on the receive thread
+  dds_entity_t reader_ = 0;
+};
+
+// Stalls longer than the service's old fixed CalibratedSample history (1000 samples: 0.1 s at 10 000
+// frames a second) covered, and nothing lost: one subscriber's taking thread sleeps 0.5 s three times
+// (its reader history holds what arrives meanwhile), and this process's receive thread sleeps 0.5 s
+// three times (nobody here hears anything; the service's writer history resends). 12 s of frames.
+TEST(Load, StalledSubscribersMissNothing) {
+  const double speed = 100;
+  TempDir dir;
+  Station st(dir, speed, "");
+  ReferenceServer ref(st.config.simulator.field, speed);
+  st.config.station.reference.base_url = ref.base_url();
+  st.config.simulator.rate_hz = 100;
+  st.config.station.dds.sample_history_s = sample_history_s(speed);
+  st.write();
+
+  Subscriber steady(subscriber_depth(speed)), slow(subscriber_depth(speed));
+  ASSERT_TRUE(steady.samples.ok() && slow.samples.ok()) << steady.error << slow.error;
+  slow.stall_first_s = 1;
+  slow.stall_every_s = 3;
+  slow.stall_s = 0.5;
+  slow.stalls = 3;
+  ReceiveStall receive(2.5, 3, 0.5, 3);
+  ASSERT_TRUE(receive.ok());
+  steady.start(speed);
+  slow.start(speed);
+  const TimeNs end = kStart + static_cast<TimeNs>(12 * speed * 1e9);
+  ref.restart_clock(kStart);
+  Background serve(st.serve_args(), dir / "out", dir / "err");
+  const bool reached = wait_for(60, [&] { return steady.last_time >= end && slow.last_time >= end; });
+  ::kill(serve.pid(), SIGTERM);
+  EXPECT_EQ(serve.wait(30), 0) << read_all(dir / "err");
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  steady.finish();
+  slow.finish();
+  ASSERT_TRUE(reached) << "the subscribers did not reach 12 s of frames in 60 s\n" << read_all(dir / "err");
+  EXPECT_EQ(slow.stalled, 3) << "the slow subscriber's own stalls";
+  EXPECT_EQ(receive.stalled(), 3) << "the receive thread's stalls";
+  for (const Subscriber* s : {&steady, &slow}) {
+    const char* who = s == &steady ? "steady" : "slow";
+    EXPECT_EQ(s->gaps, 0u) << who << " missed " << s->missing << " samples in " << s->gaps << " gap(s)";
+    EXPECT_EQ(s->received, static_cast<std::uint64_t>(s->last_seq - s->first_seq) + 1) << who;
+    EXPECT_LE(s->first_seq, 100u * 5) << who << " came late (discovery)";
+    EXPECT_EQ(s->samples_lost(), 0u) << who;
+    EXPECT_EQ(s->samples_rejected(), 0u) << who;
+    std::printf("stalls: %s received %llu (seq %u..%u), missing %llu, sample_lost %u, sample_rejected %u\n",
+                who, static_cast<unsigned long long>(s->received), s->first_seq, s->last_seq,
+                static_cast<unsigned long long>(s->missing), s->samples_lost(), s->samples_rejected());
+  }
+  std::fflush(stdout);
 }
 
 // A station whose store has no reference data and backfill_days = 30: the reference thread fetches
