@@ -18,14 +18,16 @@ option(MOURA_FUZZ_TESTS "Register the libFuzzer runs (built with clang in a sub-
 option(MOURA_FUZZERS_ONLY "Build only the parser libraries and the libFuzzer targets (clang)" OFF)
 set(MOURA_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz target runs under ctest")
 
-option(MOURA_SANITIZE "Build everything with AddressSanitizer and UBSan (the CI build sets this)" OFF)
+option(MOURA_SANITIZE "Build everything with AddressSanitizer and UBSan (docs/reliability.md, Sanitizers)" OFF)
 
 add_compile_options(-Wall -Wextra)
 if(MOURA_WERROR)
   add_compile_options(-Werror)
 endif()
-# The whole suite runs under ASan and UBSan in CI: every library, the executable and the tests are
-# built with them (the fuzz sub-build has its own, clang's).
+# Every library, the executable and the tests built with ASan and UBSan, so that the whole suite can
+# run under them (not yet in .ci/run; the fuzz sub-build has its own, clang's). Any report fails
+# the test that meets it: ASan and LeakSanitizer stop the process with exit 1 by default, and UBSan
+# does too here (-fno-sanitize-recover).
 if(MOURA_SANITIZE AND NOT MOURA_FUZZERS_ONLY)
   # GCC 12 under ASan warns maybe-uninitialized inside libstdc++ (std::function in <regex>): a known
   # false positive that -Werror would turn into a failed build.
