@@ -80,6 +80,7 @@ ReferenceSyncPoll ReferenceSync::poll(TimeNs now) {
     });
     result.minutes.insert(result.minutes.end(), r.minutes.begin(), r.minutes.end());
     result.days_fetched.push_back(day);
+    result.data_types[day] = type;
   }
   std::sort(result.minutes.begin(), result.minutes.end(),
             [](const auto& a, const auto& b) { return a.time < b.time; });

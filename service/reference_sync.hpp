@@ -26,6 +26,7 @@ struct ReferenceSyncConfig {
 struct ReferenceSyncPoll {
   std::vector<intermagnet::ReferenceMinute> minutes;  // newly received, in time order
   std::vector<std::int64_t> days_fetched;
+  std::map<std::int64_t, std::string> data_types;  // per fetched day: variation, provisional, ...
   int requests = 0, failures = 0;
   std::string last_error;
 };

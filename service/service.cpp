@@ -679,7 +679,7 @@ struct Service::Impl {
           d.y = m.y;
           d.z = m.z;
           d.f = m.f;
-          d.data_type = const_cast<char*>("");
+          d.data_type = text(p.data_types[floor_div(m.time, kNsPerDay)]);
           w_reference->write(&d);
         }
         {

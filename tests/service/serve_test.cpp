@@ -97,15 +97,19 @@ TEST(Serve, SamplesArriveOnDdsWithTheField) {
       health, 15, [](const moura_Health& x) { return std::string(x.store_state); }, 1);
   ASSERT_FALSE(h.empty());
   EXPECT_EQ(h.back(), "ok");
+  std::set<std::string> data_types;
   const auto refs = take<moura_ReferenceMinute, moura_ReferenceMinute>(
       reference, 20,
-      [](const moura_ReferenceMinute& x) {
+      [&](const moura_ReferenceMinute& x) {
+        data_types.insert(x.data_type ? x.data_type : "(null)");
         moura_ReferenceMinute c = x;
         c.observatory = c.data_type = nullptr;
         return c;
       },
       10);
   ASSERT_GE(refs.size(), 10u) << test::read_all(dir / "err");
+  // The publication state of the day the minute came in (the server's files say variation).
+  EXPECT_EQ(data_types, std::set<std::string>{"variation"});
   const Vector3 b = synthetic_field(st.config.simulator.field, refs[0].time_ns);
   EXPECT_NEAR(refs[0].x, b[0], 0.01);
   EXPECT_NEAR(refs[0].z, b[2], 0.01);
