@@ -36,6 +36,10 @@ target_compile_definitions(moura_test_support INTERFACE
   MOURA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
   MOURA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   MOURA_BINARY_DIR="${PROJECT_BINARY_DIR}")
+if(MOURA_SANITIZE)
+  # Tests whose pace is a measure of speed take it down a notch under ASan (docs/reliability.md).
+  target_compile_definitions(moura_test_support INTERFACE MOURA_SANITIZED=1)
+endif()
 
 moura_add_test_dir(intermagnet unit moura_intermagnet)
 moura_add_test_dir(fusion unit moura_fusion moura_intermagnet)

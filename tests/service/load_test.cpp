@@ -150,8 +150,15 @@ double percentile(std::vector<double> v, double q) {
 // and MinuteSample reaches every subscriber (seq and minutes continuous), and the latency percentiles
 // and the service's resident memory stay flat from the first part of the run to the last.
 TEST(Load, HundredHertzWithEightSubscribers) {
+#ifdef MOURA_SANITIZED
+  // The sanitized service is about four times slower: at 100x it falls behind (losing nothing, but
+  // its latency grows past the limit); at 25x it keeps up. The same 36 s of wall time.
+  const double hours = env_or("MOURA_LOAD_HOURS", 0.25);
+  const double speed = env_or("MOURA_LOAD_SPEED", 25);
+#else
   const double hours = env_or("MOURA_LOAD_HOURS", 1);
   const double speed = env_or("MOURA_LOAD_SPEED", 100);
+#endif
   constexpr int kSubscribers = 8;
   TempDir dir;
   Station st(dir, speed, "");
