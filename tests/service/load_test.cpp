@@ -313,7 +313,11 @@ class ReceiveStall {
 // (its reader history holds what arrives meanwhile), and this process's receive thread sleeps 0.5 s
 // three times (nobody here hears anything; the service's writer history resends). 12 s of frames.
 TEST(Load, StalledSubscribersMissNothing) {
+#ifdef MOURA_SANITIZED
+  const double speed = 25;  // 2 500 frames a second: a 0.5 s stall still outlasts the old 1000
+#else
   const double speed = 100;
+#endif
   TempDir dir;
   Station st(dir, speed, "");
   ReferenceServer ref(st.config.simulator.field, speed);
