@@ -2,7 +2,8 @@
 // day each (<dir>/<station>-YYYY-MM-DD.csv, with the v1 header), for two reasons: a scientist can
 // reprocess the campaign from what the instrument really sent (`moura compare --raw`), and after a
 // crash the service replays the lines received since its last checkpoint, so nothing is lost.
-// Each line is written out (write(2)) before it is processed: kill -9 keeps it.
+// Each line is written out (write(2)) before anything made from it reaches the store (the service
+// publishes the frame's CalibratedSample first): kill -9 keeps it, and a replay makes what was stored.
 #pragma once
 
 #include <cstdint>
