@@ -95,6 +95,7 @@ inline RunResult run_moura(const std::string& args, const TempDir& dir) {
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <sys/file.h>
 #include <sys/prctl.h>
 
 #include <chrono>
@@ -167,9 +168,27 @@ class Background {
   int code_ = -1;
 };
 
-// A DDS domain id of the test's own, so that tests running side by side never hear each other.
+// A DDS domain id of the test process's own, so that tests running side by side never hear each
+// other: an even id in [100, 160), held with a lock file in the temporary folder for the process's
+// life (the next odd id goes with it: a test may move a service there). Ids derived from it: the
+// security tests' + 60, in [160, 220); the deploy scripts use 225 and 226. Two processes that merely
+// shared getpid() % 100 (the old rule) collided: a service heard another test's station.
 inline int test_domain_id() {
-  return 100 + static_cast<int>(::getpid() % 100);
+  static const int id = [] {
+    const int first = static_cast<int>(::getpid() % 30);
+    for (int k = 0; k < 30; ++k) {
+      const int d = 100 + 2 * ((first + k) % 30);
+      const std::string lock =
+          (std::filesystem::temp_directory_path() / ("moura-test-domain-" + std::to_string(d) + ".lock"))
+              .string();
+      const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0666);
+      if (fd < 0) continue;
+      if (::flock(fd, LOCK_EX | LOCK_NB) == 0) return d;  // the descriptor stays open: held until exit
+      ::close(fd);
+    }
+    return 100 + 2 * first;  // all 30 taken: share one, as before
+  }();
+  return id;
 }
 
 }  // namespace moura::test

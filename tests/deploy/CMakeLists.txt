@@ -5,16 +5,16 @@ add_test(NAME deploy.unit_verify
 add_test(NAME deploy.station_config
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/station_config.sh $<TARGET_FILE:moura>
                  ${PROJECT_SOURCE_DIR}/config/station.toml ${PROJECT_SOURCE_DIR}/config/moura-qm.toml)
-# Domain 211: a domain of its own, so that parallel DDS tests never hear each other.
+# Domain 225: a domain of its own, so that parallel DDS tests never hear each other.
 add_test(NAME deploy.station_dds
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/station_dds.sh $<TARGET_FILE:moura> ${PROJECT_SOURCE_DIR}/deploy/dds/station.xml 211)
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/station_dds.sh $<TARGET_FILE:moura> ${PROJECT_SOURCE_DIR}/deploy/dds/station.xml 225)
 # cpack from the build tree (twice: install, then an upgrade), then dpkg into a throwaway root.
 add_test(NAME deploy.package
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/package.sh ${PROJECT_BINARY_DIR} ${PROJECT_VERSION} ${CMAKE_CPACK_COMMAND})
 
-# A client built from the installed IDL only (domain 212) receives the samples of `moura serve`.
+# A client built from the installed IDL only (domain 226) receives the samples of `moura serve`.
 add_test(NAME deploy.idl_subscriber
-         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/idl_subscriber.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} 212)
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/idl_subscriber.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} 226)
 
 set_tests_properties(deploy.unit_verify deploy.station_config deploy.station_dds deploy.idl_subscriber PROPERTIES
                      LABELS "integration;deploy" TIMEOUT 120)

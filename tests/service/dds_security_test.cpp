@@ -28,9 +28,9 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-// A domain apart from the plain DDS tests of the same process id (test_domain_id() + 31 ≤ 230).
+// A domain apart from every plain DDS test's (test_domain_id() + 60, in [160, 220)).
 int secure_domain() {
-  return test_domain_id() + 31;
+  return test_domain_id() + 60;
 }
 
 // openssl with an argv, never a shell; its output is appended to `log`. True when it exits 0.
