@@ -93,6 +93,25 @@ std::string log_of(const TempDir& dir, const std::string& name) {
   return read_all(dir / name);
 }
 
+// The store is back: Health says `ok`, minutes are stored again past an hour after `held_from`,
+// and after a clean stop every stored minute is there once and equals the journal's replay.
+void expect_store_recovers(dds::Reader& health, Background& serve, const Station& st, const TempDir& dir,
+                           TimeNs held_from) {
+  std::string last;
+  EXPECT_TRUE(health_says(
+      health, 30, [](const moura_Health& h) { return std::string(h.store_state) == "ok"; }, &last))
+      << "Health: " << last;
+  ASSERT_TRUE(wait_for(30, [&] {
+    const auto l = last_minute(st.db);
+    return l && *l > held_from + 3600 * kNsPerSecond;
+  })) << log_of(dir, "err");
+  ::kill(serve.pid(), SIGTERM);
+  ASSERT_EQ(serve.wait(20), 0) << log_of(dir, "err");
+  auto s = open_store(st.db);
+  expect_contiguous(s->minutes("TEST-1", INT64_MIN, INT64_MAX), log_of(dir, "err"));
+  expect_store_matches_replay(st, journal_lines(st.raw));
+}
+
 // Raw frame lines of the simulator at 1 Hz from `from`, `n` of them, counters from `seq` on; the
 // field is the synthetic one at each frame's own time.
 std::string frames(Simulator& sim, const Config& c, TimeNs from, int n) {
@@ -316,18 +335,7 @@ TEST(Fault, DiskFullKeepsPublishingAndStoresAgain) {
   EXPECT_EQ(last_minute(st.db).value_or(-1), full_at) << "minutes were stored on a full disk?";
 
   std::filesystem::remove(dir / "small" / "filler");
-  EXPECT_TRUE(health_says(
-      health, 30, [](const moura_Health& h) { return std::string(h.store_state) == "ok"; }, &last))
-      << "Health: " << last;
-  ASSERT_TRUE(wait_for(30, [&] {
-    const auto l = last_minute(st.db);
-    return l && *l > full_at + 3600 * kNsPerSecond;
-  })) << log_of(dir, "err");
-  ::kill(serve.pid(), SIGTERM);
-  ASSERT_EQ(serve.wait(20), 0) << log_of(dir, "err");
-  auto s = open_store(st.db);
-  expect_contiguous(s->minutes("TEST-1", INT64_MIN, INT64_MAX), log_of(dir, "err"));
-  expect_store_matches_replay(st, journal_lines(st.raw));
+  expect_store_recovers(health, serve, st, dir, full_at);
 }
 
 // Another process holds the database's write lock (BEGIN EXCLUSIVE): Health says "locked", the
@@ -364,18 +372,7 @@ TEST(Fault, LockedDatabaseSaysLockedThenStores) {
   EXPECT_GE(during.size(), 400u) << "samples stopped while the store was locked";
   EXPECT_LE(still - locked_at, 120 * kNsPerSecond) << "minutes were committed through another's lock?";
 
-  EXPECT_TRUE(health_says(
-      health, 30, [](const moura_Health& h) { return std::string(h.store_state) == "ok"; }, &last))
-      << "Health: " << last;
-  ASSERT_TRUE(wait_for(30, [&] {
-    const auto l = last_minute(st.db);
-    return l && *l > still + 3600 * kNsPerSecond;
-  })) << log_of(dir, "err");
-  ::kill(serve.pid(), SIGTERM);
-  ASSERT_EQ(serve.wait(20), 0) << log_of(dir, "err");
-  auto s = open_store(st.db);
-  expect_contiguous(s->minutes("TEST-1", INT64_MIN, INT64_MAX), log_of(dir, "err"));
-  expect_store_matches_replay(st, journal_lines(st.raw));
+  expect_store_recovers(health, serve, st, dir, still);
 }
 
 // The instrument's clock steps back ten minutes, then forward two hours (a file of frames made by the

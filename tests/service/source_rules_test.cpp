@@ -308,8 +308,7 @@ std::vector<std::string> sql_problems(const Source& s, int& statements) {
     else
       continue;
     const std::string text = s.code.substr(first, last - first + 1);
-    if (std::regex_search(text, sql_keyword))
-      bad.push_back(where(first) + ": SQL concatenated: " + text);
+    if (std::regex_search(text, sql_keyword)) bad.push_back(where(first) + ": SQL concatenated: " + text);
   }
   return bad;
 }
