@@ -7,9 +7,6 @@ set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_C_STANDARD 11)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
-if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
-  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
-endif()
 
 option(MOURA_WERROR "Treat warnings as errors (the CI build sets this)" OFF)
 option(MOURA_TESTS "Build the GoogleTest suite" ON)
@@ -20,12 +17,26 @@ set(MOURA_FUZZ_SECONDS 60 CACHE STRING "Seconds each fuzz target runs under ctes
 
 option(MOURA_SANITIZE "Build everything with AddressSanitizer and UBSan (docs/reliability.md, Sanitizers)" OFF)
 
+# The shipped build is RelWithDebInfo (-O2 -g). A sanitized build defaults to its own type, Sanitize:
+# -O1 -g1 and assertions on. It is what `.ci/run` builds, so its cost is CI's: on 2 cores -O1 -g1
+# compiles in less than half the time of -O2 -g under the sanitizers, and -O1 keeps the instrumented
+# code fast enough for the tests whose pace matters (docs/reliability.md, Sanitizers).
+set(CMAKE_C_FLAGS_SANITIZE "-O1 -g1" CACHE STRING "C flags of the Sanitize build type")
+set(CMAKE_CXX_FLAGS_SANITIZE "-O1 -g1" CACHE STRING "C++ flags of the Sanitize build type")
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  if(MOURA_SANITIZE)
+    set(CMAKE_BUILD_TYPE Sanitize CACHE STRING "Build type" FORCE)
+  else()
+    set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+  endif()
+endif()
+
 add_compile_options(-Wall -Wextra)
 if(MOURA_WERROR)
   add_compile_options(-Werror)
 endif()
-# Every library, the executable and the tests built with ASan and UBSan, so that the whole suite can
-# run under them (not yet in .ci/run; the fuzz sub-build has its own, clang's). Any report fails
+# Every library, the executable and the tests built with ASan and UBSan, so that the whole suite runs
+# under them (`.ci/run` does; the fuzz sub-build has its own, clang's). Any report fails
 # the test that meets it: ASan and LeakSanitizer stop the process with exit 1 by default, and UBSan
 # does too here (-fno-sanitize-recover).
 if(MOURA_SANITIZE AND NOT MOURA_FUZZERS_ONLY)

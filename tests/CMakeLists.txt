@@ -22,6 +22,7 @@ function(moura_add_test_dir dir label)
       set(extra TIMEOUT ${MOURA_TEST_TIMEOUT_${name}})
     endif()
     add_executable(${target} ${src})
+    set_property(GLOBAL APPEND PROPERTY MOURA_GTEST_TARGETS ${target})
     target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main moura_test_support)
     gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60
                          PROPERTIES LABELS "${test_label}" ENVIRONMENT "MOURA_BINARY=$<TARGET_FILE:moura>"
@@ -57,8 +58,41 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/security_labels.cmake
      "  set_tests_properties(\"\${t}\" PROPERTIES LABELS \"integration;security\")\n"
      "endforeach()\n")
 set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/security_labels.cmake)
+
+# Under MOURA_SANITIZE every test, and every `moura` process it starts, writes its ASan, LeakSanitizer
+# and UBSan reports to a file of its own in build/sanitizer-reports/ (log_path, named by executable and
+# pid). A report still fails the process that meets it, but a child that a test kills, or whose exit
+# status it does not read, could have had one in a stderr nobody looks at: the last test,
+# sanitizers.reports, fails if any report was written during the run, and prints them all.
+if(MOURA_SANITIZE)
+  set(reports ${PROJECT_BINARY_DIR}/sanitizer-reports)
+  set(MOURA_SANITIZER_ENV "ASAN_OPTIONS=log_path=${reports}/asan:log_exe_name=1"
+                          "UBSAN_OPTIONS=print_stacktrace=1:log_path=${reports}/ubsan:log_exe_name=1")
+endif()
 add_subdirectory(deploy)
 
 if(MOURA_FUZZ_TESTS)
   add_subdirectory(fuzz)
+endif()
+
+if(MOURA_SANITIZE)
+  add_test(NAME sanitizers.clear COMMAND ${CMAKE_COMMAND} -DDIR=${reports} -DMODE=clear
+                                         -P ${CMAKE_CURRENT_SOURCE_DIR}/sanitizer_reports.cmake)
+  add_test(NAME sanitizers.reports COMMAND ${CMAKE_COMMAND} -DDIR=${reports} -DMODE=check
+                                           -P ${CMAKE_CURRENT_SOURCE_DIR}/sanitizer_reports.cmake)
+  set_tests_properties(sanitizers.clear PROPERTIES FIXTURES_SETUP moura_sanitizer_reports LABELS unit)
+  set_tests_properties(sanitizers.reports PROPERTIES FIXTURES_CLEANUP moura_sanitizer_reports LABELS unit)
+  # The GoogleTest cases are known only once gtest has listed them: a file ctest includes after them
+  # gives each the same environment (with the MOURA_BINARY that gtest_discover_tests set) and fixture.
+  get_property(targets GLOBAL PROPERTY MOURA_GTEST_TARGETS)
+  set(env_list "MOURA_BINARY=$<TARGET_FILE:moura>;${MOURA_SANITIZER_ENV}")
+  set(body "")
+  foreach(target ${targets})
+    string(APPEND body "foreach(t IN LISTS ${target}_TESTS)\n"
+                       "  set_tests_properties(\"\${t}\" PROPERTIES ENVIRONMENT \"${env_list}\"\n"
+                       "                       FIXTURES_REQUIRED moura_sanitizer_reports)\n"
+                       "endforeach()\n")
+  endforeach()
+  file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/sanitizer_env.cmake CONTENT "${body}")
+  set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/sanitizer_env.cmake)
 endif()
