@@ -1,5 +1,7 @@
 // `moura monitor`: a DDS monitoring client. Subscribes to moura's topics and prints each sample (a
-// line of key=value, or JSON), or lists the participants and topics it discovers.
+// line of key=value, or JSON), or lists the participants and topics it discovers. On stderr it says
+// where a station's CalibratedSample.seq skips (samples this client did not get) and, at the end, how
+// many it received and missed per station.
 #include <chrono>
 #include <csignal>
 #include <cstring>
@@ -7,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <string_view>
 #include <tuple>
 #include <vector>
 
@@ -17,6 +20,7 @@
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
 #include "service/dds/sample_json.hpp"
+#include "service/dds/seq_watch.hpp"
 
 namespace moura::cli {
 
@@ -197,6 +201,8 @@ int run_monitor(const MonitorOptions& o) {
   }
   const auto start = std::chrono::steady_clock::now();
   long received = 0;
+  dds::SeqWatch seqs;
+  const dds::TopicSpec* calibrated = dds::find_topic("CalibratedSample");
   std::fflush(stdout);
   while (!g_stop && (o.count == 0 || received < o.count)) {
     if (o.duration_s > 0 &&
@@ -211,6 +217,18 @@ int run_monitor(const MonitorOptions& o) {
       const dds_return_t n = dds_take(r->handle(), buf, info, 64, 64);
       for (dds_return_t i = 0; i < n && (o.count == 0 || received < o.count); ++i) {
         if (!info[i].valid_data) continue;
+        if (&r->spec() == calibrated) {
+          const auto* c = static_cast<const moura_CalibratedSample*>(buf[i]);
+          const std::string_view station = c->station ? c->station : "";
+          const dds::SeqWatch::Step step = seqs.see(station, c->seq);
+          if (step.missing > 0)
+            fmt::print(stderr, "CalibratedSample {}: seq {} to {} missing ({})\n", station, step.previous + 1,
+                       c->seq - 1, step.missing);
+          else if (step.back)
+            fmt::print(stderr,
+                       "CalibratedSample {}: seq {} after {} (the instrument or the service restarted)\n",
+                       station, c->seq, step.previous);
+        }
         const nlohmann::json j = dds::to_json(r->spec(), buf[i]);
         if (o.json)
           fmt::print("{}\n", j.dump());
@@ -222,6 +240,10 @@ int run_monitor(const MonitorOptions& o) {
     }
     std::fflush(stdout);
   }
+  std::fflush(stdout);
+  for (const auto& [station, n] : seqs.counts())
+    fmt::print(stderr, "CalibratedSample {}: {} received, {} missing in {} gap(s), {} restart(s)\n", station,
+               n.received, n.missing, n.gaps, n.backs);
   if (o.count > 0 && received < o.count) {
     fmt::print(stderr, "received {} of {} sample(s)\n", received, o.count);
     return kFailure;

@@ -83,6 +83,40 @@ TEST(Dds, CalibratedSamplesReachAMonitorInAnotherProcessWithTheirValues) {
   EXPECT_EQ(got[0]["time"], "2013-02-21T00:00:00Z");
 }
 
+// The monitor says on stderr where a station's seq skipped, and how many it missed in all.
+TEST(Dds, MonitorNamesTheSeqsItDidNotReceive) {
+  TempDir dir;
+  const int domain = test_domain_id();
+  Background monitor({"monitor", "--domain", std::to_string(domain), "--topic", "CalibratedSample", "--count",
+                      "6", "--duration", "30"},
+                     dir / "out.txt", dir / "err.txt");
+  auto p = participant(domain);
+  ASSERT_TRUE(p);
+  std::string error;
+  dds::Writer w(*p, *dds::find_topic("CalibratedSample"), error);
+  ASSERT_TRUE(w.ok()) << error;
+  ASSERT_TRUE(wait_for([&] { return w.matched() > 0; }, 15))
+      << "the monitor never matched: " << read_all(dir / "err.txt");
+  char station[] = "GAPS";
+  for (const std::uint32_t seq : {0u, 1u, 2u, 5u, 100u, 0u}) {  // two gaps, then a restart
+    moura_CalibratedSample s{};
+    s.station = station;
+    s.time_ns = 1'361'404'800'000'000'000LL + static_cast<long long>(seq) * 1'000'000'000LL;
+    s.seq = seq;
+    ASSERT_EQ(w.write(&s), DDS_RETCODE_OK);
+  }
+  ASSERT_EQ(monitor.wait(20), 0) << read_all(dir / "err.txt");
+  const std::string err = read_all(dir / "err.txt");
+  EXPECT_NE(err.find("CalibratedSample GAPS: seq 3 to 4 missing (2)"), std::string::npos) << err;
+  EXPECT_NE(err.find("CalibratedSample GAPS: seq 6 to 99 missing (94)"), std::string::npos) << err;
+  EXPECT_NE(err.find("CalibratedSample GAPS: seq 0 after 100 (the instrument or the service restarted)"),
+            std::string::npos)
+      << err;
+  EXPECT_NE(err.find("CalibratedSample GAPS: 6 received, 96 missing in 2 gap(s), 1 restart(s)"),
+            std::string::npos)
+      << err;
+}
+
 TEST(Dds, ALateJoinerGetsTheLatestEstimatePerAxis) {
   TempDir dir;
   const int domain = test_domain_id();
