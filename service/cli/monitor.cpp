@@ -256,8 +256,9 @@ int run_monitor(const MonitorOptions& o) {
 void add_monitor_command(CLI::App& app, int& exit_code) {
   auto o = std::make_shared<MonitorOptions>();
   CLI::App* cmd = app.add_subcommand("monitor",
-                                     "subscribe to moura's DDS topics and print each sample, "
-                                     "or list the participants and topics on the domain");
+                                     "subscribe to moura's DDS topics and print each sample (on stderr: "
+                                     "where a station's CalibratedSample seq skips, and a count per station "
+                                     "at the end), or list the participants and topics on the domain");
   cmd->add_option("--config", o->config_file,
                   "the station's configuration: DDS domain, config and partition from [dds]")
       ->check(CLI::ExistingFile);
