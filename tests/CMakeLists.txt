@@ -7,7 +7,8 @@ set(MOURA_SHARED_DIR "${PROJECT_SOURCE_DIR}/../shared" CACHE PATH "The shared fo
 
 # moura_add_test_dir(<dir> <label> <libraries...>)
 # A file whose name is in MOURA_TEST_LABEL_<name> (e.g. MOURA_TEST_LABEL_fault_test) gets that label
-# instead, and the TIMEOUT in MOURA_TEST_TIMEOUT_<name> (seconds) when set: `ctest -L fault` picks it.
+# instead, the TIMEOUT in MOURA_TEST_TIMEOUT_<name> (seconds) when set, and RUN_SERIAL when
+# MOURA_TEST_SERIAL_<name> is true: `ctest -L fault` picks it.
 function(moura_add_test_dir dir label)
   file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cpp)
   foreach(src ${sources})
@@ -20,6 +21,9 @@ function(moura_add_test_dir dir label)
     set(extra)
     if(DEFINED MOURA_TEST_TIMEOUT_${name})
       set(extra TIMEOUT ${MOURA_TEST_TIMEOUT_${name}})
+    endif()
+    if(MOURA_TEST_SERIAL_${name})
+      list(APPEND extra RUN_SERIAL TRUE)
     endif()
     add_executable(${target} ${src})
     set_property(GLOBAL APPEND PROPERTY MOURA_GTEST_TARGETS ${target})
@@ -49,6 +53,11 @@ set(MOURA_TEST_LABEL_fault_test fault)
 set(MOURA_TEST_TIMEOUT_fault_test 240)
 set(MOURA_TEST_LABEL_load_test load)
 set(MOURA_TEST_TIMEOUT_load_test 300)
+if(MOURA_SANITIZE)
+  # Under the sanitizers the service has less headroom at the load tests' pace (25x): they run alone,
+  # not beside a fuzzer or another service, so that their latency figures are the service's own.
+  set(MOURA_TEST_SERIAL_load_test TRUE)
+endif()
 moura_add_test_dir(service integration moura_service)
 # The DDS Security tests (an openssl PKI, secure participants) also answer to `ctest -L security`.
 # Their names are known only once gtest has listed them, so the label is added by a file ctest
