@@ -216,7 +216,7 @@ TEST(Load, HundredHertzWithEightSubscribers) {
   }
   // Latency: receive time against the frame's place on the simulated clock, relative to the fastest
   // sample of the run (the service's clock origin is not visible to the test); in quarters of the run.
-  std::printf("load: %.1f simulated h at %g x (%.0f frames/s), %d subscribers, %.1f s wall\n", hours, speed,
+  std::printf("load: %g simulated h at %g x (%.0f frames/s), %d subscribers, %.1f s wall\n", hours, speed,
               100 * speed, kSubscribers, wall);
   std::uint64_t missing = 0, lost = 0, rejected = 0;
   for (auto& s : subs) {
