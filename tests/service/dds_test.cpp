@@ -42,19 +42,41 @@ bool wait_for(const std::function<bool()>& cond, double seconds) {
   return cond();
 }
 
-TEST(Dds, CalibratedSamplesReachAMonitorInAnotherProcessWithTheirValues) {
+// `moura monitor --topic CalibratedSample --count N` in another process, and a writer in this one
+// that it has matched.
+struct SampleMonitor {
   TempDir dir;
   const int domain = test_domain_id();
-  Background monitor({"monitor", "--domain", std::to_string(domain), "--topic", "CalibratedSample", "--count",
-                      "5", "--json", "--duration", "30"},
-                     dir / "out.txt", dir / "err.txt");
-  auto p = participant(domain);
-  ASSERT_TRUE(p);
-  std::string error;
-  dds::Writer w(*p, *dds::find_topic("CalibratedSample"), error);
-  ASSERT_TRUE(w.ok()) << error;
-  ASSERT_TRUE(wait_for([&] { return w.matched() > 0; }, 15))
-      << "the monitor never matched: " << read_all(dir / "err.txt");
+  std::unique_ptr<Background> monitor;
+  std::unique_ptr<dds::Participant> p;
+  std::unique_ptr<dds::Writer> w;
+
+  void start(int count, bool json) {
+    std::vector<std::string> args{"monitor",
+                                  "--domain",
+                                  std::to_string(domain),
+                                  "--topic",
+                                  "CalibratedSample",
+                                  "--count",
+                                  std::to_string(count),
+                                  "--duration",
+                                  "30"};
+    if (json) args.push_back("--json");
+    monitor = std::make_unique<Background>(args, dir / "out.txt", dir / "err.txt");
+    p = participant(domain);
+    ASSERT_TRUE(p);
+    std::string error;
+    w = std::make_unique<dds::Writer>(*p, *dds::find_topic("CalibratedSample"), error);
+    ASSERT_TRUE(w->ok()) << error;
+    ASSERT_TRUE(wait_for([&] { return w->matched() > 0; }, 15)) << "the monitor never matched: " << err();
+  }
+  std::string out() const { return read_all(dir / "out.txt"); }
+  std::string err() const { return read_all(dir / "err.txt"); }
+};
+
+TEST(Dds, CalibratedSamplesReachAMonitorInAnotherProcessWithTheirValues) {
+  SampleMonitor m;
+  ASSERT_NO_FATAL_FAILURE(m.start(5, true));
   char station[] = "TEST";
   for (unsigned i = 0; i < 5; ++i) {
     moura_CalibratedSample s{};
@@ -67,10 +89,10 @@ TEST(Dds, CalibratedSamplesReachAMonitorInAnotherProcessWithTheirValues) {
     s.b2[0] = NAN;  // a suppressed axis leaves its sensor empty
     s.tmp1 = 5.5;
     s.flags = 0x10u;
-    ASSERT_EQ(w.write(&s), DDS_RETCODE_OK);
+    ASSERT_EQ(m.w->write(&s), DDS_RETCODE_OK);
   }
-  ASSERT_EQ(monitor.wait(20), 0) << read_all(dir / "err.txt");
-  const auto got = json_lines(read_all(dir / "out.txt"));
+  ASSERT_EQ(m.monitor->wait(20), 0) << m.err();
+  const auto got = json_lines(m.out());
   ASSERT_EQ(got.size(), 5u);
   for (unsigned i = 0; i < 5; ++i) {
     EXPECT_EQ(got[i]["station"], "TEST");
@@ -85,28 +107,18 @@ TEST(Dds, CalibratedSamplesReachAMonitorInAnotherProcessWithTheirValues) {
 
 // The monitor says on stderr where a station's seq skipped, and how many it missed in all.
 TEST(Dds, MonitorNamesTheSeqsItDidNotReceive) {
-  TempDir dir;
-  const int domain = test_domain_id();
-  Background monitor({"monitor", "--domain", std::to_string(domain), "--topic", "CalibratedSample", "--count",
-                      "6", "--duration", "30"},
-                     dir / "out.txt", dir / "err.txt");
-  auto p = participant(domain);
-  ASSERT_TRUE(p);
-  std::string error;
-  dds::Writer w(*p, *dds::find_topic("CalibratedSample"), error);
-  ASSERT_TRUE(w.ok()) << error;
-  ASSERT_TRUE(wait_for([&] { return w.matched() > 0; }, 15))
-      << "the monitor never matched: " << read_all(dir / "err.txt");
+  SampleMonitor m;
+  ASSERT_NO_FATAL_FAILURE(m.start(6, false));
   char station[] = "GAPS";
   for (const std::uint32_t seq : {0u, 1u, 2u, 5u, 100u, 0u}) {  // two gaps, then a restart
     moura_CalibratedSample s{};
     s.station = station;
     s.time_ns = 1'361'404'800'000'000'000LL + static_cast<long long>(seq) * 1'000'000'000LL;
     s.seq = seq;
-    ASSERT_EQ(w.write(&s), DDS_RETCODE_OK);
+    ASSERT_EQ(m.w->write(&s), DDS_RETCODE_OK);
   }
-  ASSERT_EQ(monitor.wait(20), 0) << read_all(dir / "err.txt");
-  const std::string err = read_all(dir / "err.txt");
+  ASSERT_EQ(m.monitor->wait(20), 0) << m.err();
+  const std::string err = m.err();
   EXPECT_NE(err.find("CalibratedSample GAPS: seq 3 to 4 missing (2)"), std::string::npos) << err;
   EXPECT_NE(err.find("CalibratedSample GAPS: seq 6 to 99 missing (94)"), std::string::npos) << err;
   EXPECT_NE(err.find("CalibratedSample GAPS: seq 0 after 100 (the instrument or the service restarted)"),
