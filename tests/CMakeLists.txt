@@ -77,14 +77,6 @@ if(MOURA_SANITIZE)
   set(reports ${PROJECT_BINARY_DIR}/sanitizer-reports)
   set(MOURA_SANITIZER_ENV "ASAN_OPTIONS=log_path=${reports}/asan:log_exe_name=1"
                           "UBSAN_OPTIONS=print_stacktrace=1:log_path=${reports}/ubsan:log_exe_name=1")
-endif()
-add_subdirectory(deploy)
-
-if(MOURA_FUZZ_TESTS)
-  add_subdirectory(fuzz)
-endif()
-
-if(MOURA_SANITIZE)
   add_test(NAME sanitizers.clear COMMAND ${CMAKE_COMMAND} -DDIR=${reports} -DMODE=clear
                                          -P ${CMAKE_CURRENT_SOURCE_DIR}/sanitizer_reports.cmake)
   add_test(NAME sanitizers.reports COMMAND ${CMAKE_COMMAND} -DDIR=${reports} -DMODE=check
@@ -92,16 +84,22 @@ if(MOURA_SANITIZE)
   set_tests_properties(sanitizers.clear PROPERTIES FIXTURES_SETUP moura_sanitizer_reports LABELS unit)
   set_tests_properties(sanitizers.reports PROPERTIES FIXTURES_CLEANUP moura_sanitizer_reports LABELS unit)
   # The GoogleTest cases are known only once gtest has listed them: a file ctest includes after them
-  # gives each the same environment (with the MOURA_BINARY that gtest_discover_tests set) and fixture.
+  # gives each the same environment (ctest adds it to the MOURA_BINARY that gtest_discover_tests set;
+  # a list can't go through gtest_discover_tests' PROPERTIES) and fixture.
   get_property(targets GLOBAL PROPERTY MOURA_GTEST_TARGETS)
-  set(env_list "MOURA_BINARY=$<TARGET_FILE:moura>;${MOURA_SANITIZER_ENV}")
   set(body "")
   foreach(target ${targets})
     string(APPEND body "foreach(t IN LISTS ${target}_TESTS)\n"
-                       "  set_tests_properties(\"\${t}\" PROPERTIES ENVIRONMENT \"${env_list}\"\n"
+                       "  set_tests_properties(\"\${t}\" PROPERTIES ENVIRONMENT \"${MOURA_SANITIZER_ENV}\"\n"
                        "                       FIXTURES_REQUIRED moura_sanitizer_reports)\n"
                        "endforeach()\n")
   endforeach()
-  file(GENERATE OUTPUT ${CMAKE_CURRENT_BINARY_DIR}/sanitizer_env.cmake CONTENT "${body}")
+  file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/sanitizer_env.cmake "${body}")
   set_property(DIRECTORY APPEND PROPERTY TEST_INCLUDE_FILES ${CMAKE_CURRENT_BINARY_DIR}/sanitizer_env.cmake)
+endif()
+
+add_subdirectory(deploy)
+
+if(MOURA_FUZZ_TESTS)
+  add_subdirectory(fuzz)
 endif()

@@ -240,7 +240,6 @@ int run_monitor(const MonitorOptions& o) {
     }
     std::fflush(stdout);
   }
-  std::fflush(stdout);
   for (const auto& [station, n] : seqs.counts())
     fmt::print(stderr, "CalibratedSample {}: {} received, {} missing in {} gap(s), {} restart(s)\n", station,
                n.received, n.missing, n.gaps, n.backs);

@@ -30,8 +30,7 @@ class SeqWatch {
     Entry& e = it->second;
     Step step;
     step.previous = e.last;
-    ++e.counts.received;
-    if (e.seen) {
+    if (e.counts.received++ > 0) {
       // Modulo 2^32: a step forward of less than half the range is the counter going on (wrapping
       // included); anything else, or the same seq again, is a new start.
       const std::uint32_t ahead = seq - e.last;
@@ -44,7 +43,6 @@ class SeqWatch {
         ++e.counts.gaps;
       }
     }
-    e.seen = true;
     e.last = seq;
     return step;
   }
@@ -59,8 +57,7 @@ class SeqWatch {
 
  private:
   struct Entry {
-    bool seen = false;
-    std::uint32_t last = 0;
+    std::uint32_t last = 0;  // meaningful once counts.received > 0
     Counts counts;
   };
   std::map<std::string, Entry, std::less<>> stations_;

@@ -22,6 +22,7 @@ set_tests_properties(deploy.package PROPERTIES
                      LABELS "integration;deploy" TIMEOUT 600)
 if(MOURA_SANITIZE)
   # The sanitized `moura` these scripts run writes its reports where sanitizers.reports looks (../CMakeLists.txt).
-  set_tests_properties(deploy.unit_verify deploy.station_config deploy.station_dds deploy.idl_subscriber deploy.package
-                       PROPERTIES ENVIRONMENT "${MOURA_SANITIZER_ENV}" FIXTURES_REQUIRED moura_sanitizer_reports)
+  get_property(deploy_tests DIRECTORY PROPERTY TESTS)
+  set_tests_properties(${deploy_tests} PROPERTIES ENVIRONMENT "${MOURA_SANITIZER_ENV}"
+                       FIXTURES_REQUIRED moura_sanitizer_reports)
 endif()
