@@ -49,6 +49,7 @@ endif()
 
 include(cmake/Dependencies.cmake)
 
+add_subdirectory(core)
 add_subdirectory(fusion)
 add_subdirectory(intermagnet)
 

@@ -20,7 +20,7 @@
 #include <utility>
 
 #include "fusion/state_archive.hpp"
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

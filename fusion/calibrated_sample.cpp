@@ -2,7 +2,7 @@
 
 #include <cmath>
 
-#include "fusion/number_text.hpp"
+#include "core/number_text.hpp"
 
 namespace moura {
 

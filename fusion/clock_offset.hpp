@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "fusion/state_archive.hpp"
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

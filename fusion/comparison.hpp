@@ -52,7 +52,7 @@
 #include "fusion/state_archive.hpp"
 #include "fusion/storm_detector.hpp"
 #include "fusion/tilt_smoother.hpp"
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

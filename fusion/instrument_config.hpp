@@ -8,7 +8,7 @@
 #include <optional>
 #include <string>
 
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

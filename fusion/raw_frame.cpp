@@ -6,7 +6,7 @@
 #include <cmath>
 #include <limits>
 
-#include "fusion/number_text.hpp"
+#include "core/number_text.hpp"
 
 namespace moura {
 

@@ -10,7 +10,7 @@
 #include <string_view>
 
 #include "fusion/instrument_config.hpp"
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "fusion/instrument_config.hpp"
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

@@ -31,7 +31,7 @@
 #include <vector>
 
 #include "fusion/state_archive.hpp"
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

@@ -9,7 +9,7 @@
 #include <random>
 #include <vector>
 
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

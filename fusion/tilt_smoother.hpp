@@ -10,7 +10,7 @@
 
 #include "fusion/instrument_config.hpp"
 #include "fusion/state_archive.hpp"
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

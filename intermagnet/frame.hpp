@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include "fusion/error.hpp"
-#include "fusion/time.hpp"
+#include "core/error.hpp"
+#include "core/time.hpp"
 #include "intermagnet/iaga2002.hpp"
 
 namespace moura::iaga {

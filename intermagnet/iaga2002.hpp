@@ -13,8 +13,8 @@
 #include <string_view>
 #include <vector>
 
-#include "fusion/error.hpp"
-#include "fusion/time.hpp"
+#include "core/error.hpp"
+#include "core/time.hpp"
 
 namespace moura::iaga {
 

@@ -12,8 +12,8 @@
 #include <string_view>
 #include <vector>
 
-#include "fusion/error.hpp"
-#include "fusion/time.hpp"
+#include "core/error.hpp"
+#include "core/time.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/http.hpp"
 

@@ -5,7 +5,7 @@
 
 #include <chrono>
 
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

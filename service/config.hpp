@@ -8,7 +8,7 @@
 #include <string>
 #include <string_view>
 
-#include "fusion/error.hpp"
+#include "core/error.hpp"
 #include "fusion/instrument_config.hpp"
 
 namespace moura {

@@ -12,7 +12,7 @@
 #include <string>
 #include <string_view>
 
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

@@ -10,7 +10,7 @@
 #include <string>
 #include <string_view>
 
-#include "fusion/error.hpp"
+#include "core/error.hpp"
 #include "fusion/raw_frame.hpp"
 
 namespace moura {

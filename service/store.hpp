@@ -20,7 +20,7 @@
 #include <thread>
 #include <vector>
 
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura {
 

@@ -46,6 +46,7 @@ if(MOURA_SANITIZE)
   target_compile_definitions(moura_test_support INTERFACE MOURA_SANITIZED=1)
 endif()
 
+moura_add_test_dir(core unit moura_core)
 moura_add_test_dir(intermagnet unit moura_intermagnet)
 moura_add_test_dir(fusion unit moura_fusion moura_intermagnet)
 # The service under faults (kill -9, a full disk, a locked store, …) and under load: labels of their own.

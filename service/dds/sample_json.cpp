@@ -3,7 +3,7 @@
 #include <cmath>
 #include <cstring>
 
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 namespace moura::dds {
 

@@ -1,4 +1,4 @@
-#include "fusion/time.hpp"
+#include "core/time.hpp"
 
 #include <gtest/gtest.h>
 
