@@ -1,7 +1,8 @@
-// Rules the sources of service/, intermagnet/ and fusion/ keep, checked by reading them (so that a
-// change that breaks one fails here, not in an audit): nothing there starts another program, so no
-// configuration string can reach a shell; SQL is compiled-in text with bound parameters, never
-// formatted; TLS is always verified and no configuration key can turn that off.
+// Rules the sources of service/, intermagnet/, fusion/ and core/ keep, checked by reading them (so
+// that a change that breaks one fails here, not in an audit): the layers include only what they may
+// (docs/architecture.md); nothing there starts another program, so no configuration string can reach
+// a shell; SQL is compiled-in text with bound parameters, never formatted; TLS is always verified and
+// no configuration key can turn that off.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -9,6 +10,7 @@
 #include <filesystem>
 #include <regex>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -104,7 +106,7 @@ const std::vector<Source>& sources() {
   static const std::vector<Source> all = [] {
     std::vector<Source> out;
     const fs::path root = MOURA_SOURCE_DIR;
-    for (const char* dir : {"service", "intermagnet", "fusion"})
+    for (const char* dir : {"service", "intermagnet", "fusion", "core"})
       for (const auto& e : fs::recursive_directory_iterator(root / dir)) {
         const std::string ext = e.path().extension().string();
         if (!e.is_regular_file() ||
@@ -180,6 +182,89 @@ TEST(SourceRules, TheSourcesAreFound) {
   for (const auto& s : sources())
     store = store || s.path == "service/store.cpp";
   EXPECT_TRUE(store);
+}
+
+// The project headers a source includes (`#include "dir/file.hpp"`), with their lines.
+struct Include {
+  std::size_t line;
+  std::string path;
+};
+std::vector<Include> project_includes(const std::string& code) {
+  std::vector<Include> out;
+  std::size_t line = 0, begin = 0;
+  while (begin <= code.size()) {
+    std::size_t end = code.find('\n', begin);
+    if (end == std::string::npos) end = code.size();
+    ++line;
+    std::string_view l(code.data() + begin, end - begin);
+    const std::size_t hash = l.find_first_not_of(" \t");
+    if (hash != std::string_view::npos && l[hash] == '#') {
+      std::string_view rest = l.substr(hash + 1);
+      rest.remove_prefix(std::min(rest.find_first_not_of(" \t"), rest.size()));
+      if (rest.starts_with("include")) {
+        const std::size_t open = rest.find('"'), close = rest.rfind('"');
+        if (open != std::string_view::npos && close > open)
+          out.push_back({line, std::string(rest.substr(open + 1, close - open - 1))});
+      }
+    }
+    begin = end + 1;
+  }
+  return out;
+}
+
+// What a layer may include of the project: core/ nothing but itself; fusion/ and intermagnet/ core/
+// and themselves, side by side; service/ everything below it. A quoted include that names no layer
+// (idlc's generated `moura.h`) belongs to service/ alone.
+std::vector<std::string> layering_violations(const Source& s) {
+  static const std::vector<std::pair<std::string, std::vector<std::string>>> kMay{
+      {"core", {"core"}},
+      {"fusion", {"core", "fusion"}},
+      {"intermagnet", {"core", "intermagnet"}},
+      {"service", {"core", "fusion", "intermagnet", "service", ""}},
+  };
+  const std::string layer = s.path.substr(0, s.path.find('/'));
+  std::vector<std::string> out;
+  for (const auto& [name, allowed] : kMay) {
+    if (name != layer) continue;
+    for (const auto& inc : project_includes(s.code)) {
+      const std::size_t slash = inc.path.find('/');
+      const std::string target = slash == std::string::npos ? "" : inc.path.substr(0, slash);
+      if (std::find(allowed.begin(), allowed.end(), target) == allowed.end())
+        out.push_back(s.path + ":" + std::to_string(inc.line) + ": " + layer + "/ includes \"" + inc.path + "\"");
+    }
+  }
+  return out;
+}
+
+TEST(SourceRules, EachLayerIncludesOnlyWhatItMay) {
+  std::vector<std::string> found;
+  std::size_t core = 0;
+  for (const auto& s : sources()) {
+    core += s.path.starts_with("core/");
+    for (auto& f : layering_violations(s))
+      found.push_back(f);
+  }
+  EXPECT_GT(core, 2u);
+  EXPECT_TRUE(found.empty()) << "a layer includes what it may not (docs/architecture.md):\n" << joined(found);
+}
+
+// The rule's own check: an include across the layers is caught, with its line, and a commented-out
+// one or one of the layer's own is not.
+TEST(SourceRules, TheLayeringRuleCatchesWhatItLooksFor) {
+  const auto check = [](const std::string& path, const std::string& text) {
+    Source s{path, "", ""};
+    strip(text, s.code, s.bare);
+    return layering_violations(s);
+  };
+  const std::string text =
+      "#include <vector>\n#include \"core/time.hpp\"\n// #include \"service/store.hpp\"\n"
+      "  #  include \"service/store.hpp\"\n#include \"fusion/raw_frame.hpp\"\n#include \"moura.h\"\n";
+  const auto core = check("core/x.hpp", text);
+  ASSERT_EQ(core.size(), 3u) << joined(core);
+  EXPECT_EQ(core[0], "core/x.hpp:4: core/ includes \"service/store.hpp\"");
+  EXPECT_EQ(check("fusion/x.cpp", text).size(), 2u);        // service/, and moura.h
+  EXPECT_EQ(check("intermagnet/x.cpp", text).size(), 3u);   // service/, fusion/ and moura.h
+  EXPECT_TRUE(check("service/x.cpp", text).empty());
 }
 
 // No shell, and no other program either: the service opens files, sockets and a serial line, and
