@@ -1,0 +1,146 @@
+#include "service/dds/samples.hpp"
+
+namespace moura::dds {
+
+moura_CalibratedSample calibrated_sample(Text station, const CalibratedSample& s, TimeNs received) {
+  moura_CalibratedSample d{};
+  d.station = station.get();
+  d.time_ns = s.time;
+  d.seq = s.seq;
+  for (std::size_t k = 0; k < 3; ++k) {
+    d.b1[k] = s.b[0][k];
+    d.b2[k] = s.b[1][k];
+    d.gradient[k] = s.gradient[k];
+  }
+  d.h1 = s.h1;
+  d.f1 = s.f1;
+  d.h2 = s.h2;
+  d.f2 = s.f2;
+  d.tmp1 = s.tmp1;
+  d.tmp2 = s.tmp2;
+  d.alpha_deg = s.alpha_deg;
+  d.beta_deg = s.beta_deg;
+  d.g = s.g;
+  d.flags = s.flags;
+  d.received_ns = received;
+  return d;
+}
+
+moura_MinuteSample minute_sample(const MinuteRow& r) {
+  moura_MinuteSample d{};
+  d.station = Text(r.station).get();
+  d.time_ns = r.time;
+  for (std::size_t k = 0; k < 3; ++k) {
+    d.b1[k] = r.b1[k];
+    d.b2[k] = r.b2[k];
+  }
+  d.tmp1 = r.tmp1;
+  d.tmp2 = r.tmp2;
+  d.coverage = static_cast<float>(r.coverage);
+  return d;
+}
+
+moura_ReferenceMinute reference_minute(Text observatory, const intermagnet::ReferenceMinute& m,
+                                       Text data_type) {
+  moura_ReferenceMinute d{};
+  d.observatory = observatory.get();
+  d.time_ns = m.time;
+  d.x = m.x;
+  d.y = m.y;
+  d.z = m.z;
+  d.f = m.f;
+  d.data_type = data_type.get();
+  return d;
+}
+
+moura_Comparison comparison_sample(const ComparisonRow& r, double clock_offset_s) {
+  moura_Comparison d{};
+  d.station = Text(r.station).get();
+  d.time_ns = r.time;
+  for (std::size_t k = 0; k < 3; ++k) {
+    d.reference[k] = r.reference[k];
+    d.sensor1[k] = r.sensor1[k];
+    d.sensor2[k] = r.sensor2[k];
+  }
+  for (std::size_t k = 0; k < 6; ++k)
+    d.residual[k] = r.residual[k];
+  d.clock_offset_s = clock_offset_s;
+  return d;
+}
+
+moura_OffsetDriftEstimate estimate_sample(const EstimateRow& r) {
+  moura_OffsetDriftEstimate d{};
+  d.station = Text(r.station).get();
+  d.axis = Text(r.axis).get();
+  d.time_ns = r.time;
+  d.eq22_ppm_per_c = r.eq22_ppm_per_c;
+  d.per_c = r.per_c;
+  d.stderr_per_c = r.stderr_per_c;
+  d.bias_nt = r.bias_nt;
+  d.temperature_span_c = r.temperature_span_c;
+  d.n = static_cast<std::uint32_t>(r.n);
+  d.status = Text(r.status).get();
+  return d;
+}
+
+moura_StormEvent storm_sample(const StormRow& r) {
+  moura_StormEvent d{};
+  d.station = Text(r.station).get();
+  d.source = Text(r.source).get();
+  d.onset_ns = r.onset;
+  d.minimum_time_ns = r.minimum_time;
+  d.delta_h_nt = r.delta_h_nt;
+  d.storm_class = Text(r.storm_class).get();
+  d.end_ns = r.end;
+  d.sudden_commencement_ns = r.sudden_commencement;
+  d.sudden_commencement_nt = r.sudden_commencement_nt;
+  return d;
+}
+
+moura_Health health_sample(Text station, const HealthStatus& h, const FrameCheckStats& fc) {
+  moura_Health d{};
+  d.station = station.get();
+  d.time_ns = h.time;
+  d.uptime_s = h.uptime_s;
+  d.frame_rate_hz = h.frame_rate_hz;
+  for (int i = 0; i < kAxisCount; ++i)
+    d.suppressed_fraction[i] =
+        fc.frames > 0 ? static_cast<double>(fc.transmission_errors(i)) / static_cast<double>(fc.frames) : 0;
+  d.last_reference_minute_ns = h.last_reference;
+  d.reference_delay_s = h.last_reference > 0 ? static_cast<double>(h.time - h.last_reference) * 1e-9 : -1;
+  d.alignment_backlog = static_cast<std::uint32_t>(h.alignment_backlog);
+  d.store_state = Text(h.store_state).get();
+  d.detail = Text(h.detail).get();
+  return d;
+}
+
+moura_ReportAnnouncement report_announcement(Text station, Text date, Text path) {
+  moura_ReportAnnouncement d{};
+  d.station = station.get();
+  d.date = date.get();
+  d.path = path.get();
+  return d;
+}
+
+std::unique_ptr<Publisher> Publisher::create(const DdsConfig& config, int sample_history,
+                                             std::string& error) {
+  std::unique_ptr<Publisher> p(new Publisher);
+  p->participant_ = Participant::create(config, error);
+  if (!p->participant_) return nullptr;
+  const auto make = [&](const char* name, std::unique_ptr<Writer>& w, int history = 0) {
+    w = std::make_unique<Writer>(*p->participant_, *find_topic(name), error, history);
+    return w->ok();
+  };
+  if (!make("CalibratedSample", p->sample_, sample_history) || !make("MinuteSample", p->minute_) ||
+      !make("ReferenceMinute", p->reference_) || !make("Comparison", p->comparison_) ||
+      !make("OffsetDriftEstimate", p->estimate_) || !make("StormEvent", p->storm_) ||
+      !make("Health", p->health_) || !make("ReportAnnouncement", p->report_))
+    return nullptr;
+  return p;
+}
+
+bool Publisher::put(const std::unique_ptr<Writer>& w, const void* sample) {
+  return w->write(sample) == DDS_RETCODE_OK;
+}
+
+}  // namespace moura::dds
