@@ -74,4 +74,31 @@ StormRow storm_row(const std::string& station, const StormEvent& e) {
   return r;
 }
 
+StoreWriter::Work store_work(SampleRow r) {
+  return [r = std::move(r)](Store& s) { return s.put_sample(r); };
+}
+
+StoreWriter::Work store_work(MinuteRow r) {
+  return [r = std::move(r)](Store& s) { return s.put_minute(r); };
+}
+
+StoreWriter::Work store_work(ComparisonRow r) {
+  return [r = std::move(r)](Store& s) { return s.put_comparison(r); };
+}
+
+StoreWriter::Work store_work(EstimateRow r) {
+  return [r = std::move(r)](Store& s) { return s.put_estimate(r); };
+}
+
+StoreWriter::Work store_work(StormRow r) {
+  return [r = std::move(r)](Store& s) { return s.put_storm(r); };
+}
+
+StoreWriter::Work prune_work(TimeNs before) {
+  return [before](Store& s) {
+    s.prune(before);
+    return SQLITE_OK;
+  };
+}
+
 }  // namespace moura

@@ -1,6 +1,7 @@
 // The one mapping from the comparison's outputs (fusion/comparison.hpp) to the store's rows
-// (service/store.hpp). `moura serve` stores through it, and tests that build a store from a
-// simulated campaign use it too, so both hold the same numbers.
+// (service/store.hpp), and the store writer's work that stores each. `moura serve` stores through it,
+// and tests that build a store from a simulated campaign use it too, so both hold the same numbers.
+// Its twin for DDS is service/dds/samples.hpp.
 #pragma once
 
 #include <string>
@@ -17,5 +18,14 @@ ComparisonRow comparison_row(const std::string& station, const ComparisonMinute&
 // regression is valid, else "eq22 only: <why not>" when Eq. 22 is, else the regression's reason.
 EstimateRow estimate_row(const std::string& station, const OffsetDriftEstimate& e);
 StormRow storm_row(const std::string& station, const StormEvent& e);
+
+// The work that stores a row (keyed: storing one again rewrites it), for StoreWriter::push.
+StoreWriter::Work store_work(SampleRow r);
+StoreWriter::Work store_work(MinuteRow r);
+StoreWriter::Work store_work(ComparisonRow r);
+StoreWriter::Work store_work(EstimateRow r);
+StoreWriter::Work store_work(StormRow r);
+// Retention: deletes what is older than `before` (Store::prune).
+StoreWriter::Work prune_work(TimeNs before);
 
 }  // namespace moura
