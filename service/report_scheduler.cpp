@@ -1,0 +1,87 @@
+#include "service/report_scheduler.hpp"
+
+#include <filesystem>
+
+#include <spdlog/spdlog.h>
+
+#include "service/report.hpp"
+
+namespace moura {
+
+namespace fs = std::filesystem;
+
+namespace {
+constexpr const char* kReportState = "report.last_day";
+}
+
+std::int64_t ReportScheduler::next_day(Store& store) {
+  if (auto d = store.state(kReportState)) return std::stoll(*d) + 1;
+  return INT64_MIN;
+}
+
+ReportScheduler::ReportScheduler(std::string store_path, std::string station, std::string observatory,
+                                 std::int64_t next_day, const ServiceClock& clock, StoreWriter& writer,
+                                 dds::Publisher& dds)
+    : store_path_(std::move(store_path)),
+      station_(std::move(station)),
+      observatory_(std::move(observatory)),
+      clock_(clock),
+      writer_(writer),
+      dds_(dds),
+      next_day_(next_day) {}
+
+ReportScheduler::~ReportScheduler() {
+  join();
+}
+
+void ReportScheduler::join() {
+  if (thread_.joinable()) thread_.join();
+}
+
+void ReportScheduler::schedule(const ReportSettings& rs) {
+  if (!rs.enabled || running_) return;
+  const TimeNs t = clock_.now();
+  const std::int64_t day = floor_div(t, kNsPerDay);
+  const TimeNs at =
+      (std::stoll(rs.time_utc.substr(0, 2)) * 60 + std::stoll(rs.time_utc.substr(3, 2))) * 60 * kNsPerSecond;
+  const std::int64_t due = t - day * kNsPerDay >= at ? day - 1 : day - 2;  // the latest day due
+  // A station's first start: its first report is of the day it started (not of days before it ran).
+  if (next_day_ == INT64_MIN) next_day_ = day;
+  if (next_day_ > due) return;
+  const std::int64_t d = next_day_++;
+  join();
+  running_ = true;
+  thread_ = std::thread([this, d, rs] { write(d, rs); });
+}
+
+void ReportScheduler::write(std::int64_t d, const ReportSettings& rs) {
+  writer_.flush(30);  // the day's rows, committed
+  const std::string date = format_iso8601(d * kNsPerDay).substr(0, 10);
+  std::string error;
+  std::unique_ptr<Store> reader = Store::open(store_path_, error, true);
+  ReportOutcome r;
+  if (reader) {
+    ReportOptions ro;
+    ro.station = station_;
+    ro.observatory = observatory_;
+    ro.day = d;
+    ro.out_dir = (fs::path(rs.dir) / date).string();
+    ro.history_days = rs.history_days;
+    r = write_report(*reader, ro);
+  } else {
+    r.error = error;
+  }
+  if (r.ok) {
+    spdlog::info("report {}: {} ({} of 1440 minutes, {} reference minutes, {} storm(s))", date, r.html,
+                 r.moura_minutes, r.reference_minutes, r.storms);
+    const std::string path = fs::absolute(r.html).string();
+    dds_.write(dds::report_announcement(station_, date, path));
+    ++reports_;
+  } else {
+    spdlog::log(r.bad_input ? spdlog::level::warn : spdlog::level::err, "report {}: {}", date, r.error);
+  }
+  writer_.push([d](Store& s) { return s.put_state(kReportState, std::to_string(d)); });
+  running_ = false;
+}
+
+}  // namespace moura
