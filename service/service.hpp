@@ -12,7 +12,11 @@
 // queue as the rows it produced, so the store always holds a checkpoint and the rows up to it.
 // At start the checkpoint is restored and the journal's lines after it are replayed: after kill -9
 // nothing is lost and nothing is counted twice (rows are keyed; suppression counts go with the
-// checkpoints).
+// checkpoints). The checkpoint's codec and restore: service/checkpoint.hpp.
+//
+// This is the orchestration; the outputs' mappings are service/rows.hpp (store) and
+// service/dds/samples.hpp (DDS), the reference thread service/reference_poller.hpp, the report's
+// scheduling service/report_scheduler.hpp.
 #pragma once
 
 #include <atomic>
