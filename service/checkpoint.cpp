@@ -49,7 +49,7 @@ std::pair<std::string, std::string> Checkpoints::count_name(std::size_t j) {
   return {"frame", kDrops[j - kAxisCount * kAxisReasonCount]};
 }
 
-Checkpoints::Restored Checkpoints::restore(Store& store, const Config& config, const std::string& observatory,
+Checkpoints::Restored Checkpoints::restore(Store& store, const std::string& observatory, double horizon_s,
                                            const std::function<std::unique_ptr<Comparison>()>& make) {
   Restored r;
   std::optional<Json> meta;
@@ -95,7 +95,7 @@ Checkpoints::Restored Checkpoints::restore(Store& store, const Config& config, c
   spdlog::info("checkpoint: restored (last frame {}, made {})", format_iso8601(p.last_frame_time),
                meta->value("made", ""));
   // The reference minutes the comparison may still be waiting for.
-  const TimeNs from = p.last_frame_time - static_cast<TimeNs>((config.comparison.horizon_s + 86400) * 1e9);
+  const TimeNs from = p.last_frame_time - static_cast<TimeNs>((horizon_s + 86400) * 1e9);
   r.reference = store.reference_minutes(observatory, from, INT64_MAX);
   return r;
 }

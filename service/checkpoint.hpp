@@ -44,7 +44,8 @@ class Checkpoints {
   };
   // The comparison (made by `make`) with the store's checkpoint put into it, when there is one made by
   // this program's version under the same fingerprint; else afresh, with a warning saying why.
-  Restored restore(Store& store, const Config& config, const std::string& observatory,
+  // `horizon_s`: [comparison] horizon_s, how late a reference minute the comparison still takes.
+  Restored restore(Store& store, const std::string& observatory, double horizon_s,
                    const std::function<std::unique_ptr<Comparison>()>& make);
 
   // The store work of a checkpoint of `comparison` at `at`, made at `made` (the service's clock): its

@@ -185,7 +185,7 @@ struct Service::Impl {
   // what to take up again.
   void restore(Store& store) {
     checkpoints = std::make_unique<Checkpoints>(station, state_fingerprint(config));
-    Checkpoints::Restored r = checkpoints->restore(store, config, observatory, [&] {
+    Checkpoints::Restored r = checkpoints->restore(store, observatory, config.comparison.horizon_s, [&] {
       ComparisonOutputs outputs{
           .samples = true, .minutes = true, .comparisons = true, .offset_drift = true, .storms = true};
       return std::make_unique<Comparison>(config, observatory, outputs);
