@@ -154,7 +154,7 @@ int main(int argc, char** argv) {
       minutes.emplace_back(t, synthetic_field(cfg.simulator.field, t));
     }
     std::size_t next = 0;
-    Comparison comparison(cfg, "SPT");
+    Comparison comparison(cfg.instrument, cfg.comparison, "SPT");
     t0 = Clock::now();
     (void)read_raw_frames(
         raw, RawFrameSink{[&](const RawFrame& f) {

@@ -132,33 +132,30 @@ ResidualSummary summary(double n, double r, double rr, double mean_shift, double
 
 }  // namespace
 
-Comparison::Comparison(const Config& config, std::string reference_source, ComparisonOutputs outputs)
-    : config_(config),
+Comparison::Comparison(const InstrumentConfig& instrument, const ComparisonConfig& config,
+                       std::string reference_source, ComparisonOutputs outputs)
+    : instrument_(instrument),
+      config_(config),
       reference_source_(std::move(reference_source)),
       outputs_(outputs),
-      clock_correction_ns_(static_cast<TimeNs>(std::llround(config.comparison.clock_offset_s * 1e9))),
-      checker_(config.instrument),
-      calibrator_(config.instrument),
-      smoother_(config.instrument.tilt.mode == TiltConfig::Mode::accelerometer
-                    ? config.instrument.tilt.smoothing_s
-                    : 0.0),
-      acc_to_box_(to_eigen(config.instrument.tilt.acc_to_box)),
+      clock_correction_ns_(static_cast<TimeNs>(std::llround(config.clock_offset_s * 1e9))),
+      checker_(instrument),
+      calibrator_(instrument),
+      smoother_(instrument.tilt.mode == TiltConfig::Mode::accelerometer ? instrument.tilt.smoothing_s : 0.0),
+      acc_to_box_(to_eigen(instrument.tilt.acc_to_box)),
       filter_(kChannels),
-      aligner_(static_cast<TimeNs>(std::llround(config.comparison.horizon_s * 1e9))),
-      clock_{ClockOffsetEstimator(clock_options(config.comparison)),
-             ClockOffsetEstimator(clock_options(config.comparison)),
-             ClockOffsetEstimator(clock_options(config.comparison))},
-      rotation_(RotationOptions{config.comparison.rotation_gravity_sigma_deg,
-                                config.comparison.rotation_warn_sigma_deg, 30}),
-      storm_{StormDetector(storm_options(config.comparison, "sensor1")),
-             StormDetector(storm_options(config.comparison, "sensor2")),
-             StormDetector(storm_options(config.comparison, reference_source_))} {
+      aligner_(static_cast<TimeNs>(std::llround(config.horizon_s * 1e9))),
+      clock_{ClockOffsetEstimator(clock_options(config)), ClockOffsetEstimator(clock_options(config)),
+             ClockOffsetEstimator(clock_options(config))},
+      rotation_(RotationOptions{config.rotation_gravity_sigma_deg, config.rotation_warn_sigma_deg, 30}),
+      storm_{StormDetector(storm_options(config, "sensor1")), StormDetector(storm_options(config, "sensor2")),
+             StormDetector(storm_options(config, reference_source_))} {
   for (std::size_t s = 0; s < 2; ++s) {
-    axes_[s] = sensor_axes(config_.instrument.sensor[s].geometry);
+    axes_[s] = sensor_axes(instrument_.sensor[s].geometry);
     axes_inverse_[s] = axes_[s].inverse();
   }
   for (int i = 0; i < kAxisCount; ++i)
-    drift_.emplace_back(axis_model(config_.instrument, i), drift_options(config_.comparison));
+    drift_.emplace_back(axis_model(instrument_, i), drift_options(config_));
   storms_[0].source = "sensor1";
   storms_[1].source = "sensor2";
   storms_[2].source = reference_source_;
@@ -217,7 +214,7 @@ void Comparison::on_minute(const MinuteValue& v) {
   // The accelerometer measures the upward specific force (instrument_model.cpp): down is its opposite.
   m.down_box = mou.norm() > 0 ? to_vector3(-mou.normalized()) : Vector3{kNaN, kNaN, kNaN};
 
-  const InstrumentConfig& in = config_.instrument;
+  const InstrumentConfig& in = instrument_;
   if (in.orientation.kind == OrientationConfig::Kind::matrix || in.tilt.mode == TiltConfig::Mode::fixed) {
     m.box_to_station = box_to_station(in.orientation, in.tilt.alpha_deg * kDeg, in.tilt.beta_deg * kDeg);
   } else {
@@ -271,7 +268,7 @@ void Comparison::on_aligned(AlignedMinute<MouraMinute, ReferenceMinute>& a) {
 
   // Offset-drift estimates go out when a block is complete (the estimators close theirs on the
   // first sample of the next one).
-  const std::int64_t block = floor_div(c.time, drift_options(config_.comparison).block);
+  const std::int64_t block = floor_div(c.time, drift_options(config_).block);
   if (have_drift_block_ && block != drift_block_ && outputs_.offset_drift)
     for (const OffsetDriftEstimator& d : drift_)
       drift_out_.push_back(d.result());
@@ -357,7 +354,7 @@ void Comparison::finish() {
 
 double Comparison::new_coefficient(int axis, std::string* source) const {
   const OffsetDriftEstimate e = drift_[static_cast<std::size_t>(axis)].result();
-  const double applied = config_.instrument.sensor[static_cast<std::size_t>(axis / 3)]
+  const double applied = instrument_.sensor[static_cast<std::size_t>(axis / 3)]
                              .axis[static_cast<std::size_t>(axis % 3)]
                              .offset_drift_per_c;
   if (e.regression.valid) {
@@ -374,7 +371,7 @@ double Comparison::new_coefficient(int axis, std::string* source) const {
 
 ComparisonResult Comparison::result() const {
   ComparisonResult out;
-  out.instrument = config_.instrument.name;
+  out.instrument = instrument_.name;
   out.reference_source = reference_source_;
   out.frames = frames_;
   out.first_frame = first_frame_;
@@ -420,7 +417,7 @@ ComparisonResult Comparison::result() const {
     const auto ui = static_cast<std::size_t>(i);
     AxisComparison& a = out.axes[ui];
     a.axis = kAxisNames[ui];
-    a.applied_per_c = config_.instrument.sensor[ui / 3].axis[ui % 3].offset_drift_per_c;
+    a.applied_per_c = instrument_.sensor[ui / 3].axis[ui % 3].offset_drift_per_c;
     a.new_per_c = new_coefficient(i, &a.new_source);
     a.estimate = drift_[ui].result();
     delta[ui] = a.new_per_c - a.applied_per_c;
@@ -504,7 +501,7 @@ bool Comparison::restore_state(std::string_view blob, std::string& error) {
     return false;
   }
   // Into a fresh object first: a failure half-way leaves this one untouched.
-  Comparison restored(config_, reference_source_, outputs_);
+  Comparison restored(instrument_, config_, reference_source_, outputs_);
   try {
     ViewBuffer buffer(payload);
     std::istream in(&buffer);

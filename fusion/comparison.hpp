@@ -23,8 +23,8 @@
 // the campaign; the list of storm events in result() grows by one per storm.
 //
 // Checkpoints (the live service's restart after kill -9): save_state() gives the whole dynamic state
-// as a blob; restore_state() puts it into an object constructed from the same Config, reference source
-// and outputs, which then goes on as the saved one would have, to the bit. The configuration is not
+// as a blob; restore_state() puts it into an object constructed from the same configuration, reference
+// source and outputs, which then goes on as the saved one would have, to the bit. The configuration is not
 // in the blob (the caller keeps it, and refuses a changed one). Blob: docs/comparison.md, "Checkpoints".
 #pragma once
 
@@ -170,7 +170,8 @@ struct ComparisonResult {
 
 class Comparison {
  public:
-  Comparison(const Config& config, std::string reference_source = "REF", ComparisonOutputs outputs = {});
+  Comparison(const InstrumentConfig& instrument, const ComparisonConfig& config,
+             std::string reference_source = "REF", ComparisonOutputs outputs = {});
 
   // A data line that did not parse (its CRC failed when `crc`).
   void reject_line(bool crc);
@@ -192,7 +193,7 @@ class Comparison {
   // The whole dynamic state (estimators, detectors, filter, held minutes, pending pop_*() queues) as a
   // binary blob with a magic and a format version; O(state): 330 KB and 0.3 ms for a 14-day state.
   std::string save_state() const;
-  // Puts a save_state() blob into this object, which must have been constructed from the same Config,
+  // Puts a save_state() blob into this object, which must have been constructed from the same configuration,
   // reference source and outputs. A truncated, corrupt, foreign or other-version blob, or one that
   // does not fit this configuration, gives false and `error`, and leaves the object as it was.
   bool restore_state(std::string_view blob, std::string& error);
@@ -221,10 +222,12 @@ class Comparison {
   void drain_storms(int stream);
   double new_coefficient(int axis, std::string* source) const;
 
-  // Made from the constructor's arguments (not in checkpoints): config_, reference_source_, outputs_,
-  // the calibrator, axes_, axes_inverse_, acc_to_box_; channels_ is scratch. Everything else is
-  // dynamic state, written by serialize() at the end: a new member goes there too.
-  Config config_;
+  // Made from the constructor's arguments (not in checkpoints): instrument_, config_,
+  // reference_source_, outputs_, the calibrator, axes_, axes_inverse_, acc_to_box_; channels_ is
+  // scratch. Everything else is dynamic state, written by serialize() at the end: a new member goes
+  // there too.
+  InstrumentConfig instrument_;
+  ComparisonConfig config_;
   std::string reference_source_;
   ComparisonOutputs outputs_;
   // The correction the minutes held so far were made with: a checkpoint keeps it, so that the frames

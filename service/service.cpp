@@ -741,7 +741,7 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
 
   ComparisonOutputs outputs{
       .samples = true, .minutes = true, .comparisons = true, .offset_drift = true, .storms = true};
-  s.comparison = std::make_unique<Comparison>(c, s.observatory, outputs);
+  s.comparison = std::make_unique<Comparison>(c.instrument, c.comparison, s.observatory, outputs);
   if (meta && blob) {
     const std::string fp = meta->value("fingerprint", "");
     std::string why;
@@ -755,7 +755,7 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
           fp, state_fingerprint(c));
     } else if (!s.comparison->restore_state(*blob, why)) {
       spdlog::error("checkpoint: cannot be restored ({}); the estimators start afresh", why);
-      s.comparison = std::make_unique<Comparison>(c, s.observatory, outputs);
+      s.comparison = std::make_unique<Comparison>(c.instrument, c.comparison, s.observatory, outputs);
     } else {
       s.counters.restored = true;
       s.last_frame_time = meta->value("last_frame_ns", TimeNs{0});

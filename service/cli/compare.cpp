@@ -90,7 +90,7 @@ struct RunStats {
 // One pass over the raw file through a Comparison. nullopt (reported) when the file cannot be read.
 std::optional<ComparisonResult> run_pass(const Config& config, const std::string& raw, const Reference& ref,
                                          bool report_bad_lines, RunStats& stats) {
-  Comparison comparison(config, ref.code);
+  Comparison comparison(config.instrument, config.comparison, ref.code);
   const auto take_estimates = [&] {
     while (auto e = comparison.pop_offset_drift())
       stats.estimates.push_back(estimate_row(config.instrument.name, *e));

@@ -234,8 +234,8 @@ void apply(Comparison& c, const Input& in) {
   }
 }
 
-Config campaign_config() {
-  Config cfg;
+test::ScienceConfig campaign_config() {
+  test::ScienceConfig cfg;
   cfg.instrument = test::paper_instrument();
   cfg.instrument.tilt.smoothing_s = 300;
   cfg.simulator.temperature.mean_c = 5;
@@ -258,7 +258,7 @@ class Feed {
  public:
   TimeNs late_from = 0, late_to = 0, late_release = 0;
 
-  explicit Feed(const Config& cfg, std::vector<SyntheticStorm> storms = {})
+  explicit Feed(const test::ScienceConfig& cfg, std::vector<SyntheticStorm> storms = {})
       : simulator_(truth(cfg), cfg.simulator), field_(field_options(std::move(storms))), observatory_(3) {}
 
   // The inputs of hour h (in order from 0).
@@ -296,7 +296,7 @@ class Feed {
   }
 
  private:
-  static InstrumentConfig truth(const Config& cfg) {
+  static InstrumentConfig truth(const test::ScienceConfig& cfg) {
     InstrumentConfig t = cfg.instrument;
     for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
       t.sensor[i / 3].axis[i % 3].offset_drift_per_c += kDeltaOffset[i];
@@ -360,9 +360,10 @@ Fields result_fields(const Comparison& c) {
 }
 
 // Saves `b`, restores the blob into a fresh object that replaces it; the fresh object saves the same bytes.
-void checkpoint(const Config& cfg, std::unique_ptr<Comparison>& b, std::size_t* blob_size = nullptr) {
+void checkpoint(const test::ScienceConfig& cfg, std::unique_ptr<Comparison>& b,
+                std::size_t* blob_size = nullptr) {
   const std::string blob = b->save_state();
-  auto c = std::make_unique<Comparison>(cfg, "SPT", kAllOutputs);
+  auto c = std::make_unique<Comparison>(cfg.instrument, cfg.comparison, "SPT", kAllOutputs);
   std::string error;
   ASSERT_TRUE(c->restore_state(blob, error)) << error;
   EXPECT_TRUE(error.empty());
@@ -372,7 +373,7 @@ void checkpoint(const Config& cfg, std::unique_ptr<Comparison>& b, std::size_t* 
 }
 
 TEST(ComparisonState, ACampaignRestoredFromCheckpointsAgainAndAgainGivesTheSameOutputsToTheBit) {
-  const Config cfg = campaign_config();
+  const test::ScienceConfig cfg = campaign_config();
   constexpr int kDays = 5;
   const TimeNs storm_onset = kStart + 54 * kHour;
   Feed feed(cfg, {{.onset = storm_onset, .sc_amplitude_nt = 25, .delta_h_min_nt = -160}});
@@ -380,8 +381,8 @@ TEST(ComparisonState, ACampaignRestoredFromCheckpointsAgainAndAgainGivesTheSameO
   feed.late_to = kStart + 37 * kHour;
   feed.late_release = kStart + 47 * kHour;
 
-  Comparison a(cfg, "SPT", kAllOutputs);
-  auto b = std::make_unique<Comparison>(cfg, "SPT", kAllOutputs);
+  Comparison a(cfg.instrument, cfg.comparison, "SPT", kAllOutputs);
+  auto b = std::make_unique<Comparison>(cfg.instrument, cfg.comparison, "SPT", kAllOutputs);
   // Checkpoints at chosen moments (data time), and every 3 h 17 min 29 s besides.
   std::vector<TimeNs> saves{
       kStart + 20 * kMinute + 17 * kNsPerSecond,               // warm-up: the first minutes, no baseline yet
@@ -497,7 +498,7 @@ class DamagedCheckpoint : public ::testing::Test {
     EXPECT_NE(error.find(why), std::string::npos) << what << ": " << error;
     EXPECT_EQ(cmp_.save_state(), blob_) << what;
   }
-  Config cfg_ = campaign_config();
+  test::ScienceConfig cfg_ = campaign_config();
   Feed feed_{cfg_};
   Comparison cmp_{cfg_, "SPT", kAllOutputs};
   std::string blob_;
@@ -547,16 +548,16 @@ TEST_F(DamagedCheckpoint, TruncatedCorruptForeignOrOtherVersionBlobsAreRefusedAn
   expect_refused(with_header(blob_, longer, longer.size()), "not read to its end", "a payload too long");
 
   // A checkpoint of another configuration (a narrower clock-offset lag range): it does not fit.
-  Config other_cfg = cfg_;
+  test::ScienceConfig other_cfg = cfg_;
   other_cfg.comparison.clock_max_lag_min = 10;
-  Comparison other(other_cfg, "SPT", kAllOutputs);
+  Comparison other(other_cfg.instrument, other_cfg.comparison, "SPT", kAllOutputs);
   Feed other_feed(other_cfg);
   for (const Input& in : other_feed.hour(0))
     apply(other, in);
   expect_refused(other.save_state(), "does not fit this configuration", "another configuration");
 
   // After all that the object goes on as one restored from the good blob does.
-  Comparison restored(cfg_, "SPT", kAllOutputs);
+  Comparison restored(cfg_.instrument, cfg_.comparison, "SPT", kAllOutputs);
   std::string error;
   ASSERT_TRUE(restored.restore_state(blob_, error)) << error;
   for (const Input& in : feed_.hour(6)) {
@@ -575,9 +576,9 @@ TEST_F(DamagedCheckpoint, TruncatedCorruptForeignOrOtherVersionBlobsAreRefusedAn
 // The figures of docs/comparison.md ("Checkpoints"): a 14-day state (the regression's window full)
 // with the live service's streams on and references 90 minutes late.
 TEST(ComparisonState, FourteenDayStateSizeAndTimes) {
-  const Config cfg = campaign_config();
+  const test::ScienceConfig cfg = campaign_config();
   Feed feed(cfg);
-  Comparison cmp(cfg, "SPT", kAllOutputs);
+  Comparison cmp(cfg.instrument, cfg.comparison, "SPT", kAllOutputs);
   Fields f;
   std::array<std::size_t, 5> counts{};
   for (int h = 0; h < 14 * 24; ++h) {
@@ -592,7 +593,7 @@ TEST(ComparisonState, FourteenDayStateSizeAndTimes) {
     const auto t0 = Clock::now();
     blob = cmp.save_state();
     const auto t1 = Clock::now();
-    Comparison restored(cfg, "SPT", kAllOutputs);
+    Comparison restored(cfg.instrument, cfg.comparison, "SPT", kAllOutputs);
     std::string error;
     const auto t2 = Clock::now();
     ASSERT_TRUE(restored.restore_state(blob, error)) << error;

@@ -50,8 +50,8 @@ double interpolate(const std::vector<std::array<double, 3>>& v, std::size_t c, d
   return p1 + 0.5 * f * (p2 - p0 + f * (2 * p0 - 5 * p1 + 4 * p2 - p3 + f * (3 * (p1 - p2) + p3 - p0)));
 }
 
-Config calibration_config(const Campaign& c) {
-  Config cfg;
+test::ScienceConfig calibration_config(const Campaign& c) {
+  test::ScienceConfig cfg;
   cfg.instrument = test::paper_instrument();
   cfg.instrument.tilt.smoothing_s = 300;
   cfg.simulator.temperature.mean_c = c.temperature_mean_c;
@@ -63,7 +63,7 @@ Config calibration_config(const Campaign& c) {
 // Runs the campaign through a Comparison; the observatory's minutes are pushed as the filter releases them.
 ComparisonResult run(const Campaign& c, Comparison* out_comparison = nullptr,
                      ComparisonOutputs outputs = {}) {
-  const Config cfg = calibration_config(c);
+  const test::ScienceConfig cfg = calibration_config(c);
   InstrumentConfig truth = cfg.instrument;
   for (int i = 0; i < kAxisCount; ++i)
     truth.sensor[static_cast<std::size_t>(i / 3)].axis[static_cast<std::size_t>(i % 3)].offset_drift_per_c +=
@@ -79,7 +79,7 @@ ComparisonResult run(const Campaign& c, Comparison* out_comparison = nullptr,
   fo.seed = 7;
   SyntheticField field(fo);
   MinuteFilter observatory(3);
-  Comparison local(cfg, "SPT", outputs);
+  Comparison local(cfg.instrument, cfg.comparison, "SPT", outputs);
   Comparison& cmp = out_comparison ? *out_comparison : local;
   const TimeNs offset = static_cast<TimeNs>(std::llround(c.clock_offset_s * 1e9));
   const int hours = c.minutes.empty() ? c.days * 24 : static_cast<int>(c.minutes.size() / 60);
@@ -248,9 +248,9 @@ TEST(Comparison, StreamsComeOutInTimeOrderAndHeldMemoryIsBoundedByTheHorizon) {
   Campaign c;
   c.days = 2;
   c.comparison.horizon_s = 2 * 3600;
-  const Config cfg = calibration_config(c);
+  const test::ScienceConfig cfg = calibration_config(c);
   ComparisonOutputs outputs{.samples = true, .minutes = true, .comparisons = true};
-  Comparison cmp(cfg, "SPT", outputs);
+  Comparison cmp(cfg.instrument, cfg.comparison, "SPT", outputs);
   // Drive by hand: the observatory's minutes arrive 90 minutes late.
   Simulator simulator(cfg.instrument, cfg.simulator);
   SyntheticField field({});

@@ -66,4 +66,11 @@ inline InstrumentConfig paper_instrument() {
   return c;
 }
 
+// What a fusion test configures: the science parts of the loader's Config (service/config.hpp).
+struct ScienceConfig {
+  InstrumentConfig instrument;
+  SimulatorConfig simulator;
+  ComparisonConfig comparison;
+};
+
 }  // namespace moura::test

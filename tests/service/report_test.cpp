@@ -102,7 +102,7 @@ void build_store(const std::string& path) {
   MinuteFilter observatory(3);
   ComparisonOutputs outputs;
   outputs.minutes = outputs.comparisons = true;
-  Comparison cmp(cfg, kObservatory, outputs);
+  Comparison cmp(cfg.instrument, cfg.comparison, kObservatory, outputs);
   const std::array<double, 3> crustal{12, -7, 25};
 
   const auto put_reference = [&](const MinuteValue& m) {

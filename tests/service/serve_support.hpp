@@ -194,7 +194,7 @@ inline std::map<TimeNs, MinuteRow> replay_minutes(const Config& config,
                                                   const std::vector<std::string>& lines) {
   ComparisonOutputs outputs{
       .samples = false, .minutes = true, .comparisons = false, .offset_drift = false, .storms = false};
-  Comparison c(config, config.station.reference.observatory, outputs);
+  Comparison c(config.instrument, config.comparison, config.station.reference.observatory, outputs);
   std::map<TimeNs, MinuteRow> out;
   const auto drain = [&] {
     while (auto m = c.pop_minute())
