@@ -335,7 +335,7 @@ Config station_config(const fs::path& dir, int domain, const std::string& base_u
   st.reference.attempts = 2;
   st.reference.backoff_initial_s = 0.1;
   st.reference.backoff_max_s = 1;
-  st.reference.total_timeout_s = 5;
+  st.reference.http.total_timeout_s = 5;
   return c;
 }
 
@@ -477,7 +477,7 @@ ServeLatency run_serve_latency(int domain, double rate_hz, int seconds, int warm
   ReferenceServer ref(c.simulator.field, 1, system_ns());
   InstrumentServer instrument;
   c.station.reference.base_url = ref.base_url();
-  c.station.input.kind = "tcp";
+  c.station.input.kind = InputKind::tcp;
   c.station.input.host = "127.0.0.1";
   c.station.input.port = instrument.port();
 
@@ -600,8 +600,8 @@ WeekResult run_week(int domain, double speed, int days) {
   const fs::path dir = fresh_dir("week");
   constexpr TimeNs kStart = 1361404800LL * kNsPerSecond;  // 2013-02-21T00:00:00Z
   Config c = station_config(dir, domain, "");
-  c.station.input.kind = "simulator";
-  c.station.input.start = "2013-02-21T00:00:00Z";
+  c.station.input.kind = InputKind::simulator;
+  c.station.input.start = parse_iso8601("2013-02-21T00:00:00Z");
   c.station.input.speed = speed;
   c.simulator.rate_hz = 1;
   c.station.health_interval_s = 1;

@@ -1,6 +1,8 @@
-// The MOURA instrument's parameters (paper Sections 2–3, DESIGN.md §4) and the simulator's settings, as
-// plain value types. One loader (service/config.hpp) fills them from TOML and validates them; fusion/
-// only reads them. Axis order everywhere: X1 Y1 Z1 X2 Y2 Z2 (index = 3 * sensor + component).
+// The MOURA instrument's parameters (paper Sections 2–3, DESIGN.md §4), the simulator's settings and
+// the comparison's, as plain value types: the science configuration, all that fusion/ takes. One loader
+// (service/config.hpp) fills them from TOML and validates them; fusion/ only reads them. The station's
+// settings (DDS, store, reference, input, report) are the service's: service/station_config.hpp.
+// Axis order everywhere: X1 Y1 Z1 X2 Y2 Z2 (index = 3 * sensor + component).
 #pragma once
 
 #include <array>
@@ -185,96 +187,6 @@ struct ComparisonConfig {
   std::optional<double> storm_geomagnetic_latitude_deg;  // default: the dipole latitude from the data
 
   bool operator==(const ComparisonConfig&) const = default;
-};
-
-// DDS Security (docs/security.md): the participant's X.509 identity and its signed governance and
-// permissions. Paths are absolute once loaded (a relative one is taken from the config file's folder).
-struct DdsSecuritySettings {
-  bool enabled = false;
-  std::string identity_ca, identity_certificate, private_key;  // PEM
-  std::string permissions_ca;                                  // PEM
-  std::string governance, permissions;                         // S/MIME-signed XML (.p7s)
-  bool operator==(const DdsSecuritySettings&) const = default;
-};
-
-// The station's service (moura serve, monitor): plain values, validated by the loader.
-struct DdsSettings {
-  int domain_id = 0;
-  std::string config;     // Cyclone XML inline or a file:// URI; empty: loopback only (the default)
-  std::string partition;  // empty: the default partition; one per network of stations
-  // Seconds of CalibratedSample (of data time, at the frame rate) the writer keeps for a subscriber
-  // that has not acknowledged them: a stalled client or link that comes back within it loses nothing.
-  double sample_history_s = 30;
-  DdsSecuritySettings security;
-  bool operator==(const DdsSettings&) const = default;
-};
-
-struct StoreSettings {
-  std::string path = "var/moura.db";
-  double retention_days = 400;      // minutes, comparisons and the fetch log older than this are pruned
-  bool frame_samples = false;       // also keep frame-rate samples (large)
-  std::string raw_dir = "var/raw";  // the raw lines as received, a CSV v1 file a day; empty: not kept
-  double checkpoint_s = 600;        // the estimators' and detectors' state is stored this often (data time)
-  bool operator==(const StoreSettings&) const = default;
-};
-
-// The nightly report (issue: the nightly report): `[report]`.
-struct ReportSettings {
-  bool enabled = true;
-  std::string time_utc = "00:30";   // HH:MM, when the report of the day that ended is written
-  std::string dir = "var/reports";  // a folder per day: <dir>/YYYY-MM-DD/
-  int history_days = 30;            // the estimates' plot over this many days
-  bool operator==(const ReportSettings&) const = default;
-};
-
-struct ReferenceSettings {
-  std::string base_url = "https://imag-data.bgs.ac.uk/GIN_V1";
-  std::string api = "gin";  // gin (IAGA-2002) or hapi (CSV)
-  std::string observatory = "SPT";
-  std::string publication_state = "adj-or-rep";
-  std::string orientation = "Native";
-  double poll_s = 600;
-  int chunk_days = 1;
-  int attempts = 5;
-  double connect_timeout_s = 10, total_timeout_s = 120, stall_s = 30;
-  double backoff_initial_s = 2, backoff_max_s = 300;
-  int backfill_days = 30;
-  bool operator==(const ReferenceSettings&) const = default;
-};
-
-struct InputSettings {
-  std::string kind = "simulator";  // serial, tcp, file, follow, simulator
-  std::string path;                // serial device, file
-  std::string host;                // tcp
-  int port = 0;
-  int baud = 115200, data_bits = 8, stop_bits = 1;
-  std::string parity = "N";
-  bool rtscts = false;
-  double speed = 1;  // simulator: times real time
-  // simulator: the first frame's time; empty: now (the wall clock at start). A restart resumes after
-  // the last frame received.
-  std::string start;
-  bool operator==(const InputSettings&) const = default;
-};
-
-struct StationConfig {
-  std::string name = "MOURA-1";  // the DDS key of everything this station publishes
-  double health_interval_s = 5;  // wall seconds between Health samples
-  DdsSettings dds;
-  StoreSettings store;
-  ReferenceSettings reference;
-  InputSettings input;
-  ReportSettings report;
-  bool operator==(const StationConfig&) const = default;
-};
-
-struct Config {
-  InstrumentConfig instrument;
-  SimulatorConfig simulator;
-  ComparisonConfig comparison;
-  StationConfig station;
-
-  bool operator==(const Config&) const = default;
 };
 
 }  // namespace moura

@@ -19,6 +19,7 @@ struct HttpOptions {
   std::string user_agent = "moura";
   // When set and true, a transfer in progress is abandoned (a service that is stopping).
   const std::atomic<bool>* cancel = nullptr;
+  bool operator==(const HttpOptions&) const = default;
 };
 
 struct HttpResponse {

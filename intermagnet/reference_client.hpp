@@ -40,6 +40,7 @@ struct ClientConfig {
   double backoff_max_s = 300;
   double backoff_jitter = 0.5;  // each delay is drawn from [d·(1−jitter), d]
   HttpOptions http;
+  bool operator==(const ClientConfig&) const = default;
 };
 
 struct ReferenceMinute {

@@ -14,7 +14,14 @@
 
 namespace moura {
 
+namespace im = intermagnet;
+
 namespace {
+
+// `[report] time_utc`: HH:MM of a number of minutes after midnight.
+std::string format_time_of_day(int minutes) {
+  return fmt::format("{:02}:{:02}", minutes / 60, minutes % 60);
+}
 
 struct ConfigFailure {
   Error error;
@@ -128,6 +135,21 @@ class Section {
     for (std::string_view a : allowed)
       list += (list.empty() ? "" : ", ") + fmt::format("\"{}\"", a);
     fail(table_->get(key), key, fmt::format("\"{}\" is not one of {}", v, list));
+  }
+
+  // One of an enum's `values`, named in the file as to_string() names them (the enum's one name table,
+  // which to_toml prints with too).
+  template <class E, std::size_t N>
+  E choice(std::string_view key, const std::array<E, N>& values, E fallback) {
+    const toml::node* n = node(key);
+    if (!n) return fallback;
+    const std::string v = text(key);
+    for (E e : values)
+      if (v == to_string(e)) return e;
+    std::string list;
+    for (E e : values)
+      list += (list.empty() ? "" : ", ") + fmt::format("\"{}\"", to_string(e));
+    fail(n, key, fmt::format("\"{}\" is not one of {}", v, list));
   }
 
   TimeNs time(std::string_view key, TimeNs fallback) {
@@ -465,7 +487,7 @@ void read_comparison(Section& root, ComparisonConfig& out) {
 // rarely where its certificates are) and stored absolute, so that to_toml reads back equal from
 // anywhere. The files must exist when enabled: a typo is caught here, not as a participant that
 // silently never matches.
-void read_dds_security(Section& dds, DdsSecuritySettings& out) {
+void read_dds_security(Section& dds, dds::Security& out) {
   Section s = dds.section("security", false);
   out.enabled = s.boolean("enabled", false);
   const std::filesystem::path folder = std::filesystem::path(s.file()).parent_path();
@@ -506,7 +528,8 @@ void read_station(Section& root, StationConfig& out) {
 
   Section dds = root.section("dds", false);
   out.dds.domain_id = static_cast<int>(dds.integer("domain_id", d.dds.domain_id, 0, 232));
-  out.dds.config = dds.text("config", d.dds.config);
+  out.dds.config = dds.text("config", std::string());
+  if (out.dds.config.empty()) out.dds.config = dds::kLoopbackConfig;  // empty: loopback only
   out.dds.partition = dds.text("partition", d.dds.partition);
   out.dds.sample_history_s = dds.positive("sample_history_s", d.dds.sample_history_s);
   if (out.dds.sample_history_s < 1 || out.dds.sample_history_s > 3600)
@@ -528,15 +551,15 @@ void read_station(Section& root, StationConfig& out) {
 
   Section report = root.section("report", false);
   out.report.enabled = report.boolean("enabled", d.report.enabled);
-  out.report.time_utc = report.text("time_utc", d.report.time_utc);
   {
-    const std::string& t = out.report.time_utc;
+    const std::string t = report.text("time_utc", format_time_of_day(d.report.time_utc_min));
     const bool shape = t.size() == 5 && t[2] == ':' && std::isdigit(static_cast<unsigned char>(t[0])) &&
                        std::isdigit(static_cast<unsigned char>(t[1])) &&
                        std::isdigit(static_cast<unsigned char>(t[3])) &&
                        std::isdigit(static_cast<unsigned char>(t[4]));
     if (!shape || std::stoi(t.substr(0, 2)) > 23 || std::stoi(t.substr(3, 2)) > 59)
       report.fail(report.node("time_utc"), "time_utc", "must be HH:MM (UTC), 00:00 to 23:59");
+    out.report.time_utc_min = std::stoi(t.substr(0, 2)) * 60 + std::stoi(t.substr(3, 2));
   }
   out.report.dir = report.text("dir", d.report.dir);
   if (out.report.dir.empty()) report.fail(report.node("dir"), "dir", "must name a folder");
@@ -548,20 +571,22 @@ void read_station(Section& root, StationConfig& out) {
   out.reference.base_url = ref.text("base_url", dr.base_url);
   if (out.reference.base_url.rfind("https://", 0) != 0 && out.reference.base_url.rfind("http://", 0) != 0)
     ref.fail(ref.node("base_url"), "base_url", "must be an http:// or https:// URL");
-  out.reference.api = ref.choice("api", {"gin", "hapi"}, dr.api);
+  out.reference.api = ref.choice("api", std::array{im::Api::gin, im::Api::hapi}, dr.api);
   out.reference.observatory = ref.text("observatory", dr.observatory);
   if (out.reference.observatory.empty())
     ref.fail(ref.node("observatory"), "observatory", "must be an IAGA code");
-  out.reference.publication_state = ref.choice(
-      "publication_state", {"best-avail", "definitive", "quasi-def", "adjusted", "reported", "adj-or-rep"},
-      dr.publication_state);
+  out.reference.state = ref.choice("publication_state",
+                                   std::array{im::PublicationState::best_avail, im::PublicationState::definitive,
+                                              im::PublicationState::quasi_def, im::PublicationState::adjusted,
+                                              im::PublicationState::reported, im::PublicationState::adj_or_rep},
+                                   dr.state);
   out.reference.orientation = ref.choice("orientation", {"Native", "XYZF", "HDZF"}, dr.orientation);
   out.reference.poll_s = ref.positive("poll_s", dr.poll_s);
   out.reference.chunk_days = static_cast<int>(ref.integer("chunk_days", dr.chunk_days, 1, 366));
   out.reference.attempts = static_cast<int>(ref.integer("attempts", dr.attempts, 1, 20));
-  out.reference.connect_timeout_s = ref.positive("connect_timeout_s", dr.connect_timeout_s);
-  out.reference.total_timeout_s = ref.positive("total_timeout_s", dr.total_timeout_s);
-  out.reference.stall_s = ref.positive("stall_s", dr.stall_s);
+  out.reference.http.connect_timeout_s = ref.positive("connect_timeout_s", dr.http.connect_timeout_s);
+  out.reference.http.total_timeout_s = ref.positive("total_timeout_s", dr.http.total_timeout_s);
+  out.reference.http.stall_time_s = ref.positive("stall_s", dr.http.stall_time_s);
   out.reference.backoff_initial_s = ref.positive("backoff_initial_s", dr.backoff_initial_s);
   out.reference.backoff_max_s = ref.positive("backoff_max_s", dr.backoff_max_s);
   out.reference.backfill_days = static_cast<int>(ref.integer("backfill_days", dr.backfill_days, 0, 3660));
@@ -569,23 +594,26 @@ void read_station(Section& root, StationConfig& out) {
 
   Section in = root.section("input", false);
   const InputSettings& di = d.input;
-  out.input.kind = in.choice("kind", {"serial", "tcp", "file", "follow", "simulator"}, di.kind);
+  out.input.kind = in.choice("kind", kInputKinds, di.kind);
   out.input.path = in.text("path", di.path);
   out.input.host = in.text("host", di.host);
   out.input.port = static_cast<int>(in.integer("port", di.port, 0, 65535));
-  out.input.baud = static_cast<int>(in.integer("baud", di.baud, 1, 4'000'000));
-  out.input.data_bits = static_cast<int>(in.integer("data_bits", di.data_bits, 5, 8));
-  out.input.parity = in.choice("parity", {"N", "E", "O"}, di.parity);
-  out.input.stop_bits = static_cast<int>(in.integer("stop_bits", di.stop_bits, 1, 2));
-  out.input.rtscts = in.boolean("rtscts", di.rtscts);
+  input::SerialSettings& serial = out.input.serial;
+  serial.baud = static_cast<int>(in.integer("baud", di.serial.baud, 1, 4'000'000));
+  serial.data_bits = static_cast<int>(in.integer("data_bits", di.serial.data_bits, 5, 8));
+  serial.parity = in.choice("parity", {"N", "E", "O"}, std::string(1, di.serial.parity))[0];
+  serial.stop_bits = static_cast<int>(in.integer("stop_bits", di.serial.stop_bits, 1, 2));
+  serial.rtscts = in.boolean("rtscts", di.serial.rtscts);
   out.input.speed = in.positive("speed", di.speed);
-  out.input.start = in.text("start", di.start);
-  if (!out.input.start.empty() && !parse_iso8601(out.input.start))
-    in.fail(in.node("start"), "start", "must be an ISO 8601 time such as 2013-02-21T00:00:00Z");
-  const std::string& k = out.input.kind;
-  if ((k == "serial" || k == "file" || k == "follow") && out.input.path.empty())
-    in.fail(in.node("kind"), "path", "input kind '" + k + "' needs a path");
-  if (k == "tcp" && (out.input.host.empty() || out.input.port == 0))
+  if (const std::string start = in.text("start", std::string()); !start.empty()) {
+    out.input.start = parse_iso8601(start);
+    if (!out.input.start)
+      in.fail(in.node("start"), "start", "must be an ISO 8601 time such as 2013-02-21T00:00:00Z");
+  }
+  const InputKind k = out.input.kind;
+  if ((k == InputKind::serial || k == InputKind::file || k == InputKind::follow) && out.input.path.empty())
+    in.fail(in.node("kind"), "path", fmt::format("input kind '{}' needs a path", to_string(k)));
+  if (k == InputKind::tcp && (out.input.host.empty() || out.input.port == 0))
     in.fail(in.node("kind"), "host", "input kind 'tcp' needs host and port");
   in.finish();
 }
@@ -776,9 +804,9 @@ std::string to_toml(const Config& c) {
   root.insert("comparison", std::move(comparison));
   const StationConfig& st = c.station;
   root.insert("station", toml::table{{"name", st.name}, {"health_interval_s", st.health_interval_s}});
-  const DdsSecuritySettings& sec = st.dds.security;
+  const dds::Security& sec = st.dds.security;
   root.insert("dds", toml::table{{"domain_id", st.dds.domain_id},
-                                 {"config", st.dds.config},
+                                 {"config", st.dds.config == dds::kLoopbackConfig ? "" : st.dds.config},
                                  {"partition", st.dds.partition},
                                  {"sample_history_s", st.dds.sample_history_s},
                                  {"security", toml::table{{"enabled", sec.enabled},
@@ -794,36 +822,36 @@ std::string to_toml(const Config& c) {
                                    {"raw_dir", st.store.raw_dir},
                                    {"checkpoint_s", st.store.checkpoint_s}});
   root.insert("report", toml::table{{"enabled", st.report.enabled},
-                                    {"time_utc", st.report.time_utc},
+                                    {"time_utc", format_time_of_day(st.report.time_utc_min)},
                                     {"dir", st.report.dir},
                                     {"history_days", st.report.history_days}});
   const ReferenceSettings& r = st.reference;
   root.insert("reference", toml::table{{"base_url", r.base_url},
-                                       {"api", r.api},
+                                       {"api", std::string(to_string(r.api))},
                                        {"observatory", r.observatory},
-                                       {"publication_state", r.publication_state},
+                                       {"publication_state", std::string(to_string(r.state))},
                                        {"orientation", r.orientation},
                                        {"poll_s", r.poll_s},
                                        {"chunk_days", r.chunk_days},
                                        {"attempts", r.attempts},
-                                       {"connect_timeout_s", r.connect_timeout_s},
-                                       {"total_timeout_s", r.total_timeout_s},
-                                       {"stall_s", r.stall_s},
+                                       {"connect_timeout_s", r.http.connect_timeout_s},
+                                       {"total_timeout_s", r.http.total_timeout_s},
+                                       {"stall_s", r.http.stall_time_s},
                                        {"backoff_initial_s", r.backoff_initial_s},
                                        {"backoff_max_s", r.backoff_max_s},
                                        {"backfill_days", r.backfill_days}});
   const InputSettings& input = st.input;
-  root.insert("input", toml::table{{"kind", input.kind},
+  root.insert("input", toml::table{{"kind", std::string(to_string(input.kind))},
                                    {"path", input.path},
                                    {"host", input.host},
                                    {"port", input.port},
-                                   {"baud", input.baud},
-                                   {"data_bits", input.data_bits},
-                                   {"parity", input.parity},
-                                   {"stop_bits", input.stop_bits},
-                                   {"rtscts", input.rtscts},
+                                   {"baud", input.serial.baud},
+                                   {"data_bits", input.serial.data_bits},
+                                   {"parity", std::string(1, input.serial.parity)},
+                                   {"stop_bits", input.serial.stop_bits},
+                                   {"rtscts", input.serial.rtscts},
                                    {"speed", input.speed},
-                                   {"start", input.start}});
+                                   {"start", input.start ? format_iso8601(*input.start) : ""}});
   std::ostringstream out;
   out << root << '\n';
   return out.str();

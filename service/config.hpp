@@ -1,5 +1,6 @@
 // The one configuration loader of moura: TOML (toml++) into the plain value types of
-// fusion/instrument_config.hpp, validated here and nowhere else. Every error names the file, line,
+// fusion/instrument_config.hpp (the science) and service/station_config.hpp (the station), validated
+// and parsed here and nowhere else. Every error names the file, line,
 // column and dotted key, and the reason; a key the schema does not know is an error (a typo never
 // falls back to a default). The schema is docs/config.md; later issues add their sections here.
 #pragma once
@@ -10,8 +11,19 @@
 
 #include "core/error.hpp"
 #include "fusion/instrument_config.hpp"
+#include "service/station_config.hpp"
 
 namespace moura {
+
+// The whole file: the science (what fusion/ takes) and the station's settings.
+struct Config {
+  InstrumentConfig instrument;
+  SimulatorConfig simulator;
+  ComparisonConfig comparison;
+  StationConfig station;
+
+  bool operator==(const Config&) const = default;
+};
 
 struct ConfigResult {
   std::optional<Error> error;

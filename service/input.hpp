@@ -47,6 +47,7 @@ struct SerialSettings {
   char parity = 'N';    // N, E, O
   int stop_bits = 1;    // 1, 2
   bool rtscts = false;  // hardware flow control
+  bool operator==(const SerialSettings&) const = default;
 };
 // A serial device (or any tty) in raw mode with the given settings; reopened if it goes away.
 std::unique_ptr<LineSource> serial_port(const std::string& device, const SerialSettings& settings);

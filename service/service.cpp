@@ -71,43 +71,24 @@ std::pair<std::string, std::string> count_name(std::size_t j) {
   return {"frame", kDrops[j - kAxisCount * kAxisReasonCount]};
 }
 
-im::ClientConfig client_config(const ReferenceSettings& r) {
-  im::ClientConfig c;
-  c.base_url = r.base_url;
-  c.api = im::api_from_string(r.api).value_or(im::Api::gin);
-  c.observatory = r.observatory;
-  c.state = im::publication_state_from_string(r.publication_state).value_or(im::PublicationState::adj_or_rep);
-  c.orientation = r.orientation;
-  c.chunk_days = r.chunk_days;
-  c.attempts = r.attempts;
-  c.backoff_initial_s = r.backoff_initial_s;
-  c.backoff_max_s = r.backoff_max_s;
-  c.http.connect_timeout_s = r.connect_timeout_s;
-  c.http.total_timeout_s = r.total_timeout_s;
-  c.http.stall_time_s = r.stall_s;
-  // Plain http:// (a server on loopback in tests and the demo) has no certificate to verify;
-  // https:// is always verified.
-  return c;
-}
-
 std::unique_ptr<input::LineSource> open_input(const InputSettings& in, std::string& error) {
-  if (in.kind == "file") return input::open_file(in.path);
-  if (in.kind == "follow") return input::follow_file(in.path, true);
-  if (in.kind == "tcp") return input::tcp_client(in.host, in.port);
-  if (in.kind == "serial") {
-    input::SerialSettings s;
-    s.baud = in.baud;
-    s.data_bits = in.data_bits;
-    s.parity = in.parity.empty() ? 'N' : in.parity[0];
-    s.stop_bits = in.stop_bits;
-    s.rtscts = in.rtscts;
-    if (std::string why = input::check_serial_settings(s); !why.empty()) {
-      error = "[input] " + why;
-      return nullptr;
-    }
-    return input::serial_port(in.path, s);
+  switch (in.kind) {
+    case InputKind::file:
+      return input::open_file(in.path);
+    case InputKind::follow:
+      return input::follow_file(in.path, true);
+    case InputKind::tcp:
+      return input::tcp_client(in.host, in.port);
+    case InputKind::serial:
+      if (std::string why = input::check_serial_settings(in.serial); !why.empty()) {
+        error = "[input] " + why;
+        return nullptr;
+      }
+      return input::serial_port(in.path, in.serial);
+    case InputKind::simulator:
+      break;
   }
-  error = "[input] kind '" + in.kind + "' is not an instrument input";
+  error = fmt::format("[input] kind '{}' is not an instrument input", to_string(in.kind));
   return nullptr;
 }
 
@@ -121,6 +102,8 @@ char* text(std::string&&) = delete;
 }  // namespace
 
 std::string state_fingerprint(const Config& config) {
+  // The effective TOML of a default configuration with only these set: the value of earlier versions,
+  // so that a station upgraded in place keeps its checkpoint.
   Config c;
   c.instrument = config.instrument;
   c.comparison = config.comparison;
@@ -520,8 +503,7 @@ struct Service::Impl {
     if (!rs.enabled || report_running) return;
     const TimeNs t = clock.now();
     const std::int64_t day = floor_div(t, kNsPerDay);
-    const TimeNs at = (std::stoll(rs.time_utc.substr(0, 2)) * 60 + std::stoll(rs.time_utc.substr(3, 2))) *
-                      60 * kNsPerSecond;
+    const TimeNs at = TimeNs{rs.time_utc_min} * 60 * kNsPerSecond;
     const std::int64_t due = t - day * kNsPerDay >= at ? day - 1 : day - 2;  // the latest day due
     // A station's first start: its first report is of the day it started (not of days before it ran).
     if (next_report_day == INT64_MIN) next_report_day = day;
@@ -649,7 +631,7 @@ struct Service::Impl {
         rs = reference_settings;
         reference_changed = false;
       }
-      im::ClientConfig cc = client_config(rs);
+      im::ClientConfig cc = rs;
       cc.http.cancel = &stopping;
       // Back-off delays are the server's time, not the simulation's: wall seconds.
       im::ReferenceClient client(cc, [this](double s) { wait_wall(s); });
@@ -789,7 +771,7 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
   if (s.replay_from && s.replay_from->file.empty()) s.replay_from->offset = 0;
 
   // DDS.
-  s.participant = dds::Participant::create(dds::to_dds_config(c.station.dds), error);
+  s.participant = dds::Participant::create(c.station.dds, error);
   if (!s.participant) return nullptr;
   const auto make = [&](const char* name, std::unique_ptr<dds::Writer>& w, int history = 0) {
     w = std::make_unique<dds::Writer>(*s.participant, *dds::find_topic(name), error, history);
@@ -808,14 +790,14 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
   // The input. The simulator resumes after the last frame it made; file inputs after the lines
   // already taken.
   const InputSettings& in = c.station.input;
-  if (in.kind == "simulator") {
+  if (in.kind == InputKind::simulator) {
     const double step_s = 1 / c.simulator.rate_hz;
     TimeNs first;
     std::uint32_t next_seq = s.have_frame ? s.last_seq + 1 : 0;
     if (s.have_frame)
       first = s.last_frame_time + static_cast<TimeNs>(std::llround(step_s * 1e9));
-    else if (!in.start.empty())
-      first = *parse_iso8601(in.start);
+    else if (in.start)
+      first = *in.start;
     else
       first = ServiceClock().now();
     if (s.journal && s.replay_from) {
@@ -834,13 +816,13 @@ std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& er
           why);
       if (last > 0) first = last + static_cast<TimeNs>(std::llround(step_s * 1e9));
     }
-    s.clock = in.speed == 1 && in.start.empty() ? ServiceClock() : ServiceClock(first, in.speed);
+    s.clock = in.speed == 1 && !in.start ? ServiceClock() : ServiceClock(first, in.speed);
     s.source = std::make_unique<SimulatorSource>(s.o.simulator_truth.value_or(c.instrument), c.simulator,
                                                  first, s.clock, next_seq);
   } else {
     s.source = open_input(in, error);
     if (!s.source) return nullptr;
-    s.file_input = in.kind == "file" || in.kind == "follow";
+    s.file_input = in.kind == InputKind::file || in.kind == InputKind::follow;
     if (s.file_input) s.skip_input_lines = s.input_lines;
     s.input_lines = 0;
   }

@@ -23,8 +23,8 @@
 #include <string>
 #include <vector>
 
-#include "fusion/instrument_config.hpp"
 #include "service/clock.hpp"
+#include "service/config.hpp"
 
 namespace moura {
 

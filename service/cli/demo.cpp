@@ -204,8 +204,8 @@ int run_demo(const DemoOptions& o) {
   st.store.path = (dir / "moura.db").string();
   st.store.raw_dir = (dir / "raw").string();
   st.report.dir = (dir / "reports").string();
-  st.input.kind = "simulator";
-  st.input.start = format_iso8601(start);
+  st.input.kind = InputKind::simulator;
+  st.input.start = start;
   st.input.speed = o.days * 86400 / o.seconds;
   st.dds.domain_id = o.domain;
   st.health_interval_s = 1;
@@ -224,7 +224,7 @@ int run_demo(const DemoOptions& o) {
                      synthetic_iaga(sim.field, code, req->first_day, req->days, published)};
   });
   st.reference.base_url = server.base_url() + "/GIN_V1";
-  st.reference.api = "gin";
+  st.reference.api = intermagnet::Api::gin;
   st.reference.poll_s = 600;
   st.reference.backfill_days = 1;
   st.reference.attempts = 3;

@@ -130,7 +130,7 @@ int run_monitor(const MonitorOptions& o) {
       fmt::print(stderr, "{}\n", r.error->to_string());
       return kBadInput;
     }
-    cfg = dds::to_dds_config(station.station.dds);
+    cfg = station.station.dds;
   }
   // Options given on the command line win over the config's.
   if (o.domain_given || o.config_file.empty()) cfg.domain_id = o.domain;

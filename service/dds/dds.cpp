@@ -8,7 +8,7 @@
 #include <dds/security/dds_security_api_defs.h>
 #include <fmt/format.h>
 
-#include "fusion/instrument_config.hpp"
+#include "service/config.hpp"
 
 namespace moura::dds {
 
@@ -73,19 +73,9 @@ dds_qos_t* make_qos(const TopicSpec& spec, int history) {
   return q;
 }
 
-DdsConfig to_dds_config(const DdsSettings& settings) {
-  DdsConfig c;
-  c.domain_id = settings.domain_id;
-  if (!settings.config.empty()) c.config = settings.config;
-  c.partition = settings.partition;
-  const DdsSecuritySettings& s = settings.security;
-  c.security = Security{s.enabled,        s.identity_ca, s.identity_certificate, s.private_key,
-                        s.permissions_ca, s.governance,  s.permissions};
-  return c;
-}
-
 int sample_history(const Config& c) {
-  const double rate = c.station.input.kind == "simulator" ? c.simulator.rate_hz : kInstrumentMaxRateHz;
+  const double rate =
+      c.station.input.kind == InputKind::simulator ? c.simulator.rate_hz : kInstrumentMaxRateHz;
   const double depth = std::ceil(c.station.dds.sample_history_s * rate);
   return static_cast<int>(std::clamp<double>(depth, kMinSampleHistory, kMaxSampleHistory));
 }

@@ -221,7 +221,7 @@ TEST(Config, StationSectionsDefaultToLoopbackAndRoundTrip) {
   EXPECT_EQ(c.station.name, "MOURA-1");
   EXPECT_TRUE(c.station.dds.config.empty()) << "empty means the loopback default";
   EXPECT_EQ(c.station.reference.observatory, "SPT");
-  EXPECT_EQ(c.station.input.kind, "simulator");
+  EXPECT_EQ(c.station.input.kind, InputKind::simulator);
   const std::string text =
       test::read_all(kQm) +
       "[station]\nname = \"TOLEDO\"\n[dds]\ndomain_id = 7\npartition = \"iberia\"\nsample_history_s = 120\n"
@@ -237,8 +237,8 @@ TEST(Config, StationSectionsDefaultToLoopbackAndRoundTrip) {
   EXPECT_EQ(s.station.dds.sample_history_s, 120.0);
   EXPECT_EQ(c.station.dds.sample_history_s, 30.0) << "the default";
   EXPECT_EQ(s.station.store.retention_days, 90.0);
-  EXPECT_EQ(s.station.reference.api, "hapi");
-  EXPECT_EQ(s.station.input.baud, 9600);
+  EXPECT_EQ(s.station.reference.api, intermagnet::Api::hapi);
+  EXPECT_EQ(s.station.input.serial.baud, 9600);
   Config again;
   ASSERT_TRUE(parse_config(to_toml(s), "effective.toml", again));
   EXPECT_TRUE(again == s);

@@ -376,13 +376,10 @@ Config station_config(const fs::path& dir, const Pki& pki, bool secure) {
   st.report.dir = (dir / "reports").string();
   st.dds.domain_id = secure_domain();
   if (secure) {
-    const dds::Security s = pki.security("station");
-    st.dds.security = DdsSecuritySettings{true,          s.identity_ca,    s.identity_certificate,
-                                          s.private_key, s.permissions_ca, s.governance,
-                                          s.permissions};
+    st.dds.security = pki.security("station");
   }
-  st.input.kind = "simulator";
-  st.input.start = "2013-02-21T00:00:00Z";
+  st.input.kind = InputKind::simulator;
+  st.input.start = parse_iso8601("2013-02-21T00:00:00Z");
   st.input.speed = 20;
   st.reference.base_url = "http://127.0.0.1:9/GIN_V1";
   st.reference.attempts = 1;
@@ -506,14 +503,14 @@ governance = "certs/gov.p7s"
 permissions = "certs/me.p7s"
 )",
                             name);
-  const DdsSecuritySettings& s = c.station.dds.security;
+  const dds::Security& s = c.station.dds.security;
   EXPECT_TRUE(s.enabled);
   EXPECT_EQ(s.identity_ca, (dir / "etc" / "certs" / "ca.pem").string());
   EXPECT_EQ(s.private_key, (dir / "etc" / "certs" / "me.key").string());
   EXPECT_EQ(s.permissions, (dir / "etc" / "certs" / "me.p7s").string());
   // Read back from anywhere (the paths are absolute now) and equal.
   EXPECT_EQ(parse_ok(to_toml(c), "elsewhere/x.toml"), c);
-  const dds::DdsConfig d = dds::to_dds_config(c.station.dds);
+  const dds::DdsConfig& d = c.station.dds;
   EXPECT_TRUE(d.security.enabled);
   EXPECT_EQ(d.security.governance, s.governance);
   EXPECT_EQ(d.config, dds::kLoopbackConfig);

@@ -229,7 +229,7 @@ std::int32_t history_depth(dds_entity_t e) {
 // depth) and the ceiling; the writer gets it, and moura's readers keep their own 6000.
 TEST(Dds, CalibratedSampleHistoriesAreSizedInSecondsOfFrames) {
   Config c;
-  c.station.input.kind = "simulator";
+  c.station.input.kind = InputKind::simulator;
   c.simulator.rate_hz = 100;
   c.station.dds.sample_history_s = 30;
   EXPECT_EQ(dds::sample_history(c), 3000);
@@ -238,7 +238,7 @@ TEST(Dds, CalibratedSampleHistoriesAreSizedInSecondsOfFrames) {
   c.simulator.rate_hz = 1000;
   c.station.dds.sample_history_s = 3600;
   EXPECT_EQ(dds::sample_history(c), dds::kMaxSampleHistory);
-  c.station.input.kind = "serial";
+  c.station.input.kind = InputKind::serial;
   c.station.dds.sample_history_s = 60;
   EXPECT_EQ(dds::sample_history(c), 6000) << "the instrument's inputs are sized for 100 Hz";
 

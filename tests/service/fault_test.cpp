@@ -392,9 +392,9 @@ TEST(Fault, InstrumentClockStepsBackAndForward) {
   text += frames(sim, st.config, back_to, 1800);
   text += frames(sim, st.config, forward_to, 3600);
   write_all(dir / "frames.csv", text);
-  st.config.station.input.kind = "file";
+  st.config.station.input.kind = InputKind::file;
   st.config.station.input.path = (dir / "frames.csv").string();
-  st.config.station.input.start = "";
+  st.config.station.input.start = std::nullopt;
   st.write();
 
   Background serve(st.serve_args(), dir / "out", dir / "err");
@@ -481,10 +481,10 @@ TEST(Fault, InstrumentLinkDropsAndReturns) {
   TempDir dir;
   Station st(dir, 1, "http://127.0.0.1:9/GIN_V1");
   TcpInstrument instrument;
-  st.config.station.input.kind = "tcp";
+  st.config.station.input.kind = InputKind::tcp;
   st.config.station.input.host = "127.0.0.1";
   st.config.station.input.port = instrument.port();
-  st.config.station.input.start = "";
+  st.config.station.input.start = std::nullopt;
   st.config.station.health_interval_s = 0.3;
   st.write();
   auto p = participant();

@@ -371,7 +371,7 @@ TEST(Load, ThirtyDayBacklogInUnderAMinute) {
   ReferenceServer ref(st.config.simulator.field, speed);
   st.config.station.reference.base_url = ref.base_url();
   st.config.station.reference.backfill_days = 30;
-  st.config.station.reference.total_timeout_s = 30;
+  st.config.station.reference.http.total_timeout_s = 30;
   st.write();
   // The server an hour ahead of the station: the 30 days before the start are all published.
   ref.restart_clock(kStart + 3600 * kNsPerSecond);

@@ -96,8 +96,8 @@ struct Station {
     st.store.checkpoint_s = 600;
     st.report.dir = (dir / "reports").string();
     st.dds.domain_id = test_domain_id();
-    st.input.kind = "simulator";
-    st.input.start = "2013-02-21T00:00:00Z";
+    st.input.kind = InputKind::simulator;
+    st.input.start = parse_iso8601("2013-02-21T00:00:00Z");
     st.input.speed = speed;
     st.reference.base_url = base_url;
     st.reference.poll_s = 600;
@@ -105,8 +105,8 @@ struct Station {
     st.reference.attempts = 2;
     st.reference.backoff_initial_s = 0.1;
     st.reference.backoff_max_s = 0.2;
-    st.reference.stall_s = 1;
-    st.reference.total_timeout_s = 5;
+    st.reference.http.stall_time_s = 1;
+    st.reference.http.total_timeout_s = 5;
     write();
   }
   void write() {

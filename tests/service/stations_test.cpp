@@ -34,7 +34,7 @@ std::filesystem::path station_config(const TempDir& dir, const std::string& name
   st.report.enabled = false;
   st.reference.base_url = "http://127.0.0.1:9/GIN_V1";  // nothing listens: no reference, quickly
   st.reference.attempts = 1;
-  st.input.kind = "simulator";
+  st.input.kind = InputKind::simulator;
   st.input.speed = 10;
   const auto file = dir / (name + ".toml");
   test::write_all(file, to_toml(c));

@@ -1,0 +1,89 @@
+// The station's settings (moura serve, monitor, demo): everything in the config file that is not the
+// instrument's science (fusion/instrument_config.hpp). One type per setting: the DDS participant's
+// and the reference client's own settings types are held here, not copied into them. Values are as
+// validated and parsed by the loader (service/config.hpp): enums and times, never strings read again.
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+#include <string_view>
+
+#include "core/time.hpp"
+#include "intermagnet/reference_client.hpp"
+#include "service/dds/dds_config.hpp"
+#include "service/input.hpp"
+
+namespace moura {
+
+struct StoreSettings {
+  std::string path = "var/moura.db";
+  double retention_days = 400;      // minutes, comparisons and the fetch log older than this are pruned
+  bool frame_samples = false;       // also keep frame-rate samples (large)
+  std::string raw_dir = "var/raw";  // the raw lines as received, a CSV v1 file a day; empty: not kept
+  double checkpoint_s = 600;        // the estimators' and detectors' state is stored this often (data time)
+  bool operator==(const StoreSettings&) const = default;
+};
+
+// The nightly report (issue: the nightly report): `[report]`.
+struct ReportSettings {
+  bool enabled = true;
+  int time_utc_min = 30;            // `time_utc` (HH:MM) as minutes after midnight UTC: when the
+                                    // report of the day that ended is written
+  std::string dir = "var/reports";  // a folder per day: <dir>/YYYY-MM-DD/
+  int history_days = 30;            // the estimates' plot over this many days
+  bool operator==(const ReportSettings&) const = default;
+};
+
+// `[reference]`: the INTERMAGNET client's own settings, and how the service polls with it.
+struct ReferenceSettings : intermagnet::ClientConfig {
+  double poll_s = 600;     // a day is fetched again at most this often
+  int backfill_days = 30;  // how far back gaps are filled
+  bool operator==(const ReferenceSettings&) const = default;
+};
+
+enum class InputKind { serial, tcp, file, follow, simulator };
+inline constexpr std::array kInputKinds{InputKind::serial, InputKind::tcp, InputKind::file, InputKind::follow,
+                                        InputKind::simulator};
+// The names of the config file (`[input] kind`), read and printed by the loader.
+inline std::string_view to_string(InputKind k) {
+  switch (k) {
+    case InputKind::serial:
+      return "serial";
+    case InputKind::tcp:
+      return "tcp";
+    case InputKind::file:
+      return "file";
+    case InputKind::follow:
+      return "follow";
+    case InputKind::simulator:
+      break;
+  }
+  return "simulator";
+}
+
+struct InputSettings {
+  InputKind kind = InputKind::simulator;
+  std::string path;  // serial device, file
+  std::string host;  // tcp
+  int port = 0;
+  input::SerialSettings serial;  // serial: baud, data bits, parity (N, E, O), stop bits, flow control
+  double speed = 1;              // simulator: times real time
+  // simulator: the first frame's time; none: now (the wall clock at start). A restart resumes after
+  // the last frame received.
+  std::optional<TimeNs> start;
+  bool operator==(const InputSettings&) const = default;
+};
+
+struct StationConfig {
+  std::string name = "MOURA-1";  // the DDS key of everything this station publishes
+  double health_interval_s = 5;  // wall seconds between Health samples
+  dds::DdsConfig dds;
+  StoreSettings store;
+  ReferenceSettings reference;
+  InputSettings input;
+  ReportSettings report;
+  bool operator==(const StationConfig&) const = default;
+};
+
+}  // namespace moura
