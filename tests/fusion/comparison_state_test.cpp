@@ -500,7 +500,7 @@ class DamagedCheckpoint : public ::testing::Test {
   }
   test::ScienceConfig cfg_ = campaign_config();
   Feed feed_{cfg_};
-  Comparison cmp_{cfg_, "SPT", kAllOutputs};
+  Comparison cmp_{cfg_.instrument, cfg_.comparison, "SPT", kAllOutputs};
   std::string blob_;
 };
 

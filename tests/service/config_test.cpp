@@ -219,7 +219,7 @@ TEST(Config, StationSectionsDefaultToLoopbackAndRoundTrip) {
   Config c;
   ASSERT_TRUE(load_config(kQm, c));
   EXPECT_EQ(c.station.name, "MOURA-1");
-  EXPECT_TRUE(c.station.dds.config.empty()) << "empty means the loopback default";
+  EXPECT_EQ(c.station.dds.config, dds::kLoopbackConfig) << "empty means the loopback default";
   EXPECT_EQ(c.station.reference.observatory, "SPT");
   EXPECT_EQ(c.station.input.kind, InputKind::simulator);
   const std::string text =

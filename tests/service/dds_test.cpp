@@ -9,7 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "fusion/instrument_config.hpp"
+#include "service/config.hpp"
 #include "service/dds/sample_json.hpp"
 #include "test_support.hpp"
 

@@ -23,6 +23,7 @@
 #include "fusion/minute_filter.hpp"
 #include "fusion/simulator.hpp"
 #include "fusion/synthetic_field.hpp"
+#include "service/config.hpp"
 #include "service/report.hpp"
 #include "service/rows.hpp"
 #include "service/store.hpp"
