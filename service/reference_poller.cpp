@@ -11,11 +11,10 @@ namespace moura {
 namespace im = intermagnet;
 
 ReferencePoller::ReferencePoller(std::string store_path, std::string observatory, ReferenceSettings settings,
-                                 ClientConfigOf client_config, const ServiceClock& clock, StoreWriter& writer,
+                                 const ServiceClock& clock, StoreWriter& writer,
                                  dds::Publisher& dds)
     : store_path_(std::move(store_path)),
       observatory_(std::move(observatory)),
-      client_config_(std::move(client_config)),
       clock_(clock),
       writer_(writer),
       dds_(dds),
@@ -90,7 +89,7 @@ void ReferencePoller::run() {
 }
 
 void ReferencePoller::poll_with(const ReferenceSettings& rs, Store& reader) {
-  im::ClientConfig cc = client_config_(rs);
+  im::ClientConfig cc = rs;
   cc.http.cancel = &stopping_;
   // Back-off delays are the server's time, not the simulation's: wall seconds.
   im::ReferenceClient client(cc, [this](double s) { wait_wall(s); });

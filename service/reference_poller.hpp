@@ -6,7 +6,6 @@
 #include <atomic>
 #include <condition_variable>
 #include <cstdint>
-#include <functional>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -14,7 +13,7 @@
 
 #include "intermagnet/reference_client.hpp"
 #include "service/clock.hpp"
-#include "service/config.hpp"
+#include "service/station_config.hpp"
 #include "service/dds/samples.hpp"
 #include "service/store.hpp"
 
@@ -22,11 +21,10 @@ namespace moura {
 
 class ReferencePoller {
  public:
-  using ClientConfigOf = std::function<intermagnet::ClientConfig(const ReferenceSettings&)>;
   // Reads the fetch cursors from its own connection to the store at `store_path`; writes through
   // `writer`. `writer`, `dds` and `clock` outlive it.
   ReferencePoller(std::string store_path, std::string observatory, ReferenceSettings settings,
-                  ClientConfigOf client_config, const ServiceClock& clock, StoreWriter& writer,
+                  const ServiceClock& clock, StoreWriter& writer,
                   dds::Publisher& dds);
   ~ReferencePoller();
   ReferencePoller(const ReferencePoller&) = delete;
@@ -57,7 +55,6 @@ class ReferencePoller {
   bool wait_wall(double seconds);
 
   const std::string store_path_, observatory_;
-  const ClientConfigOf client_config_;
   const ServiceClock& clock_;
   StoreWriter& writer_;
   dds::Publisher& dds_;

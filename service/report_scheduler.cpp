@@ -42,8 +42,7 @@ void ReportScheduler::schedule(const ReportSettings& rs) {
   if (!rs.enabled || running_) return;
   const TimeNs t = clock_.now();
   const std::int64_t day = floor_div(t, kNsPerDay);
-  const TimeNs at =
-      (std::stoll(rs.time_utc.substr(0, 2)) * 60 + std::stoll(rs.time_utc.substr(3, 2))) * 60 * kNsPerSecond;
+  const TimeNs at = TimeNs{rs.time_utc_min} * 60 * kNsPerSecond;
   const std::int64_t due = t - day * kNsPerDay >= at ? day - 1 : day - 2;  // the latest day due
   // A station's first start: its first report is of the day it started (not of days before it ran).
   if (next_day_ == INT64_MIN) next_day_ = day;

@@ -10,7 +10,7 @@
 #include <thread>
 
 #include "service/clock.hpp"
-#include "service/config.hpp"
+#include "service/station_config.hpp"
 #include "service/dds/samples.hpp"
 #include "service/store.hpp"
 

@@ -34,43 +34,24 @@ namespace im = intermagnet;
 
 namespace {
 
-im::ClientConfig client_config(const ReferenceSettings& r) {
-  im::ClientConfig c;
-  c.base_url = r.base_url;
-  c.api = im::api_from_string(r.api).value_or(im::Api::gin);
-  c.observatory = r.observatory;
-  c.state = im::publication_state_from_string(r.publication_state).value_or(im::PublicationState::adj_or_rep);
-  c.orientation = r.orientation;
-  c.chunk_days = r.chunk_days;
-  c.attempts = r.attempts;
-  c.backoff_initial_s = r.backoff_initial_s;
-  c.backoff_max_s = r.backoff_max_s;
-  c.http.connect_timeout_s = r.connect_timeout_s;
-  c.http.total_timeout_s = r.total_timeout_s;
-  c.http.stall_time_s = r.stall_s;
-  // Plain http:// (a server on loopback in tests and the demo) has no certificate to verify;
-  // https:// is always verified.
-  return c;
-}
-
 std::unique_ptr<input::LineSource> open_input(const InputSettings& in, std::string& error) {
-  if (in.kind == "file") return input::open_file(in.path);
-  if (in.kind == "follow") return input::follow_file(in.path, true);
-  if (in.kind == "tcp") return input::tcp_client(in.host, in.port);
-  if (in.kind == "serial") {
-    input::SerialSettings s;
-    s.baud = in.baud;
-    s.data_bits = in.data_bits;
-    s.parity = in.parity.empty() ? 'N' : in.parity[0];
-    s.stop_bits = in.stop_bits;
-    s.rtscts = in.rtscts;
-    if (std::string why = input::check_serial_settings(s); !why.empty()) {
-      error = "[input] " + why;
-      return nullptr;
-    }
-    return input::serial_port(in.path, s);
+  switch (in.kind) {
+    case InputKind::file:
+      return input::open_file(in.path);
+    case InputKind::follow:
+      return input::follow_file(in.path, true);
+    case InputKind::tcp:
+      return input::tcp_client(in.host, in.port);
+    case InputKind::serial:
+      if (std::string why = input::check_serial_settings(in.serial); !why.empty()) {
+        error = "[input] " + why;
+        return nullptr;
+      }
+      return input::serial_port(in.path, in.serial);
+    case InputKind::simulator:
+      break;
   }
-  error = "[input] kind '" + in.kind + "' is not an instrument input";
+  error = fmt::format("[input] kind '{}' is not an instrument input", to_string(in.kind));
   return nullptr;
 }
 
@@ -118,6 +99,8 @@ struct PublishedStorms {
 }  // namespace
 
 std::string state_fingerprint(const Config& config) {
+  // The effective TOML of a default configuration with only these set: the value of earlier versions,
+  // so that a station upgraded in place keeps its checkpoint.
   Config c;
   c.instrument = config.instrument;
   c.comparison = config.comparison;
@@ -188,7 +171,7 @@ struct Service::Impl {
     Checkpoints::Restored r = checkpoints->restore(store, observatory, config.comparison.horizon_s, [&] {
       ComparisonOutputs outputs{
           .samples = true, .minutes = true, .comparisons = true, .offset_drift = true, .storms = true};
-      return std::make_unique<Comparison>(config, observatory, outputs);
+      return std::make_unique<Comparison>(config.instrument, config.comparison, observatory, outputs);
     });
     comparison = std::move(r.comparison);
     if (!r.restored) return;
@@ -214,7 +197,7 @@ struct Service::Impl {
   bool open_dds(std::string& error) {
     // A keep-last writer never blocks the station; a subscriber silent for longer than this loses the oldest.
     const int sample_history = dds::sample_history(config);
-    dds = dds::Publisher::create(dds::to_dds_config(config.station.dds), sample_history, error);
+    dds = dds::Publisher::create(config.station.dds, sample_history, error);
     if (!dds) return false;
     spdlog::info("DDS: CalibratedSample history {} sample(s) ([dds] sample_history_s {})", sample_history,
                  config.station.dds.sample_history_s);
@@ -225,13 +208,13 @@ struct Service::Impl {
   // already taken.
   bool open_source(const std::optional<InstrumentConfig>& simulator_truth, std::string& error) {
     const InputSettings& in = config.station.input;
-    if (in.kind == "simulator") {
+    if (in.kind == InputKind::simulator) {
       open_simulator(simulator_truth.value_or(config.instrument));
       return true;
     }
     source = open_input(in, error);
     if (!source) return false;
-    replay.file_input = in.kind == "file" || in.kind == "follow";
+    replay.file_input = in.kind == InputKind::file || in.kind == InputKind::follow;
     if (replay.file_input) replay.skip_input_lines = at.input_lines;
     at.input_lines = 0;
     return true;
@@ -244,8 +227,8 @@ struct Service::Impl {
     std::uint32_t next_seq = at.have_frame ? at.last_seq + 1 : 0;
     if (at.have_frame)
       first = at.last_frame_time + step;
-    else if (!in.start.empty())
-      first = *parse_iso8601(in.start);
+    else if (in.start)
+      first = *in.start;
     else
       first = ServiceClock().now();
     // Frames journaled after the checkpoint come back in the replay: the simulator goes on after them.
@@ -255,7 +238,7 @@ struct Service::Impl {
         next_seq = last->seq + 1;
       }
     }
-    clock = in.speed == 1 && in.start.empty() ? ServiceClock() : ServiceClock(first, in.speed);
+    clock = in.speed == 1 && !in.start ? ServiceClock() : ServiceClock(first, in.speed);
     source = std::make_unique<SimulatorSource>(truth, config.simulator, first, clock, next_seq);
   }
 
@@ -263,7 +246,7 @@ struct Service::Impl {
   void make_units(std::int64_t next_report_day) {
     reference =
         std::make_unique<ReferencePoller>(config.station.store.path, observatory, config.station.reference,
-                                          client_config, clock, *writer, *dds);
+                                          clock, *writer, *dds);
     report = std::make_unique<ReportScheduler>(config.station.store.path, station, observatory,
                                                next_report_day, clock, *writer, *dds);
   }

@@ -23,6 +23,7 @@
 #include "fusion/minute_filter.hpp"
 #include "fusion/simulator.hpp"
 #include "fusion/synthetic_field.hpp"
+#include "service/config.hpp"
 #include "service/report.hpp"
 #include "service/rows.hpp"
 #include "service/store.hpp"
@@ -102,7 +103,7 @@ void build_store(const std::string& path) {
   MinuteFilter observatory(3);
   ComparisonOutputs outputs;
   outputs.minutes = outputs.comparisons = true;
-  Comparison cmp(cfg, kObservatory, outputs);
+  Comparison cmp(cfg.instrument, cfg.comparison, kObservatory, outputs);
   const std::array<double, 3> crustal{12, -7, 25};
 
   const auto put_reference = [&](const MinuteValue& m) {
