@@ -1,0 +1,914 @@
+#include "fusion/joint_fit.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <utility>
+
+#include <fmt/format.h>
+
+namespace moura {
+
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kDeg = 180.0 / std::numbers::pi;
+constexpr double kMinute = 60.0;
+
+// Parameter layout of one sensor.
+constexpr int kB = 0, kO = 3, kG = 6, kC = 9, kM = 12, kClock = 21, kTau = 22, kK = 23;
+
+double median_of(std::vector<double>& v) {
+  if (v.empty()) return kNaN;
+  const auto mid = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+  std::nth_element(v.begin(), mid, v.end());
+  double m = *mid;
+  if (v.size() % 2 == 0) m = 0.5 * (m + *std::max_element(v.begin(), mid));
+  return m;
+}
+
+double mad_scale(std::vector<double> v) {
+  const double m = median_of(v);
+  for (double& x : v)
+    x = std::abs(x - m);
+  return 1.4826 * median_of(v);
+}
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  const double pos = p * static_cast<double>(v.size() - 1);
+  const auto lo = static_cast<std::size_t>(std::floor(pos));
+  const std::size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - static_cast<double>(lo)) * (v[hi] - v[lo]);
+}
+
+double seconds_between(TimeNs a, TimeNs b) {
+  return static_cast<double>(b - a) * 1e-9;
+}
+
+// T_s from the TMP series x (times t): τ > 0 the sensor lags the TMP (first-order lag, exact for a
+// piecewise-linear input); τ < 0 the TMP lags the sensor: T_s = x + |τ|·dx/dt. A gap restarts it.
+void lag_series(const std::vector<double>& x, const std::vector<TimeNs>& t, double tau,
+                const std::vector<double>& slope, std::vector<double>& out) {
+  out.resize(x.size());
+  if (tau <= 0) {
+    for (std::size_t k = 0; k < x.size(); ++k)
+      out[k] = x[k] - tau * slope[k];
+    return;
+  }
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    if (!std::isfinite(x[k])) {
+      out[k] = kNaN;
+      continue;
+    }
+    const double dt = k > 0 ? seconds_between(t[k - 1], t[k]) : kInf;
+    if (!(dt <= 600) || !std::isfinite(out[k - 1]) || !std::isfinite(x[k - 1])) {
+      out[k] = x[k];
+      continue;
+    }
+    const double a = std::exp(-dt / tau);
+    out[k] = a * out[k - 1] + x[k] - a * x[k - 1] - (x[k] - x[k - 1]) * (tau / dt) * (1 - a);
+  }
+}
+
+Eigen::Matrix3d cross_matrix(const Eigen::Vector3d& a) {
+  Eigen::Matrix3d m;
+  m << 0, -a(2), a(1), a(2), 0, -a(0), -a(1), a(0), 0;
+  return m;
+}
+
+// ω = −vee(skew G) as a 3 × 9 map of G's entries (row major).
+Eigen::Matrix<double, 3, 9> omega_map() {
+  Eigen::Matrix<double, 3, 9> l = Eigen::Matrix<double, 3, 9>::Zero();
+  const auto at = [](int r, int c) { return 3 * r + c; };
+  l(0, at(2, 1)) = -0.5, l(0, at(1, 2)) = 0.5;
+  l(1, at(0, 2)) = -0.5, l(1, at(2, 0)) = 0.5;
+  l(2, at(1, 0)) = -0.5, l(2, at(0, 1)) = 0.5;
+  return l;
+}
+
+Uncertain make(double value, double var_stat, double var_sys) {
+  Uncertain u;
+  u.value = value;
+  u.statistical = std::sqrt(std::max(var_stat, 0.0));
+  u.systematic = std::sqrt(std::max(var_sys, 0.0));
+  u.sigma = std::hypot(u.statistical, u.systematic);
+  return u;
+}
+
+// Huber weight of a standardised residual.
+double huber(double z, double k) {
+  const double a = std::abs(z);
+  return a <= k ? 1.0 : k / a;
+}
+
+std::string param_name(int k, int sensor) {
+  static const char* comp = "XYZ";
+  const std::string s = std::to_string(sensor + 1);
+  if (k < kO) return fmt::format("bias {}{}", comp[k - kB], s);
+  if (k < kG) return fmt::format("ΔOFFSET {}{}", comp[k - kO], s);
+  if (k < kC) return fmt::format("ΔGAIN {}{}", comp[k - kG], s);
+  if (k < kM) return fmt::format("coil slope {}{}", comp[k - kC], s);
+  if (k < kClock) return fmt::format("G{}{} (sensor {})", "NED"[(k - kM) / 3], "NED"[(k - kM) % 3], s);
+  if (k == kClock) return fmt::format("clock (sensor {})", s);
+  return fmt::format("τ (sensor {})", s);
+}
+
+}  // namespace
+
+double t_quantile_975(double dof) {
+  static constexpr std::array<double, 30> table{12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306,
+                                                2.262,  2.228, 2.201, 2.179, 2.160, 2.145, 2.131, 2.120,
+                                                2.110,  2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064,
+                                                2.060,  2.056, 2.052, 2.048, 2.045, 2.042};
+  if (!(dof >= 1)) return table[0];
+  if (dof <= 30) {
+    const auto lo = static_cast<std::size_t>(std::floor(dof));
+    const double f = dof - static_cast<double>(lo);
+    const double a = table[lo - 1], b = lo < 30 ? table[lo] : 1.96 + 2.37 / 31;
+    return a + f * (b - a);
+  }
+  return 1.96 + 2.37 / dof;  // Cornish–Fisher, first order
+}
+
+void polar_decomposition(const Eigen::Matrix3d& f, Eigen::Matrix3d& rotation, Eigen::Matrix3d& symmetric) {
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(f, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d u = svd.matrixU();
+  const Eigen::Matrix3d v = svd.matrixV();
+  Eigen::Vector3d s = svd.singularValues();
+  if ((u * v.transpose()).determinant() < 0) {  // a reflection: the smallest singular value turns sign
+    u.col(2) = -u.col(2);
+    s(2) = -s(2);
+  }
+  rotation = u * v.transpose();
+  symmetric = v * s.asDiagonal() * v.transpose();
+}
+
+Eigen::Vector3d rotation_log(const Eigen::Matrix3d& r) {
+  const Eigen::AngleAxisd aa(r);
+  return aa.axis() * aa.angle();
+}
+
+Eigen::VectorXd huber_irls(const Eigen::MatrixXd& x, const Eigen::VectorXd& y, double k, double& scale,
+                           int& iterations, int max_iterations) {
+  Eigen::VectorXd beta = x.colPivHouseholderQr().solve(y);
+  Eigen::VectorXd w = Eigen::VectorXd::Ones(y.size());
+  scale = 0;
+  for (iterations = 1; iterations <= max_iterations; ++iterations) {
+    const Eigen::VectorXd e = y - x * beta;
+    std::vector<double> ev(e.data(), e.data() + e.size());
+    scale = mad_scale(ev);
+    if (!(scale > 0)) break;
+    for (Eigen::Index n = 0; n < e.size(); ++n)
+      w(n) = huber(e(n) / scale, k);
+    const Eigen::MatrixXd xw = x.transpose() * w.asDiagonal();
+    const Eigen::VectorXd next = (xw * x).ldlt().solve(xw * y);
+    const double change = (next - beta).norm();
+    beta = next;
+    if (change <= 1e-10 * (1 + beta.norm())) break;
+  }
+  return beta;
+}
+
+JointFit::JointFit(JointFitModel model, LabUncertainty lab, JointFitOptions options)
+    : model_(std::move(model)), lab_(lab), o_(options) {}
+
+void JointFit::push(const JointFitMinute& m) {
+  if (!minutes_.empty() && m.time <= minutes_.back().time) return;
+  minutes_.push_back(m);
+  const auto window = static_cast<TimeNs>(o_.window_days * 86400.0 * 1e9);
+  while (head_ < minutes_.size() && minutes_[head_].time <= m.time - window)
+    ++head_;
+  if (head_ > 4096 && head_ * 2 > minutes_.size()) {
+    minutes_.erase(minutes_.begin(), minutes_.begin() + static_cast<std::ptrdiff_t>(head_));
+    head_ = 0;
+  }
+}
+
+namespace {
+
+// Everything one sensor's fit needs, per stored minute.
+struct Series {
+  std::vector<TimeNs> t;
+  std::vector<double> temp, slope;  // TMP (spikes replaced by the local median), dTMP/dt (°C/s)
+  std::vector<bool> row;            // used by the fit
+  std::size_t spikes = 0;
+};
+
+struct SensorFit {
+  JointFitSensorResult out;
+  std::vector<std::pair<std::int64_t, Eigen::VectorXd>> scores;  // per day
+  Eigen::MatrixXd hinv;
+  double cr = 1;  // the clusters' small-sample factor (with the t factor)
+};
+
+// Hampel screen of a series over ±half neighbours: true where a spike.
+std::vector<bool> hampel(const std::vector<double>& x, std::size_t half, double threshold, double floor) {
+  std::vector<bool> spike(x.size(), false);
+  std::vector<double> w;
+  for (std::size_t k = 0; k < x.size(); ++k) {
+    if (!std::isfinite(x[k])) continue;
+    w.clear();
+    const std::size_t lo = k >= half ? k - half : 0, hi = std::min(x.size(), k + half + 1);
+    for (std::size_t j = lo; j < hi; ++j)
+      if (std::isfinite(x[j])) w.push_back(x[j]);
+    if (w.size() < 5) continue;
+    const double med = median_of(w);
+    for (double& v : w)
+      v = std::abs(v - med);
+    const double mad = 1.4826 * median_of(w);
+    if (std::abs(x[k] - med) > std::max(threshold * mad, floor)) spike[k] = true;
+  }
+  return spike;
+}
+
+}  // namespace
+
+JointFitResult JointFit::result() const {
+  JointFitResult res;
+  const std::size_t n_all = minutes_.size() - head_;
+  const JointFitMinute* mins = minutes_.data() + head_;
+  res.minutes = n_all;
+
+  // The gate: the caller's flag, and hours in which a reference component moves fast.
+  std::vector<bool> gated(n_all, false);
+  std::vector<Eigen::Vector3d> bdot(n_all, Eigen::Vector3d::Zero());
+  {
+    std::vector<std::int64_t> bad_hours;
+    for (std::size_t k = 0; k < n_all; ++k) {
+      gated[k] = mins[k].disturbed;
+      if (k + 1 < n_all && seconds_between(mins[k].time, mins[k + 1].time) <= 1.5 * kMinute) {
+        const Eigen::Vector3d d = mins[k + 1].reference - mins[k].reference;
+        if (d.allFinite() && d.cwiseAbs().maxCoeff() > o_.disturbed_rate_nt_per_min)
+          bad_hours.push_back(floor_div(mins[k].time, 3600 * kNsPerSecond));
+      }
+      // Ḃ_ref by central differences (one-sided at a gap), nT/s.
+      const bool prev = k > 0 && seconds_between(mins[k - 1].time, mins[k].time) <= 1.5 * kMinute;
+      const bool next = k + 1 < n_all && seconds_between(mins[k].time, mins[k + 1].time) <= 1.5 * kMinute;
+      const TimeNs ta = prev ? mins[k - 1].time : mins[k].time, tb = next ? mins[k + 1].time : mins[k].time;
+      const Eigen::Vector3d& a = prev ? mins[k - 1].reference : mins[k].reference;
+      const Eigen::Vector3d& b = next ? mins[k + 1].reference : mins[k].reference;
+      if (tb > ta && (b - a).allFinite()) bdot[k] = (b - a) / seconds_between(ta, tb);
+    }
+    std::size_t h = 0;
+    for (std::size_t k = 0; k < n_all; ++k) {
+      const std::int64_t hour = floor_div(mins[k].time, 3600 * kNsPerSecond);
+      while (h < bad_hours.size() && bad_hours[h] < hour)
+        ++h;
+      if (h < bad_hours.size() && bad_hours[h] == hour) gated[k] = true;
+      if (gated[k]) ++res.disturbed_minutes;
+    }
+  }
+
+  // Gravity screening (shared by both sensors).
+  std::vector<bool> gravity_ok(n_all, false);
+  std::size_t gravity_spikes = 0;
+  {
+    std::array<std::vector<double>, 3> g;
+    for (auto& v : g)
+      v.assign(n_all, kNaN);
+    for (std::size_t k = 0; k < n_all; ++k) {
+      const Eigen::Vector3d& d = mins[k].down_box;
+      if (d.allFinite() && d.norm() > 0)
+        for (int c = 0; c < 3; ++c)
+          g[static_cast<std::size_t>(c)][k] = d(c) / d.norm();
+    }
+    std::array<std::vector<bool>, 3> sp;
+    for (std::size_t c = 0; c < 3; ++c)
+      sp[c] = hampel(g[c], 7, 6, 0.002);
+    for (std::size_t k = 0; k < n_all; ++k) {
+      const bool finite = std::isfinite(g[0][k]);
+      const bool spike = sp[0][k] || sp[1][k] || sp[2][k];
+      gravity_ok[k] = finite && !spike;
+      if (finite && spike) ++gravity_spikes;
+    }
+  }
+
+  const Eigen::Matrix<double, 3, 9> lmap = omega_map();
+  std::array<SensorFit, 2> fits;
+
+  for (int s = 0; s < 2; ++s) {
+    SensorFit& fit = fits[static_cast<std::size_t>(s)];
+    JointFitSensorResult& out = fit.out;
+    out.gravity_spikes = gravity_spikes;
+    for (int k = 0; k < kK; ++k)
+      out.parameter_names.push_back(param_name(k, s));
+    const Eigen::Matrix3d& u = model_.axes[static_cast<std::size_t>(s)];
+    const JointFitAxisModel* ax = &model_.axis[static_cast<std::size_t>(3 * s)];
+    for (int c = 0; c < 3; ++c)
+      out.axes[static_cast<std::size_t>(c)].axis = ax[c].name;
+
+    // The temperature series, screened.
+    Series ser;
+    ser.t.resize(n_all);
+    ser.temp.resize(n_all);
+    for (std::size_t k = 0; k < n_all; ++k) {
+      ser.t[k] = mins[k].time;
+      ser.temp[k] = s == 0 ? mins[k].tmp1 : mins[k].tmp2;
+    }
+    const std::vector<bool> tspike = hampel(ser.temp, 7, 6, 0.1);
+    for (std::size_t k = 0; k < n_all; ++k)
+      if (tspike[k]) {
+        ++ser.spikes;
+        // Replace by the mean of the nearest good neighbours, for the lag filter.
+        double a = kNaN, b = kNaN;
+        for (std::size_t j = k; j-- > 0;)
+          if (!tspike[j] && std::isfinite(ser.temp[j])) {
+            a = ser.temp[j];
+            break;
+          }
+        for (std::size_t j = k + 1; j < n_all; ++j)
+          if (!tspike[j] && std::isfinite(ser.temp[j])) {
+            b = ser.temp[j];
+            break;
+          }
+        ser.temp[k] = std::isfinite(a) && std::isfinite(b) ? 0.5 * (a + b) : (std::isfinite(a) ? a : b);
+      }
+    out.tmp_spikes = ser.spikes;
+    ser.slope.assign(n_all, 0.0);
+    for (std::size_t k = 0; k < n_all; ++k) {
+      // dT/dt over ±2 minutes where contiguous.
+      std::size_t lo = k, hi = k;
+      for (int j = 0; j < 2 && lo > 0 && seconds_between(ser.t[lo - 1], ser.t[lo]) <= 1.5 * kMinute; ++j)
+        --lo;
+      for (int j = 0; j < 2 && hi + 1 < n_all && seconds_between(ser.t[hi], ser.t[hi + 1]) <= 1.5 * kMinute; ++j)
+        ++hi;
+      if (hi > lo && std::isfinite(ser.temp[hi]) && std::isfinite(ser.temp[lo]))
+        ser.slope[k] = (ser.temp[hi] - ser.temp[lo]) / seconds_between(ser.t[lo], ser.t[hi]);
+    }
+
+    // The rows.
+    struct Row {
+      std::size_t k;
+      std::int64_t day;
+      Eigen::Matrix3d v;          // rows: v_c = M0·u_c (station frame)
+      Eigen::Vector3d db, bdot;   // B_ref − B̄, Ḃ_ref
+      std::array<double, 3> p, r, w, coil;
+      bool gravity;
+    };
+    std::vector<Row> rows;
+    Eigen::Vector3d bsum = Eigen::Vector3d::Zero();
+    Eigen::Matrix3d msum = Eigen::Matrix3d::Zero();
+    for (std::size_t k = 0; k < n_all; ++k) {
+      const JointFitMinute& m = mins[k];
+      if (gated[k]) {
+        ++out.gated_minutes;
+        continue;
+      }
+      if (tspike[k] || !std::isfinite(ser.temp[k]) || !m.reference.allFinite() || !m.box_to_station.allFinite())
+        continue;
+      Row row;
+      row.k = k;
+      row.day = floor_div(m.time, kNsPerDay);
+      bool any = false;
+      const Eigen::Vector3d ref_box = m.box_to_station.transpose() * m.reference;
+      for (int c = 0; c < 3; ++c) {
+        const auto uc = static_cast<std::size_t>(c);
+        const auto i = static_cast<std::size_t>(3 * s + c);
+        row.v.row(c) = (m.box_to_station * u.row(c).transpose()).transpose();
+        row.p[uc] = m.projection[i];
+        row.r[uc] = m.projection[i] - u.row(c).dot(ref_box);
+        row.w[uc] = 1 - ax[c].gain_drift_per_c * (ser.temp[k] - ax[c].gain_reference_c);
+        row.coil[uc] = std::isfinite(m.coil[i]) ? m.coil[i] : 0.0;
+        any = any || std::isfinite(row.r[uc]);
+      }
+      if (!any) continue;
+      row.db = m.reference;
+      row.bdot = bdot[k];
+      row.gravity = gravity_ok[k];
+      bsum += m.reference;
+      msum += m.box_to_station;
+      rows.push_back(row);
+    }
+    out.n = rows.size();
+    if (rows.size() < o_.min_minutes) {
+      out.reason = fmt::format("{} usable minutes, {} needed", rows.size(), o_.min_minutes);
+      continue;
+    }
+    const Eigen::Vector3d bbar = bsum / static_cast<double>(rows.size());
+    for (Row& row : rows)
+      row.db -= bbar;
+    {
+      Eigen::Matrix3d rr, ss;
+      polar_decomposition(msum / static_cast<double>(rows.size()), rr, ss);
+      out.configured = rr;
+    }
+    std::vector<std::int64_t> days;
+    for (const Row& row : rows)
+      if (days.empty() || days.back() != row.day) days.push_back(row.day);
+    out.days = days.size();
+    if (days.size() < o_.min_days) {
+      out.reason = fmt::format("{} days of minutes, {} needed for daily clusters", days.size(), o_.min_days);
+      continue;
+    }
+
+    // Means for the centring, and the mean projections.
+    double tbar = 0;
+    for (const Row& row : rows)
+      tbar += ser.temp[row.k];
+    tbar /= static_cast<double>(rows.size());
+    out.temperature_mean_c = tbar;
+    std::array<double, 3> qbar{}, coilbar{}, cnt{};
+    for (const Row& row : rows)
+      for (std::size_t c = 0; c < 3; ++c)
+        if (std::isfinite(row.r[c])) qbar[c] += row.p[c], coilbar[c] += row.coil[c], cnt[c] += 1;
+    std::array<bool, 3> coil_used{};
+    for (std::size_t c = 0; c < 3; ++c) {
+      qbar[c] /= std::max(cnt[c], 1.0);
+      coilbar[c] /= std::max(cnt[c], 1.0);
+      for (const Row& row : rows)
+        coil_used[c] = coil_used[c] || row.coil[c] != 0;
+    }
+
+    // Uncentred thermal regressors at T_s; their means (at τ = 0) centre them.
+    const auto regressors = [&](const Row& row, int c, double ts, double& xo, double& xg, double& xc) {
+      const JointFitAxisModel& a = ax[c];
+      const auto uc = static_cast<std::size_t>(c);
+      xo = a.offset_nt * (ts - a.offset_reference_c) / (a.gain * row.w[uc]);
+      xg = -(ts - a.gain_reference_c) * row.p[uc] / row.w[uc];
+      xc = row.coil[uc] * (ts - a.coil_reference_c) / (a.gain * row.w[uc]);
+    };
+    std::array<double, 3> co{}, cg{}, cc{};
+    for (const Row& row : rows)
+      for (int c = 0; c < 3; ++c) {
+        const auto uc = static_cast<std::size_t>(c);
+        if (!std::isfinite(row.r[uc])) continue;
+        double xo, xg, xc;
+        regressors(row, c, ser.temp[row.k], xo, xg, xc);
+        co[uc] += xo, cg[uc] += xg, cc[uc] += xc;
+      }
+    for (std::size_t c = 0; c < 3; ++c)
+      co[c] /= std::max(cnt[c], 1.0), cg[c] /= std::max(cnt[c], 1.0), cc[c] /= std::max(cnt[c], 1.0);
+
+    // Active parameters.
+    std::array<bool, kK> active{};
+    active.fill(true);
+    for (int c = 0; c < 3; ++c) {
+      const auto uc = static_cast<std::size_t>(c);
+      if (cnt[uc] == 0) active[kB + c] = active[kO + c] = active[kG + c] = false;
+      if (!coil_used[uc]) active[kC + c] = false;
+    }
+
+    // Priors Λ (systematic): ΔGAIN, coil slope, τ, clock, the symmetric part of G; gravity below.
+    Eigen::MatrixXd lambda = Eigen::MatrixXd::Zero(kK, kK);
+    for (int c = 0; c < 3; ++c) {
+      const auto i = static_cast<std::size_t>(3 * s + c);
+      lambda(kG + c, kG + c) = 1 / std::pow(lab_.gain_drift_per_c[i], 2);
+      lambda(kC + c, kC + c) = 1 / std::pow(lab_.coil_constant_per_c[i], 2);
+    }
+    lambda(kTau, kTau) = 1 / std::pow(o_.tau_prior_s, 2);
+    lambda(kClock, kClock) = 1 / std::pow(o_.clock_prior_s, 2);
+    for (int j = 0; j < 3; ++j)
+      for (int k = j; k < 3; ++k) {
+        Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
+        if (j == k) {
+          a(kM + 3 * j + k) = 1;
+        } else {
+          a(kM + 3 * j + k) = 0.5;
+          a(kM + 3 * k + j) = 0.5;
+        }
+        lambda += a * a.transpose() / std::pow(o_.scale_skew_prior, 2);
+      }
+    // Gravity: mean down in the station frame by M0, its σ.
+    Eigen::Vector3d d0 = Eigen::Vector3d::Zero();
+    double tacc = 0, ng = 0;
+    std::vector<std::pair<std::int64_t, Eigen::Vector3d>> gdays;
+    for (const Row& row : rows) {
+      if (!row.gravity) continue;
+      const JointFitMinute& m = mins[row.k];
+      const Eigen::Vector3d d = m.box_to_station * m.down_box.normalized();
+      d0 += d;
+      tacc += m.tmp1;
+      ng += 1;
+      if (gdays.empty() || gdays.back().first != row.day) gdays.emplace_back(row.day, Eigen::Vector3d::Zero());
+      gdays.back().second += d;
+    }
+    Eigen::MatrixXd agrav = Eigen::MatrixXd::Zero(3, kK);
+    Eigen::Vector3d ygrav = Eigen::Vector3d::Zero();
+    double sigma_g = kInf;
+    if (ng > 0) {
+      d0.normalize();
+      tacc /= ng;
+      const double align = lab_.gravity_alignment_deg / kDeg;
+      const double drift = lab_.accelerometer_zero_drift_g_per_c * std::abs(tacc - lab_.accelerometer_reference_c);
+      double scatter = 0;
+      if (gdays.size() > 1) {
+        for (const auto& [day, v] : gdays)
+          scatter += (v.normalized() - d0).squaredNorm();
+        scatter /= static_cast<double>(gdays.size() * (gdays.size() - 1));
+      }
+      sigma_g = std::sqrt(align * align + drift * drift + scatter);
+      const Eigen::Matrix<double, 3, 9> a = -cross_matrix(d0) * lmap;
+      agrav.block(0, kM, 3, 9) = a;
+      ygrav = (Eigen::Matrix3d::Identity() - d0 * d0.transpose()) * (Eigen::Vector3d::UnitZ() - d0);
+      lambda += agrav.transpose() * agrav / (sigma_g * sigma_g);
+      out.used_gravity = true;
+    }
+    out.gravity_sigma_deg = sigma_g * kDeg;
+
+    // Gauss–Newton IRLS.
+    Eigen::VectorXd theta = Eigen::VectorXd::Zero(kK);
+    std::vector<double> ts, tsp, tsm;
+    std::array<std::vector<double>, 3> resid;
+    std::array<double, 3> scale{1, 1, 1};
+    Eigen::MatrixXd h(kK, kK);
+    Eigen::VectorXd grad(kK);
+    std::vector<std::pair<std::int64_t, Eigen::VectorXd>> scores;
+    const double hstep = 30;  // s, for dT_s/dτ
+    bool span_ok = true;
+
+    // One pass at θ: residuals (into resid), and with weights (scale known) H, gradient, day scores.
+    const auto evaluate = [&](bool accumulate) {
+      lag_series(ser.temp, ser.t, theta(kTau), ser.slope, ts);
+      if (accumulate) {
+        lag_series(ser.temp, ser.t, theta(kTau) + hstep, ser.slope, tsp);
+        lag_series(ser.temp, ser.t, theta(kTau) - hstep, ser.slope, tsm);
+        h.setZero();
+        grad.setZero();
+        scores.clear();
+      }
+      for (auto& v : resid)
+        v.clear();
+      std::array<int, 16> idx{};
+      std::array<double, 16> x{};
+      for (const Row& row : rows) {
+        if (accumulate && (scores.empty() || scores.back().first != row.day))
+          scores.emplace_back(row.day, Eigen::VectorXd::Zero(kK));
+        const double tk = ts[row.k], temp = ser.temp[row.k];
+        for (int c = 0; c < 3; ++c) {
+          const auto uc = static_cast<std::size_t>(c);
+          if (!std::isfinite(row.r[uc])) continue;
+          const JointFitAxisModel& a = ax[c];
+          double xo, xg, xc;
+          regressors(row, c, tk, xo, xg, xc);
+          xo -= co[uc], xg -= cg[uc], xc -= cc[uc];
+          const double gw = a.gain * row.w[uc];
+          const double lab_sens =
+              (a.offset_nt * a.offset_drift_per_c - a.gain * a.gain_drift_per_c * row.p[uc] +
+               a.coil_constant_per_c * row.coil[uc]) / gw;
+          const Eigen::Vector3d vc = row.v.row(c).transpose();
+          double f = theta(kB + c) + theta(kO + c) * xo + theta(kG + c) * xg + theta(kC + c) * xc +
+                     lab_sens * (tk - temp) - theta(kClock) * vc.dot(row.bdot);
+          int n = 0;
+          idx[static_cast<std::size_t>(n)] = kB + c, x[static_cast<std::size_t>(n++)] = 1;
+          if (active[kO + c]) idx[static_cast<std::size_t>(n)] = kO + c, x[static_cast<std::size_t>(n++)] = xo;
+          idx[static_cast<std::size_t>(n)] = kG + c, x[static_cast<std::size_t>(n++)] = xg;
+          if (active[kC + c]) idx[static_cast<std::size_t>(n)] = kC + c, x[static_cast<std::size_t>(n++)] = xc;
+          for (int j = 0; j < 3; ++j)
+            for (int k = 0; k < 3; ++k) {
+              const double xv = vc(j) * row.db(k);
+              f += theta(kM + 3 * j + k) * xv;
+              idx[static_cast<std::size_t>(n)] = kM + 3 * j + k, x[static_cast<std::size_t>(n++)] = xv;
+            }
+          idx[static_cast<std::size_t>(n)] = kClock, x[static_cast<std::size_t>(n++)] = -vc.dot(row.bdot);
+          const double e = row.r[uc] - f;
+          resid[uc].push_back(e);
+          if (!accumulate) continue;
+          const double dts = (tsp[row.k] - tsm[row.k]) / (2 * hstep);
+          const double sens = theta(kO + c) * a.offset_nt / gw - theta(kG + c) * row.p[uc] / row.w[uc] +
+                              theta(kC + c) * row.coil[uc] / gw + lab_sens;
+          idx[static_cast<std::size_t>(n)] = kTau, x[static_cast<std::size_t>(n++)] = dts * sens;
+          const double sc = scale[uc];
+          const double wt = huber(e / sc, o_.huber_k) / (sc * sc);
+          Eigen::VectorXd& g = scores.back().second;
+          for (int p = 0; p < n; ++p) {
+            const auto up = static_cast<std::size_t>(p);
+            const double wx = wt * x[up];
+            grad(idx[up]) += wx * e;
+            g(idx[up]) += wx * e;
+            for (int q = p; q < n; ++q)
+              h(idx[up], idx[static_cast<std::size_t>(q)]) += wx * x[static_cast<std::size_t>(q)];
+          }
+        }
+      }
+      if (accumulate) {
+        // Symmetric (the accumulation fills, for each pair, the entry in the order of the row's list).
+        for (int p = 0; p < kK; ++p)
+          for (int q = p + 1; q < kK; ++q) {
+            const double v = h(p, q) + h(q, p);
+            h(p, q) = h(q, p) = v;
+          }
+      }
+    };
+
+    // Robust span (at τ = 0 first; redone at the end).
+    {
+      lag_series(ser.temp, ser.t, 0, ser.slope, ts);
+      std::vector<double> tv;
+      for (const Row& row : rows)
+        tv.push_back(ts[row.k]);
+      const double span = percentile(tv, 0.98) - percentile(tv, 0.02);
+      if (span < o_.min_span_c) {
+        span_ok = false;
+        for (int c = 0; c < 3; ++c)
+          active[kO + c] = false;
+        active[kTau] = false;
+      }
+    }
+    // Diagonal of h in the accumulation above counts each entry once; off-diagonals are symmetrised.
+    int it = 0;
+    bool converged = false;
+    evaluate(false);
+    for (std::size_t c = 0; c < 3; ++c) {
+      scale[c] = resid[c].empty() ? 1 : std::max(mad_scale(resid[c]), 1e-6);
+    }
+    Eigen::MatrixXd hfull(kK, kK);
+    for (it = 1; it <= o_.max_iterations; ++it) {
+      evaluate(true);
+      hfull = h + lambda;
+      Eigen::VectorXd rhs = grad - lambda * theta;
+      if (out.used_gravity) rhs += agrav.transpose() * (ygrav - agrav * theta) / (sigma_g * sigma_g) +
+                                   agrav.transpose() * agrav * theta / (sigma_g * sigma_g);
+      for (int k = 0; k < kK; ++k)
+        if (!active[static_cast<std::size_t>(k)]) {
+          hfull.row(k).setZero();
+          hfull.col(k).setZero();
+          hfull(k, k) = 1;
+          rhs(k) = 0;
+        }
+      // Jacobi-scaled solve.
+      const Eigen::VectorXd d = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+      const Eigen::MatrixXd hs = d.asDiagonal() * hfull * d.asDiagonal();
+      Eigen::VectorXd step = d.asDiagonal() * hs.ldlt().solve(d.asDiagonal() * rhs);
+      step(kTau) = std::clamp(step(kTau), -1800.0, 1800.0);
+      theta += step;
+      // New scales from the new residuals.
+      evaluate(false);
+      double scale_change = 0;
+      for (std::size_t c = 0; c < 3; ++c) {
+        if (resid[c].empty()) continue;
+        const double ns = std::max(mad_scale(resid[c]), 1e-6);
+        scale_change = std::max(scale_change, std::abs(ns / scale[c] - 1));
+        scale[c] = ns;
+      }
+      const Eigen::VectorXd sd = (d.asDiagonal() * hs.ldlt().solve(Eigen::MatrixXd::Identity(kK, kK)) *
+                                  d.asDiagonal()).diagonal().cwiseMax(0).cwiseSqrt();
+      double rel = 0;
+      for (int k = 0; k < kK; ++k)
+        if (active[static_cast<std::size_t>(k)] && sd(k) > 0) rel = std::max(rel, std::abs(step(k)) / sd(k));
+      if (it >= 3 && rel < 1e-3 && scale_change < 1e-3) {
+        converged = true;
+        break;
+      }
+    }
+    out.iterations = std::min(it, o_.max_iterations);
+    out.converged = converged;
+    // The final pass at θ̂ for H and the day scores.
+    evaluate(true);
+    hfull = h + lambda;
+    Eigen::MatrixXd lam = lambda;
+    for (int k = 0; k < kK; ++k)
+      if (!active[static_cast<std::size_t>(k)]) {
+        hfull.row(k).setZero();
+        hfull.col(k).setZero();
+        hfull(k, k) = 1;
+        lam.row(k).setZero();
+        lam.col(k).setZero();
+      }
+    const Eigen::VectorXd dsc = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+    Eigen::MatrixXd hinv =
+        dsc.asDiagonal() * (dsc.asDiagonal() * hfull * dsc.asDiagonal()).ldlt().solve(Eigen::MatrixXd::Identity(kK, kK)) *
+        dsc.asDiagonal();
+    for (int k = 0; k < kK; ++k)
+      if (!active[static_cast<std::size_t>(k)]) {
+        hinv.row(k).setZero();
+        hinv.col(k).setZero();
+      }
+    Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(kK, kK);
+    for (const auto& [day, g] : scores)
+      meat += g * g.transpose();
+    std::size_t nobs = 0;
+    for (const auto& v : resid)
+      nobs += v.size();
+    const double ncl = static_cast<double>(scores.size());
+    int nact = 0;
+    for (bool a : active)
+      nact += a ? 1 : 0;
+    double cr = ncl / (ncl - 1) * (static_cast<double>(nobs) - 1) / std::max(1.0, static_cast<double>(nobs) - nact);
+    if (o_.t_quantile) cr *= std::pow(t_quantile_975(ncl - 1) / 1.959964, 2);
+    const Eigen::MatrixXd vstat = cr * hinv * meat * hinv;
+    const Eigen::MatrixXd vsys = hinv * lam * hinv;
+    const Eigen::MatrixXd v = vstat + vsys;
+    out.covariance = v;
+    out.covariance_statistical = vstat;
+    out.covariance_systematic = vsys;
+    fit.scores = scores;
+    fit.hinv = hinv;
+    fit.cr = cr;
+
+    // Robust span at τ̂.
+    {
+      std::vector<double> tv;
+      for (const Row& row : rows)
+        tv.push_back(ts[row.k]);
+      out.temperature_p02_c = percentile(tv, 0.02);
+      out.temperature_p98_c = percentile(tv, 0.98);
+      out.temperature_span_c = out.temperature_p98_c - out.temperature_p02_c;
+    }
+    const auto unc = [&](int k, double value) { return make(value, vstat(k, k), vsys(k, k)); };
+    const auto unc_lin = [&](const Eigen::VectorXd& a, double value) {
+      return make(value, a.dot(vstat * a), a.dot(vsys * a));
+    };
+
+    // Data-only correlation of δO and δG: H without the ΔGAIN prior.
+    Eigen::MatrixXd hdata = hfull;
+    for (int c = 0; c < 3; ++c)
+      if (active[static_cast<std::size_t>(kG + c)]) hdata(kG + c, kG + c) -= lambda(kG + c, kG + c);
+    const Eigen::VectorXd dd = hdata.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+    const Eigen::MatrixXd hdata_s = dd.asDiagonal() * hdata * dd.asDiagonal();
+    const Eigen::MatrixXd cdata_s = hdata_s.completeOrthogonalDecomposition().pseudoInverse();
+
+    for (int c = 0; c < 3; ++c) {
+      const auto uc = static_cast<std::size_t>(c);
+      JointFitAxisResult& a = out.axes[uc];
+      const JointFitAxisModel& m = ax[c];
+      const auto i = static_cast<std::size_t>(3 * s + c);
+      a.n = resid[uc].size();
+      if (a.n == 0) continue;
+      a.mean_projection_nt = qbar[uc];
+      a.bias_nt = unc(kB + c, theta(kB + c));
+      a.offset_drift_per_c = unc(kO + c, m.offset_drift_per_c + theta(kO + c));
+      a.gain_drift_per_c = unc(kG + c, m.gain_drift_per_c + theta(kG + c));
+      a.coil_constant_per_c = unc(kC + c, m.coil_constant_per_c + theta(kC + c));
+      Eigen::VectorXd lin = Eigen::VectorXd::Zero(kK);
+      lin(kO + c) = m.offset_nt / m.gain;
+      lin(kG + c) = -qbar[uc];
+      lin(kC + c) = coilbar[uc] / m.gain;
+      a.thermal_nt_per_c = unc_lin(lin, lin.dot(theta));
+      const double so = cdata_s(kO + c, kO + c), sg = cdata_s(kG + c, kG + c);
+      a.offset_gain_correlation =
+          active[static_cast<std::size_t>(kO + c)] && so > 0 && sg > 0 ? cdata_s(kO + c, kG + c) / std::sqrt(so * sg) : 0;
+      const double sigma_g_data = sg > 0 ? std::sqrt(sg) * dd(kG + c) : kInf;
+      a.gain_separable = std::abs(a.offset_gain_correlation) < o_.separability_correlation &&
+                         sigma_g_data < lab_.gain_drift_per_c[i];
+      if (!span_ok) {
+        a.verdict = fmt::format(
+            "the temperature span ({:.2f} °C, 2–98 %) is below the {:.2f} °C needed: ΔOFFSET of {} stays the "
+            "lab's",
+            out.temperature_span_c, o_.min_span_c, m.name);
+      } else if (a.gain_separable) {
+        a.verdict = fmt::format(
+            "ΔOFFSET and ΔGAIN of {} are told apart (correlation {:.3f}; ΔGAIN from the data ± {:.1e} /°C, "
+            "the lab's ± {:.1e})",
+            m.name, a.offset_gain_correlation, sigma_g_data, lab_.gain_drift_per_c[i]);
+      } else {
+        a.verdict = fmt::format(
+            "ΔOFFSET and ΔGAIN of {} are {:.3f} correlated over this span: read the value as the axis's total "
+            "thermal coefficient ({:+.3f} ± {:.3f} nT/°C); ΔOFFSET carries the lab's ΔGAIN σ ({:.1e} /°C) × "
+            "|q̄|·GAIN/OFFSET ({:.1f}) as its systematic part",
+            m.name, std::abs(a.offset_gain_correlation), a.thermal_nt_per_c.value, a.thermal_nt_per_c.sigma,
+            lab_.gain_drift_per_c[i], std::abs(qbar[uc] * m.gain / m.offset_nt));
+      }
+      // Residual RMS (about the mean) before and after.
+      double s1 = 0, s2 = 0, e1 = 0, e2 = 0, nn = 0;
+      for (const Row& row : rows)
+        if (std::isfinite(row.r[uc])) s1 += row.r[uc], s2 += row.r[uc] * row.r[uc], nn += 1;
+      for (double e : resid[uc])
+        e1 += e, e2 += e * e;
+      a.rms_before_nt = std::sqrt(std::max(0.0, s2 / nn - (s1 / nn) * (s1 / nn)));
+      a.rms_after_nt = std::sqrt(std::max(0.0, e2 / nn - (e1 / nn) * (e1 / nn)));
+      a.scale_nt = scale[uc];
+      // Eq. 22 (erratum 5) on the same minutes: output units r·g_lab(T).
+      std::vector<std::pair<std::int64_t, std::pair<double, double>>> daily;
+      double sum = 0, tsum = 0;
+      for (const Row& row : rows) {
+        if (!std::isfinite(row.r[uc])) continue;
+        const double o = row.r[uc] * m.gain * row.w[uc];
+        sum += o, tsum += ser.temp[row.k];
+        if (daily.empty() || daily.back().first != row.day) daily.push_back({row.day, {0.0, 0.0}});
+        daily.back().second.first += o;
+        daily.back().second.second += 1;
+      }
+      const double mean_out = sum / nn, tmean = tsum / nn, dist = m.offset_reference_c - tmean;
+      if (std::abs(dist) > 0.5 && m.offset_nt != 0) {
+        const double per = m.offset_drift_per_c + ((m.offset_nt - mean_out) / m.offset_nt - 1) / dist;
+        double var = 0;
+        for (const auto& [day, q] : daily)
+          var += std::pow(q.first / q.second - mean_out, 2);
+        const double g = static_cast<double>(daily.size());
+        var = g > 1 ? var / (g - 1) / g : 0;
+        if (o_.t_quantile) var *= std::pow(t_quantile_975(g - 1) / 1.959964, 2);
+        const double w_bar = 1 - m.gain_drift_per_c * (tmean - m.gain_reference_c);
+        const double thermal_at_mean = theta(kO + c) * m.offset_nt * (tmean - m.offset_reference_c) / (m.gain * w_bar);
+        const double site = theta(kB + c) - thermal_at_mean;  // what Eq. 22 takes for drift
+        const double k = 1 / (std::abs(m.offset_nt) * std::abs(dist));
+        a.eq22_per_c = make(per, var * k * k, std::pow(site * m.gain * w_bar * k, 2));
+      }
+    }
+
+    // Rotation and scale.
+    Eigen::Matrix3d gm;
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 3; ++k)
+        gm(j, k) = theta(kM + 3 * j + k);
+    out.response = (Eigen::Matrix3d::Identity() + gm).inverse() * out.configured;
+    polar_decomposition(out.response, out.rotation, out.symmetric);
+    out.scale_skew = 0.5 * (gm + gm.transpose());
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 3; ++k) {
+        Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
+        a(kM + 3 * j + k) += 0.5;
+        a(kM + 3 * k + j) += 0.5;
+        out.scale_skew_sigma(j, k) = std::sqrt(std::max(0.0, a.dot(v * a)));
+      }
+    const Eigen::Vector3d omega = rotation_log(out.rotation * out.configured.transpose());
+    Eigen::MatrixXd lfull = Eigen::MatrixXd::Zero(3, kK);
+    lfull.block(0, kM, 3, 9) = lmap;
+    const Eigen::Matrix3d cst = lfull * vstat * lfull.transpose(), csy = lfull * vsys * lfull.transpose();
+    out.angle_covariance_rad2 = cst + csy;
+    for (int k = 0; k < 3; ++k)
+      out.angle_deg[static_cast<std::size_t>(k)] =
+          make(omega(k) * kDeg, cst(k, k) * kDeg * kDeg, csy(k, k) * kDeg * kDeg);
+    out.rotation_difference_deg = omega.norm() * kDeg;
+    out.tau_s = active[kTau] ? unc(kTau, theta(kTau)) : make(0, 0, o_.tau_prior_s * o_.tau_prior_s);
+    out.clock_s = unc(kClock, theta(kClock));
+
+    // Scalar check: |U⁻¹·p| − F, before and after the thermal terms.
+    {
+      const Eigen::Matrix3d uinv = u.inverse();
+      double n = 0, sb = 0, sbb = 0, sa = 0, saa = 0, st = 0, stt = 0, stb = 0, sta = 0;
+      for (const Row& row : rows) {
+        const JointFitMinute& m = mins[row.k];
+        Eigen::Vector3d p(row.p[0], row.p[1], row.p[2]);
+        if (!p.allFinite()) continue;
+        const double f = std::isfinite(m.reference_f) ? m.reference_f : m.reference.norm();
+        Eigen::Vector3d pc = p;
+        for (int c = 0; c < 3; ++c) {
+          const JointFitAxisModel& am = ax[c];
+          const auto uc = static_cast<std::size_t>(c);
+          double xo, xg, xc;
+          regressors(row, c, ts[row.k], xo, xg, xc);
+          const double gw = am.gain * row.w[uc];
+          const double lab_sens = (am.offset_nt * am.offset_drift_per_c - am.gain * am.gain_drift_per_c * row.p[uc] +
+                                   am.coil_constant_per_c * row.coil[uc]) / gw;
+          pc(c) -= theta(kO + c) * (xo - co[uc]) + theta(kG + c) * (xg - cg[uc]) + theta(kC + c) * (xc - cc[uc]) +
+                   lab_sens * (ts[row.k] - ser.temp[row.k]);
+        }
+        const double before = (uinv * p).norm() - f, after = (uinv * pc).norm() - f;
+        const double tt = ts[row.k] - tbar;
+        n += 1, sb += before, sbb += before * before, sa += after, saa += after * after;
+        st += tt, stt += tt * tt, stb += tt * before, sta += tt * after;
+      }
+      ScalarCheck& sc = out.scalar;
+      if (n > 2) {
+        sc.valid = true;
+        sc.n = static_cast<std::size_t>(n);
+        sc.mean_before_nt = sb / n;
+        sc.rms_before_nt = std::sqrt(std::max(0.0, sbb / n - sc.mean_before_nt * sc.mean_before_nt));
+        sc.mean_after_nt = sa / n;
+        sc.rms_after_nt = std::sqrt(std::max(0.0, saa / n - sc.mean_after_nt * sc.mean_after_nt));
+        const double vt = stt - st * st / n;
+        if (vt > 0) {
+          sc.slope_before_nt_per_c = (stb - st * sb / n) / vt;
+          sc.slope_after_nt_per_c = (sta - st * sa / n) / vt;
+        }
+      }
+    }
+
+    // Notes: strongly correlated pairs (total covariance).
+    for (int p = 0; p < kK; ++p)
+      for (int q = p + 1; q < kK; ++q) {
+        if (!active[static_cast<std::size_t>(p)] || !active[static_cast<std::size_t>(q)]) continue;
+        const double rho = v(p, q) / std::sqrt(v(p, p) * v(q, q));
+        if (std::abs(rho) > o_.separability_correlation && !(p >= kO && p < kO + 3 && q == p + 3))
+          out.notes.push_back(fmt::format("{} and {} are {:.3f} correlated over this span: only their combination "
+                                          "is determined",
+                                          out.parameter_names[static_cast<std::size_t>(p)],
+                                          out.parameter_names[static_cast<std::size_t>(q)], rho));
+      }
+    for (const JointFitAxisResult& a : out.axes)
+      if (!a.gain_separable && !a.verdict.empty()) out.notes.push_back(a.verdict);
+    out.valid = true;
+  }
+
+  // The clock, combined over the sensors (GLS with their cross-covariance from the shared days).
+  std::vector<int> ok;
+  for (int s = 0; s < 2; ++s)
+    if (fits[static_cast<std::size_t>(s)].out.valid) ok.push_back(s);
+  if (ok.size() == 1) {
+    res.clock_s = fits[static_cast<std::size_t>(ok[0])].out.clock_s;
+  } else if (ok.size() == 2) {
+    const SensorFit &a = fits[0], &b = fits[1];
+    double cross = 0;
+    for (const auto& [day, ga] : a.scores)
+      for (const auto& [dayb, gb] : b.scores)
+        if (day == dayb) cross += a.hinv.row(kClock).dot(ga) * b.hinv.row(kClock).dot(gb);
+    cross *= std::sqrt(a.cr * b.cr);
+    Eigen::Matrix2d vs, vy;
+    vs << a.out.covariance_statistical(kClock, kClock), cross, cross, b.out.covariance_statistical(kClock, kClock);
+    vy << a.out.covariance_systematic(kClock, kClock), 0, 0, b.out.covariance_systematic(kClock, kClock);
+    const Eigen::Matrix2d vt = vs + vy;
+    const Eigen::Vector2d one(1, 1);
+    const Eigen::Vector2d wts = vt.ldlt().solve(one) / one.dot(vt.ldlt().solve(one));
+    const Eigen::Vector2d vals(a.out.clock_s.value, b.out.clock_s.value);
+    res.clock_s = make(wts.dot(vals), wts.dot(vs * wts), wts.dot(vy * wts));
+  }
+  res.sensor[0] = std::move(fits[0].out);
+  res.sensor[1] = std::move(fits[1].out);
+  return res;
+}
+
+}  // namespace moura
