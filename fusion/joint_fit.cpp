@@ -514,9 +514,14 @@ JointFitResult JointFit::result() const {
     std::vector<double> ts, tsp, tsm;
     std::array<std::vector<double>, 3> resid;
     std::array<double, 3> scale{1, 1, 1};
+    // The long-run variance factor of each axis's residuals (1 + 2·Σ Bartlett-weighted autocorrelations):
+    // minute residuals are correlated for hours, so the data carry fewer independent samples than rows,
+    // and the priors must compete with that effective information, not with the row count.
+    std::array<double, 3> inflation{1, 1, 1};
     Eigen::MatrixXd h(kK, kK);
     Eigen::VectorXd grad(kK);
     std::vector<std::pair<std::int64_t, Eigen::VectorXd>> scores;
+    std::vector<Eigen::MatrixXd> day_h;  // each day's share of H (upper triangle as accumulated)
     const double hstep = 30;  // s, for dT_s/dτ
     bool span_ok = true;
 
@@ -529,14 +534,17 @@ JointFitResult JointFit::result() const {
         h.setZero();
         grad.setZero();
         scores.clear();
+        day_h.clear();
       }
       for (auto& v : resid)
         v.clear();
       std::array<int, 16> idx{};
       std::array<double, 16> x{};
       for (const Row& row : rows) {
-        if (accumulate && (scores.empty() || scores.back().first != row.day))
+        if (accumulate && (scores.empty() || scores.back().first != row.day)) {
           scores.emplace_back(row.day, Eigen::VectorXd::Zero(kK));
+          day_h.push_back(Eigen::MatrixXd::Zero(kK, kK));
+        }
         const double tk = ts[row.k], temp = ser.temp[row.k];
         for (int c = 0; c < 3; ++c) {
           const auto uc = static_cast<std::size_t>(c);
@@ -572,25 +580,29 @@ JointFitResult JointFit::result() const {
                               theta(kC + c) * row.coil[uc] / gw + lab_sens;
           idx[static_cast<std::size_t>(n)] = kTau, x[static_cast<std::size_t>(n++)] = dts * sens;
           const double sc = scale[uc];
-          const double wt = huber(e / sc, o_.huber_k) / (sc * sc);
+          const double wt = huber(e / sc, o_.huber_k) / (sc * sc * inflation[uc]);
           Eigen::VectorXd& g = scores.back().second;
+          Eigen::MatrixXd& hd = day_h.back();
           for (int p = 0; p < n; ++p) {
             const auto up = static_cast<std::size_t>(p);
             const double wx = wt * x[up];
             grad(idx[up]) += wx * e;
             g(idx[up]) += wx * e;
             for (int q = p; q < n; ++q)
-              h(idx[up], idx[static_cast<std::size_t>(q)]) += wx * x[static_cast<std::size_t>(q)];
+              hd(idx[up], idx[static_cast<std::size_t>(q)]) += wx * x[static_cast<std::size_t>(q)];
           }
         }
       }
       if (accumulate) {
         // Symmetric (the accumulation fills, for each pair, the entry in the order of the row's list).
-        for (int p = 0; p < kK; ++p)
-          for (int q = p + 1; q < kK; ++q) {
-            const double v = h(p, q) + h(q, p);
-            h(p, q) = h(q, p) = v;
-          }
+        for (Eigen::MatrixXd& hd : day_h) {
+          for (int p = 0; p < kK; ++p)
+            for (int q = p + 1; q < kK; ++q) {
+              const double v = hd(p, q) + hd(q, p);
+              hd(p, q) = hd(q, p) = v;
+            }
+          h += hd;
+        }
       }
     };
 
@@ -616,45 +628,80 @@ JointFitResult JointFit::result() const {
       scale[c] = resid[c].empty() ? 1 : std::max(mad_scale(resid[c]), 1e-6);
     }
     Eigen::MatrixXd hfull(kK, kK);
-    for (it = 1; it <= o_.max_iterations; ++it) {
-      evaluate(true);
-      hfull = h + lambda;
-      Eigen::VectorXd rhs = grad - lambda * theta;
-      if (out.used_gravity) rhs += agrav.transpose() * (ygrav - agrav * theta) / (sigma_g * sigma_g) +
-                                   agrav.transpose() * agrav * theta / (sigma_g * sigma_g);
-      for (int k = 0; k < kK; ++k)
-        if (!active[static_cast<std::size_t>(k)]) {
-          hfull.row(k).setZero();
-          hfull.col(k).setZero();
-          hfull(k, k) = 1;
-          rhs(k) = 0;
+    int total_it = 0;
+    for (int pass = 0; pass < 2; ++pass) {
+      converged = false;
+      for (it = 1; it <= o_.max_iterations; ++it) {
+        ++total_it;
+        evaluate(true);
+        hfull = h + lambda;
+        Eigen::VectorXd rhs = grad - lambda * theta;
+        if (out.used_gravity)
+          rhs += agrav.transpose() * (ygrav - agrav * theta) / (sigma_g * sigma_g) +
+                 agrav.transpose() * agrav * theta / (sigma_g * sigma_g);
+        for (int k = 0; k < kK; ++k)
+          if (!active[static_cast<std::size_t>(k)]) {
+            hfull.row(k).setZero();
+            hfull.col(k).setZero();
+            hfull(k, k) = 1;
+            rhs(k) = 0;
+          }
+        // Jacobi-scaled solve.
+        const Eigen::VectorXd d = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+        const Eigen::MatrixXd hs = d.asDiagonal() * hfull * d.asDiagonal();
+        const Eigen::LDLT<Eigen::MatrixXd> ldlt(hs);
+        Eigen::VectorXd step = d.asDiagonal() * ldlt.solve(d.asDiagonal() * rhs);
+        step(kTau) = std::clamp(step(kTau), -1800.0, 1800.0);
+        theta += step;
+        // New scales from the new residuals.
+        evaluate(false);
+        double scale_change = 0;
+        for (std::size_t c = 0; c < 3; ++c) {
+          if (resid[c].empty()) continue;
+          const double ns = std::max(mad_scale(resid[c]), 1e-6);
+          scale_change = std::max(scale_change, std::abs(ns / scale[c] - 1));
+          scale[c] = ns;
         }
-      // Jacobi-scaled solve.
-      const Eigen::VectorXd d = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
-      const Eigen::MatrixXd hs = d.asDiagonal() * hfull * d.asDiagonal();
-      Eigen::VectorXd step = d.asDiagonal() * hs.ldlt().solve(d.asDiagonal() * rhs);
-      step(kTau) = std::clamp(step(kTau), -1800.0, 1800.0);
-      theta += step;
-      // New scales from the new residuals.
-      evaluate(false);
-      double scale_change = 0;
-      for (std::size_t c = 0; c < 3; ++c) {
-        if (resid[c].empty()) continue;
-        const double ns = std::max(mad_scale(resid[c]), 1e-6);
-        scale_change = std::max(scale_change, std::abs(ns / scale[c] - 1));
-        scale[c] = ns;
+        const Eigen::VectorXd sd =
+            (d.asDiagonal() * ldlt.solve(Eigen::MatrixXd::Identity(kK, kK)) * d.asDiagonal()).diagonal().cwiseMax(0).cwiseSqrt();
+        double rel = 0;
+        for (int k = 0; k < kK; ++k)
+          if (active[static_cast<std::size_t>(k)] && sd(k) > 0) rel = std::max(rel, std::abs(step(k)) / sd(k));
+        if (it >= 3 && rel < 1e-3 && scale_change < 1e-3) {
+          converged = true;
+          break;
+        }
       }
-      const Eigen::VectorXd sd = (d.asDiagonal() * hs.ldlt().solve(Eigen::MatrixXd::Identity(kK, kK)) *
-                                  d.asDiagonal()).diagonal().cwiseMax(0).cwiseSqrt();
-      double rel = 0;
-      for (int k = 0; k < kK; ++k)
-        if (active[static_cast<std::size_t>(k)] && sd(k) > 0) rel = std::max(rel, std::abs(step(k)) / sd(k));
-      if (it >= 3 && rel < 1e-3 && scale_change < 1e-3) {
-        converged = true;
-        break;
+      if (pass == 1) break;
+      // Long-run variance of the standardised, Huber-limited residuals of each axis (Bartlett, 6 h).
+      for (std::size_t c = 0; c < 3; ++c) {
+        const std::vector<double>& e = resid[c];
+        if (e.size() < 10) continue;
+        std::vector<double> z(e.size());
+        for (std::size_t j = 0; j < e.size(); ++j)
+          z[j] = std::clamp(e[j] / scale[c], -o_.huber_k, o_.huber_k);
+        double mz = 0;
+        for (double v : z)
+          mz += v;
+        mz /= static_cast<double>(z.size());
+        for (double& v : z)
+          v -= mz;
+        double c0 = 0;
+        for (double v : z)
+          c0 += v * v;
+        const std::size_t lags = std::min<std::size_t>(o_.long_run_lags, z.size() / 4);
+        double sum = 0;
+        for (std::size_t l = 1; l <= lags; ++l) {
+          double cl = 0;
+          for (std::size_t j = l; j < z.size(); ++j)
+            cl += z[j] * z[j - l];
+          sum += (1 - static_cast<double>(l) / static_cast<double>(lags + 1)) * cl / c0;
+        }
+        inflation[c] = std::max(1.0, 1 + 2 * sum);
       }
     }
-    out.iterations = std::min(it, o_.max_iterations);
+    it = total_it;
+    out.iterations = it;
     out.converged = converged;
     // The final pass at θ̂ for H and the day scores.
     evaluate(true);
@@ -677,17 +724,27 @@ JointFitResult JointFit::result() const {
         hinv.row(k).setZero();
         hinv.col(k).setZero();
       }
+    // Statistical covariance: the delete-one-day jackknife in its one-step form (CR3), u_d = (H − H_d)⁻¹·g_d,
+    // V = (G−1)/G·Σ u_d·u_dᵀ: with a handful of days the plain sandwich (CR1) is biased low.
     Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(kK, kK);
-    for (const auto& [day, g] : scores)
-      meat += g * g.transpose();
-    std::size_t nobs = 0;
-    for (const auto& v : resid)
-      nobs += v.size();
+    for (std::size_t d = 0; d < scores.size(); ++d) {
+      Eigen::MatrixXd hd = hfull - day_h[d];
+      for (int k = 0; k < kK; ++k)
+        if (!active[static_cast<std::size_t>(k)]) {
+          hd.row(k).setZero();
+          hd.col(k).setZero();
+          hd(k, k) = 1;
+        }
+      Eigen::VectorXd g = scores[d].second;
+      for (int k = 0; k < kK; ++k)
+        if (!active[static_cast<std::size_t>(k)]) g(k) = 0;
+      const Eigen::VectorXd dh = hd.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+      const Eigen::VectorXd ud = dh.asDiagonal() * (dh.asDiagonal() * hd * dh.asDiagonal()).ldlt().solve(dh.asDiagonal() * g);
+      const Eigen::VectorXd hg = hfull * ud;  // meat such that H⁻¹·meat·H⁻¹ = Σ u_d u_dᵀ
+      meat += hg * hg.transpose();
+    }
     const double ncl = static_cast<double>(scores.size());
-    int nact = 0;
-    for (bool a : active)
-      nact += a ? 1 : 0;
-    double cr = ncl / (ncl - 1) * (static_cast<double>(nobs) - 1) / std::max(1.0, static_cast<double>(nobs) - nact);
+    double cr = (ncl - 1) / ncl;
     if (o_.t_quantile) cr *= std::pow(t_quantile_975(ncl - 1) / 1.959964, 2);
     const Eigen::MatrixXd vstat = cr * hinv * meat * hinv;
     const Eigen::MatrixXd vsys = hinv * lam * hinv;
@@ -871,7 +928,7 @@ JointFitResult JointFit::result() const {
     // Notes: strongly correlated pairs (total covariance).
     for (int p = 0; p < kK; ++p)
       for (int q = p + 1; q < kK; ++q) {
-        if (!active[static_cast<std::size_t>(p)] || !active[static_cast<std::size_t>(q)]) continue;
+        if (!active[static_cast<std::size_t>(p)] || !active[static_cast<std::size_t>(q)] || p < kO) continue;
         const double rho = v(p, q) / std::sqrt(v(p, p) * v(q, q));
         if (std::abs(rho) > o_.separability_correlation && !(p >= kO && p < kO + 3 && q == p + 3))
           out.notes.push_back(fmt::format("{} and {} are {:.3f} correlated over this span: only their combination "

@@ -109,6 +109,7 @@ struct JointFitOptions {
   double clock_prior_s = 300;
   bool t_quantile = true;
   double separability_correlation = 0.95;  // |ρ(δO, δG)| above this: not separable
+  std::size_t long_run_lags = 360;         // minutes of the residuals' long-run variance (Bartlett)
 };
 
 // One aligned minute. NaN where absent.

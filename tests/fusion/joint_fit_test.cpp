@@ -1,0 +1,411 @@
+// The joint fit (fusion/joint_fit.hpp): its pieces (polar decomposition, IRLS with outliers, the
+// separability verdict) and a calibration test of its uncertainties on seeded campaigns of a
+// minute-level forward model of the instrument (DESIGN.md §4, the model fusion/simulator.cpp runs at
+// frame level: the true ΔOFFSET/ΔGAIN/τ/rotation/scale applied at the projection level, then the
+// calibrator's inversion with the lab values), across the confounders of issue 16, alone and together,
+// winter and summer, quiet and stormy, with AR(1) site noise that lasts hours.
+#include "fusion/joint_fit.hpp"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <numbers>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "fusion/synthetic_field.hpp"
+
+namespace moura {
+namespace {
+
+constexpr double kDeg = std::numbers::pi / 180;
+
+Eigen::Matrix3d expm_cross(const Eigen::Vector3d& w) {
+  const double a = w.norm();
+  if (a == 0) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(a, w / a).toRotationMatrix();
+}
+
+TEST(JointFitPieces, PolarDecompositionOfAKnownAffine) {
+  const Eigen::Matrix3d r = expm_cross(Eigen::Vector3d(0.3, -0.2, 0.9));
+  Eigen::Matrix3d s;
+  s << 1.02, 0.004, -0.003, 0.004, 0.99, 0.002, -0.003, 0.002, 1.005;
+  Eigen::Matrix3d rr, ss;
+  polar_decomposition(r * s, rr, ss);
+  EXPECT_LT((rr - r).norm(), 1e-12);
+  EXPECT_LT((ss - s).norm(), 1e-12);
+  EXPECT_NEAR(rr.determinant(), 1, 1e-12);
+  // A rotation-only fit of the variations is pulled by the scale (issue 16's 0.57°): the polar factor is not.
+  EXPECT_LT(rotation_log(rr * r.transpose()).norm(), 1e-12);
+}
+
+TEST(JointFitPieces, HuberIrlsIgnoresOutliers) {
+  std::mt19937_64 rng(3);
+  std::normal_distribution<double> n(0, 1);
+  const int count = 400;
+  Eigen::MatrixXd x(count, 2);
+  Eigen::VectorXd y(count);
+  for (int i = 0; i < count; ++i) {
+    x(i, 0) = 1;
+    x(i, 1) = i / 40.0;
+    y(i) = 2 + 0.5 * x(i, 1) + 0.1 * n(rng);
+    if (i % 10 == 0) y(i) += 50;  // 10 % gross outliers
+  }
+  double scale = 0;
+  int iterations = 0;
+  const Eigen::VectorXd b = huber_irls(x, y, 1.345, scale, iterations);
+  EXPECT_NEAR(b(0), 2, 0.05);
+  EXPECT_NEAR(b(1), 0.5, 0.01);
+  EXPECT_NEAR(scale, 0.1, 0.03);
+  EXPECT_GT(iterations, 2);
+}
+
+TEST(JointFitPieces, TQuantile) {
+  EXPECT_NEAR(t_quantile_975(5), 2.571, 1e-3);
+  EXPECT_NEAR(t_quantile_975(1000), 1.962, 2e-3);
+}
+
+// ── The forward model ─────────────────────────────────────────────────────────────────────────────
+
+struct AxisLab {
+  const char* name;
+  double gain, dgain, tg, offset, toff, doffset;
+};
+// Table 5.
+constexpr std::array<AxisLab, 6> kTable5{{{"X1", 0.910, -0.00370, 25.9, 764, 18.13, -0.0037},
+                                          {"Y1", 0.902, -0.00382, 25.9, -1130, 18.13, -0.00450},
+                                          {"Z1", 0.832, -0.00384, 25.9, 1582, 18.13, -0.00352},
+                                          {"X2", 0.815, -0.00591, 25.6, 1107, 19.21, -0.00200},
+                                          {"Y2", 0.807, -0.00621, 25.6, -538, 19.21, -0.00794},
+                                          {"Z2", 0.783, -0.00616, 25.6, 1427, 19.21, -0.0379}}};
+
+Eigen::Matrix3d sensor_axes(int s) {
+  Eigen::Matrix3d u;
+  if (s == 0)
+    u << -0.99187, -0.01124, -0.12672, 0.01117, 0.99994, -0.00733, 0.12717, -0.00733, 0.99188;
+  else
+    u << 0.99526, -0.03066, 0.09226, 0.03094, -0.99981, -0.01955, -0.09229, -0.01954, 0.99554;
+  for (int k = 0; k < 3; ++k)
+    u.row(k).normalize();
+  return u;
+}
+
+enum Confounder : unsigned {
+  kGain = 1, kLag = 2, kClouds = 4, kSite = 8, kScale = 16, kAccDrift = 32, kSpikes = 64
+};
+
+struct Campaign {
+  std::uint64_t seed = 1;
+  int days = 6;
+  bool summer = false, stormy = false;
+  unsigned confounders = 0;
+  double site_noise_nt = 0.1;  // AR(1), 2 h memory: the station against the observatory
+};
+
+struct Truth {
+  std::array<double, 6> offset_drift{};
+  Eigen::Vector3d omega_deg = Eigen::Vector3d::Zero();
+  std::array<double, 2> tau{};
+  double clock_s = 0;
+};
+
+// First-order lag of a series sampled every dt, τ > 0 (exact for piecewise-linear input).
+double lag_step(double y, double x0, double x1, double dt, double tau) {
+  if (tau <= 0) return x1;
+  const double a = std::exp(-dt / tau);
+  return a * y + x1 - a * x0 - (x1 - x0) * (tau / dt) * (1 - a);
+}
+
+JointFitModel lab_model(const std::array<double, 6>& applied_offset_drift) {
+  JointFitModel m;
+  for (std::size_t i = 0; i < 6; ++i) {
+    const AxisLab& a = kTable5[i];
+    JointFitAxisModel& x = m.axis[i];
+    x.name = a.name;
+    x.gain = a.gain, x.gain_drift_per_c = a.dgain, x.gain_reference_c = a.tg;
+    x.offset_nt = a.offset, x.offset_reference_c = a.toff, x.offset_drift_per_c = applied_offset_drift[i];
+  }
+  m.axes = {sensor_axes(0), sensor_axes(1)};
+  return m;
+}
+
+// Runs one campaign through the forward model into a JointFit; returns the truth.
+Truth run_campaign(const Campaign& cp, JointFit*& fit_out, std::vector<JointFitMinute>* keep = nullptr) {
+  std::mt19937_64 rng(cp.seed);
+  std::normal_distribution<double> normal(0, 1);
+  std::uniform_real_distribution<double> uni(-1, 1);
+  const LabUncertainty lab;
+  Truth truth;
+
+  // The lab drifts are off the truth by up to 30 %; the true ΔGAIN off the lab's by its Table 5 σ.
+  std::array<double, 6> applied{}, true_dgain{};
+  for (std::size_t i = 0; i < 6; ++i) {
+    truth.offset_drift[i] = kTable5[i].doffset;
+    applied[i] = kTable5[i].doffset * (1 + 0.3 * uni(rng));
+    true_dgain[i] = kTable5[i].dgain + ((cp.confounders & kGain) ? lab.gain_drift_per_c[i] * normal(rng) : 0.0);
+  }
+  // The configured orientation (azimuth 25°, tilt 2°, −1°) and the truth up to 1° off it.
+  const Eigen::Matrix3d m0 = (Eigen::AngleAxisd(25 * kDeg, Eigen::Vector3d::UnitZ()) *
+                              Eigen::AngleAxisd(-1 * kDeg, Eigen::Vector3d::UnitY()) *
+                              Eigen::AngleAxisd(2 * kDeg, Eigen::Vector3d::UnitX()))
+                                 .toRotationMatrix();
+  Eigen::Vector3d w(uni(rng), uni(rng), uni(rng));
+  w = w.normalized() * (0.2 + 0.8 * std::abs(uni(rng))) * kDeg;
+  truth.omega_deg = w / kDeg;
+  const Eigen::Matrix3d m_true = expm_cross(w) * m0;
+  Eigen::Matrix3d k_scale = Eigen::Matrix3d::Identity();
+  if (cp.confounders & kScale) {
+    Eigen::Matrix3d e;
+    e << 0.015 * uni(rng), 0.004 * uni(rng), 0.004 * uni(rng), 0, 0.015 * uni(rng), 0.004 * uni(rng), 0, 0,
+        0.015 * uni(rng);
+    e(1, 0) = e(0, 1), e(2, 0) = e(0, 2), e(2, 1) = e(1, 2);
+    k_scale += e;
+  }
+  const double site_factor = (cp.confounders & kSite) ? 1 + 0.12 * uni(rng) : 1.0;
+  const Eigen::Vector3d site(40 * uni(rng), 40 * uni(rng), 40 * uni(rng));
+  for (int s = 0; s < 2; ++s)
+    truth.tau[static_cast<std::size_t>(s)] = (cp.confounders & kLag) ? 300 + 600 * uni(rng) : 0.0;
+  if ((cp.confounders & kLag) && uni(rng) < -0.3) truth.tau[1] = -truth.tau[1] * 0.5;  // a TMP that lags
+  truth.clock_s = 15 * uni(rng);
+  Eigen::Vector3d acc_drift = Eigen::Vector3d::Zero();
+  if (cp.confounders & kAccDrift)
+    acc_drift = Eigen::Vector3d(normal(rng), normal(rng), normal(rng)) * lab.accelerometer_zero_drift_g_per_c;
+
+  // The observatory's field (minutes) and a storm.
+  SyntheticFieldOptions fo;
+  fo.seed = cp.seed * 7 + 1;
+  fo.noise_nt = 0.05;
+  fo.walk_nt_per_sqrt_h = 3;  // irregular activity (pulsations, substorms) of a few nT
+  const TimeNs start = 1361404800LL * kNsPerSecond + (cp.summer ? 120LL * kNsPerDay : 0);
+  SyntheticStorm storm;
+  if (cp.stormy) {
+    storm.onset = start + 2 * kNsPerDay + 6 * 3600 * kNsPerSecond;
+    storm.delta_h_min_nt = -120 - 80 * std::abs(uni(rng));
+    storm.sc_amplitude_nt = 30;
+    fo.storms.push_back(storm);
+  }
+  SyntheticField field(fo);
+  const std::size_t n = static_cast<std::size_t>(cp.days) * 1440;
+  const std::vector<FieldSample> ref = field.generate(start - 60 * kNsPerSecond, 60 * kNsPerSecond, n + 2);
+  const Eigen::Vector3d main(fo.x0, fo.y0, fo.z0);
+
+  // Temperatures at 10 s steps: a daily cycle, day-to-day changes, clouds.
+  const double mean = cp.summer ? 24 : 5, amp = cp.summer ? 9 : 3;
+  const double sub = 10;
+  struct Cloud {
+    double t0, depth, decay;
+  };
+  std::vector<Cloud> clouds;
+  if (cp.confounders & kClouds)
+    for (int d = 0; d < cp.days; ++d)
+      for (int c = 0; c < 3; ++c)
+        clouds.push_back({d * 86400.0 + (9 + 8 * (uni(rng) + 1) / 2) * 3600, (1 + std::abs(uni(rng))) * amp / 3,
+                          1800 + 3600 * std::abs(uni(rng))});
+  std::vector<double> day_offset(static_cast<std::size_t>(cp.days + 2));
+  for (double& d : day_offset)
+    d = 0.3 * amp * normal(rng);
+  const auto env = [&](double ts) {
+    const double h = std::fmod(ts / 3600, 24);
+    const double day = ts / 86400;
+    const auto d0 = static_cast<std::size_t>(std::max(0.0, std::floor(day)));
+    const double f = day - std::floor(day);
+    double t = mean + amp * std::cos(2 * std::numbers::pi * (h - 14) / 24) +
+               day_offset[d0] * (1 - f) + day_offset[d0 + 1] * f;
+    for (const Cloud& c : clouds)
+      if (ts >= c.t0) t -= c.depth * (1 - std::exp(-(ts - c.t0) / 120)) * std::exp(-(ts - c.t0) / c.decay);
+    return t;
+  };
+
+  const JointFitModel model = lab_model(applied);
+  fit_out = new JointFit(model);
+  // AR(1) site noise with a 2 h memory, 0.3 nT.
+  const double phi = std::exp(-60.0 / 7200);
+  Eigen::Vector3d ar = Eigen::Vector3d::Zero();
+  std::array<double, 2> tsensor{}, ttmp{};
+  double prev_env = env(-sub);
+  for (int s = 0; s < 2; ++s)
+    tsensor[static_cast<std::size_t>(s)] = ttmp[static_cast<std::size_t>(s)] = prev_env;
+  double tclock = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double tsec = static_cast<double>(k) * 60;
+    // Temperatures up to this minute.
+    for (; tclock < tsec - 1e-9; tclock += sub) {
+      const double e1 = env(tclock + sub);
+      for (std::size_t s = 0; s < 2; ++s) {
+        const double tau = truth.tau[s];
+        const double off = s == 1 ? 0.3 : 0.0;
+        if (tau >= 0) {
+          tsensor[s] = lag_step(tsensor[s], prev_env + off, e1 + off, sub, tau);
+          ttmp[s] = e1 + off;
+        } else {
+          ttmp[s] = lag_step(ttmp[s], prev_env + off, e1 + off, sub, -tau);
+          tsensor[s] = e1 + off;
+        }
+      }
+      prev_env = e1;
+    }
+    const TimeNs t = start + static_cast<TimeNs>(k) * 60 * kNsPerSecond;
+    // The reference minute at t, and the field the station saw at t − clock (linear interpolation).
+    const FieldSample& r = ref[k + 1];
+    const Eigen::Vector3d bref(r.x, r.y, r.z);
+    const double frac = truth.clock_s / 60;
+    const FieldSample& ra = frac >= 0 ? ref[k] : ref[k + 2];
+    const double fa = std::abs(frac);
+    const Eigen::Vector3d seen = (1 - fa) * bref + fa * Eigen::Vector3d(ra.x, ra.y, ra.z);
+    for (int c = 0; c < 3; ++c)
+      ar(c) = phi * ar(c) + cp.site_noise_nt * std::sqrt(1 - phi * phi) * normal(rng);
+    const Eigen::Vector3d bsite = seen + site + (site_factor - 1) * (seen - main) + ar;
+    const Eigen::Vector3d bbox = m_true.transpose() * (k_scale * bsite);
+    JointFitMinute m;
+    m.time = t;
+    m.reference = bref;
+    m.reference_f = bref.norm();
+    m.box_to_station = m0;
+    for (std::size_t s = 0; s < 2; ++s) {
+      const Eigen::Vector3d q = model.axes[s] * bbox;
+      for (std::size_t c = 0; c < 3; ++c) {
+        const std::size_t i = 3 * s + c;
+        const AxisLab& a = kTable5[i];
+        const double ts = tsensor[s], tr = ttmp[s] + 0.002 * normal(rng);
+        const double mm = a.gain * (1 - true_dgain[i] * (ts - a.tg)) * q(static_cast<Eigen::Index>(c)) -
+                          a.offset * (1 - a.doffset * (ts - a.toff)) + 0.1 * normal(rng);
+        m.projection[i] = (mm + a.offset * (1 - applied[i] * (tr - a.toff))) / (a.gain * (1 - a.dgain * (tr - a.tg)));
+        if (s == 0) m.tmp1 = tr;
+        else m.tmp2 = tr;
+      }
+    }
+    if ((cp.confounders & kSpikes) && k % 2000 == 777) m.tmp1 += 25;  // a bad TMP minute
+    const double tacc = tsensor[0];
+    m.down_box = m_true.transpose() * Eigen::Vector3d::UnitZ() + acc_drift * (tacc - lab.accelerometer_reference_c) +
+                 Eigen::Vector3d(normal(rng), normal(rng), normal(rng)) * 2e-5;
+    if (cp.stormy && t >= storm.onset - 3600 * kNsPerSecond && t < storm.onset + 2 * kNsPerDay) m.disturbed = true;
+    fit_out->push(m);
+    if (keep) keep->push_back(m);
+  }
+  return truth;
+}
+
+struct Tally {
+  std::vector<double> z;
+  double max_rot_deg = 0;
+  void add(double zz) { z.push_back(zz); }
+  double within(double k) const {
+    if (z.empty()) return 1;
+    return static_cast<double>(std::count_if(z.begin(), z.end(), [&](double v) { return std::abs(v) <= k; })) /
+           static_cast<double>(z.size());
+  }
+  double rms() const {
+    double s = 0;
+    for (double v : z)
+      s += v * v;
+    return z.empty() ? 0 : std::sqrt(s / static_cast<double>(z.size()));
+  }
+};
+
+TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
+  const std::vector<std::pair<std::string, unsigned>> groups{
+      {"ideal", 0},        {"gain", kGain},   {"lag", kLag},           {"clouds", kClouds},
+      {"site", kSite},     {"scale", kScale}, {"acc drift", kAccDrift},
+      {"all", kGain | kLag | kClouds | kSite | kScale | kAccDrift | kSpikes}};
+  std::map<std::string, Tally> offset, angle, tau, clock;
+  Tally all_offset, all_angle;
+  double max_rot = 0;
+  std::uint64_t seed = 100;
+  int campaigns = 0;
+  for (const auto& [name, conf] : groups)
+    for (int season = 0; season < 2; ++season)
+      for (int storm = 0; storm < 2; ++storm)
+        for (int rep = 0; rep < 2; ++rep) {
+          Campaign cp;
+          cp.seed = ++seed;
+          cp.days = 5 + static_cast<int>(seed % 3);
+          cp.summer = season == 1;
+          cp.stormy = storm == 1;
+          cp.confounders = conf;
+          JointFit* fit = nullptr;
+          const Truth truth = run_campaign(cp, fit);
+          const JointFitResult r = fit->result();
+          delete fit;
+          ++campaigns;
+          for (std::size_t s = 0; s < 2; ++s) {
+            const JointFitSensorResult& sr = r.sensor[s];
+            ASSERT_TRUE(sr.valid) << name << " seed " << cp.seed << ": " << sr.reason;
+            for (std::size_t c = 0; c < 3; ++c) {
+              const Uncertain& u = sr.axes[c].offset_drift_per_c;
+              const double z = (u.value - truth.offset_drift[3 * s + c]) / u.sigma;
+              offset[name].add(z);
+              all_offset.add(z);
+              const Uncertain& a = sr.angle_deg[c];
+              const double za = (a.value - truth.omega_deg(static_cast<Eigen::Index>(c))) / a.sigma;
+              angle[name].add(za);
+              all_angle.add(za);
+            }
+            Eigen::Vector3d est(sr.angle_deg[0].value, sr.angle_deg[1].value, sr.angle_deg[2].value);
+            const double err = (est - truth.omega_deg).norm();
+            angle[name].max_rot_deg = std::max(angle[name].max_rot_deg, err);
+            max_rot = std::max(max_rot, err);
+            tau[name].add((sr.tau_s.value - truth.tau[s]) / sr.tau_s.sigma);
+          }
+          clock[name].add((r.clock_s.value - truth.clock_s) / r.clock_s.sigma);
+        }
+  std::printf("%-10s | ΔOFFSET 2σ 3σ rms z | angles 2σ 3σ rms z max err° | τ 2σ rms z | clock 2σ rms z\n", "group");
+  for (const auto& [name, conf] : groups)
+    std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f | %5.3f %5.2f | %5.3f %5.2f\n", name.c_str(),
+                offset[name].within(2), offset[name].within(3), offset[name].rms(), angle[name].within(2),
+                angle[name].within(3), angle[name].rms(), angle[name].max_rot_deg, tau[name].within(2),
+                tau[name].rms(), clock[name].within(2), clock[name].rms());
+  std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f   (%d campaigns)\n", "total", all_offset.within(2),
+              all_offset.within(3), all_offset.rms(), all_angle.within(2), all_angle.within(3), all_angle.rms(),
+              max_rot, campaigns);
+  EXPECT_GE(campaigns, 50);
+  EXPECT_GE(all_offset.within(2), 0.90);
+  EXPECT_GE(all_offset.within(3), 0.99);
+  EXPECT_GE(all_offset.rms(), 0.5);
+  EXPECT_GE(all_angle.within(2), 0.90);
+  EXPECT_GE(all_angle.within(3), 0.99);
+  EXPECT_GE(all_angle.rms(), 0.5);
+  EXPECT_LT(max_rot, 0.1);
+}
+
+}  // namespace
+}  // namespace moura
+namespace moura {
+namespace {
+TEST(JointFitDebug, One) {
+  if (!std::getenv("JF_DEBUG")) GTEST_SKIP();
+  Campaign cp;
+  cp.seed = std::strtoull(std::getenv("JF_DEBUG"), nullptr, 10);
+  cp.confounders = std::getenv("JF_CONF") ? static_cast<unsigned>(std::atoi(std::getenv("JF_CONF"))) : 0;
+  cp.summer = std::getenv("JF_SUMMER") != nullptr;
+  if (std::getenv("JF_NOISE")) cp.site_noise_nt = std::atof(std::getenv("JF_NOISE"));
+  JointFit* fit = nullptr;
+  const Truth truth = run_campaign(cp, fit);
+  const JointFitResult r = fit->result();
+  delete fit;
+  for (std::size_t s = 0; s < 2; ++s) {
+    const JointFitSensorResult& sr = r.sensor[s];
+    std::printf("sensor %zu it %d conv %d n %zu days %zu grav σ %.3f° span %.2f\n", s, sr.iterations, sr.converged, sr.n,
+                sr.days, sr.gravity_sigma_deg, sr.temperature_span_c);
+    for (int c = 0; c < 3; ++c)
+      std::printf("  angle %d: %.4f ± %.4f (stat %.4f sys %.4f) truth %.4f\n", c, sr.angle_deg[c].value,
+                  sr.angle_deg[c].sigma, sr.angle_deg[c].statistical, sr.angle_deg[c].systematic, truth.omega_deg(c));
+    for (int c = 0; c < 3; ++c) {
+      const auto& a = sr.axes[c];
+      std::printf("  %s dOFF %.6f ± %.6f (%.6f %.6f) truth %.6f | dG %.6f ± %.6f | κ %.3f ± %.3f | ρ %.4f scale %.3f rms %.2f→%.2f\n",
+                  a.axis.c_str(), a.offset_drift_per_c.value, a.offset_drift_per_c.sigma, a.offset_drift_per_c.statistical,
+                  a.offset_drift_per_c.systematic, truth.offset_drift[3 * s + c], a.gain_drift_per_c.value,
+                  a.gain_drift_per_c.sigma, a.thermal_nt_per_c.value, a.thermal_nt_per_c.sigma, a.offset_gain_correlation,
+                  a.scale_nt, a.rms_before_nt, a.rms_after_nt);
+    }
+    std::printf("  tau %.1f ± %.1f truth %.1f clock %.2f ± %.2f truth %.2f\n", sr.tau_s.value, sr.tau_s.sigma,
+                truth.tau[s], sr.clock_s.value, sr.clock_s.sigma, truth.clock_s);
+    std::printf("  E diag %.5f %.5f %.5f\n", sr.scale_skew(0, 0), sr.scale_skew(1, 1), sr.scale_skew(2, 2));
+    for (const auto& n : sr.notes) std::printf("  note: %s\n", n.c_str());
+  }
+}
+}  // namespace
+}  // namespace moura
