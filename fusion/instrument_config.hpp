@@ -165,6 +165,21 @@ struct SimulatorConfig {
   double frame_loss_rate = 0;       // frames lost (a sequence gap)
   SyntheticFieldConfig field;
   TemperatureModelConfig temperature;
+  // Confounders of issue 16 (docs/joint_fit.md). A true ΔGAIN that differs from the calibrator's needs no
+  // key: the simulator's instrument is the "true" one, the calibrator's config is another. The defaults
+  // leave the frames bit for bit as without them.
+  // τ per sensor: > 0 the magnetoresistor lags its TMP by a first-order lag; < 0 the TMP lags the sensor.
+  std::array<double, 2> thermal_lag_s{};
+  double cloud_events_per_day = 0;  // temperature steps (a cloud passing): drop, then recovery
+  double cloud_depth_c = 2;         // mean depth (each event: 0.5–1.5 × this)
+  double cloud_onset_s = 600;       // time constant of the drop
+  double cloud_recovery_s = 3600;   // time constant of the recovery
+  double site_factor = 1;           // the site's variation (daily and storm) over the observatory's
+  // The field the instrument sees is this · B (station frame), B the site's: a scale/skew difference
+  // between the instrument and the observatory (symmetric for a pure scale/skew).
+  Matrix3 scale_skew{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};
+  Vector3 accelerometer_zero_drift_g_per_c{};  // per accelerometer axis ({ACC}), g/°C, against TMP1
+  double accelerometer_reference_c = 25;       // where the drift is zero
 
   bool operator==(const SimulatorConfig&) const = default;
 };

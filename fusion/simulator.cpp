@@ -13,7 +13,11 @@ constexpr double kDeg = std::numbers::pi / 180;
 }
 
 Simulator::Simulator(const InstrumentConfig& truth, const SimulatorConfig& sim)
-    : truth_(truth), sim_(sim), rng_(sim.seed) {
+    : truth_(truth), sim_(sim), rng_(sim.seed), confounder_rng_(sim.seed ^ 0x9e3779b97f4a7c15ULL) {
+  scale_skew_ = to_eigen(sim_.scale_skew);
+  confounded_ = sim_.thermal_lag_s[0] != 0 || sim_.thermal_lag_s[1] != 0 || sim_.cloud_events_per_day > 0 ||
+                sim_.site_factor != 1 || !scale_skew_.isIdentity(0) ||
+                sim_.accelerometer_zero_drift_g_per_c != Vector3{};
   for (std::size_t s = 0; s < 2; ++s)
     axes_[s] = sensor_axes(truth_.sensor[s].geometry);
   double alpha = sim_.alpha_deg * kDeg, beta = sim_.beta_deg * kDeg;
@@ -32,10 +36,36 @@ double Simulator::model_temperature(int sensor, TimeNs t) const {
   return sensor == 0 ? t1 : t1 + c.sensor2_minus_sensor1_c;
 }
 
-SimulatedFrame Simulator::next(TimeNs t, const Vector3& field,
+double Simulator::cloud_offset(TimeNs t) {
+  if (!(sim_.cloud_events_per_day > 0)) return 0;
+  const std::int64_t day = floor_div(t, kNsPerDay);
+  if (day != cloud_day_) {
+    // A new day's events, in daylight (09–17 UTC); the old ones have long recovered.
+    cloud_day_ = day;
+    std::erase_if(clouds_, [&](const Cloud& c) { return c.start < t - 2 * kNsPerDay; });
+    std::poisson_distribution<int> count(sim_.cloud_events_per_day);
+    std::uniform_real_distribution<double> u(0, 1);
+    const int n = count(confounder_rng_);
+    for (int k = 0; k < n; ++k) {
+      const double hour = 9 + 8 * u(confounder_rng_);
+      clouds_.push_back({day * kNsPerDay + static_cast<TimeNs>(hour * 3600 * 1e9),
+                         sim_.cloud_depth_c * (0.5 + u(confounder_rng_))});
+    }
+  }
+  double off = 0;
+  for (const Cloud& c : clouds_) {
+    if (t < c.start) continue;
+    const double dt = static_cast<double>(t - c.start) * 1e-9;
+    off -= c.depth_c * (1 - std::exp(-dt / sim_.cloud_onset_s)) * std::exp(-dt / sim_.cloud_recovery_s);
+  }
+  return off;
+}
+
+SimulatedFrame Simulator::next(TimeNs t, const Vector3& field_in,
                                std::optional<std::pair<double, double>> temps) {
   SimulatedFrame out;
-  out.field = field;
+  out.field = field_in;
+  Vector3 field = field_in;
   RawFrame& f = out.frame;
   f.time = t;
   if (sim_.frame_loss_rate > 0 && uniform_(rng_) < sim_.frame_loss_rate) {
@@ -43,17 +73,59 @@ SimulatedFrame Simulator::next(TimeNs t, const Vector3& field,
     ++seq_;  // the instrument counted it; the receiver never sees it
   }
   f.seq = seq_++;
-  f.tmp1 = temps ? temps->first : model_temperature(0, t) + sim_.temperature.noise_c * normal_(rng_);
-  f.tmp2 = temps ? temps->second : model_temperature(1, t) + sim_.temperature.noise_c * normal_(rng_);
+  std::array<double, 2> sensor_temp{};  // the magnetoresistors' own temperature
+  if (!confounded_) {
+    f.tmp1 = temps ? temps->first : model_temperature(0, t) + sim_.temperature.noise_c * normal_(rng_);
+    f.tmp2 = temps ? temps->second : model_temperature(1, t) + sim_.temperature.noise_c * normal_(rng_);
+    sensor_temp = {f.tmp1, f.tmp2};
+  } else {
+    // The environment (the daily model or the given temperatures, and the clouds), then the lag between
+    // each sensor and its TMP, then the TMP's reading noise.
+    const double cloud = cloud_offset(t);
+    const std::array<double, 2> env{(temps ? temps->first : model_temperature(0, t)) + cloud,
+                                    (temps ? temps->second : model_temperature(1, t)) + cloud};
+    const double dt = have_last_ ? static_cast<double>(t - last_t_) * 1e-9 : 0.0;
+    for (std::size_t s = 0; s < 2; ++s) {
+      const double tau = sim_.thermal_lag_s[s];
+      if (!have_last_ || tau == 0 || !(dt > 0)) {
+        lagged_[s] = env[s];
+      } else {
+        const double a = std::exp(-dt / std::abs(tau));  // exact for an input linear over the step
+        lagged_[s] = a * lagged_[s] + env[s] - a * lag_input_[s] - (env[s] - lag_input_[s]) * (std::abs(tau) / dt) * (1 - a);
+      }
+      lag_input_[s] = env[s];
+      const double reading = sim_.thermal_lag_s[s] < 0 ? lagged_[s] : env[s];
+      sensor_temp[s] = sim_.thermal_lag_s[s] > 0 ? lagged_[s] : env[s];
+      const double noisy = reading + (temps ? 0.0 : sim_.temperature.noise_c * normal_(rng_));
+      (s == 0 ? f.tmp1 : f.tmp2) = noisy;
+      if (sim_.thermal_lag_s[s] == 0) sensor_temp[s] = noisy;  // as without confounders
+    }
+    have_last_ = true;
+    last_t_ = t;
+    // The site: its variation from the first field scaled by the site factor; then the instrument's
+    // scale/skew against the observatory.
+    if (!have_site_base_) {
+      site_base_ = field;
+      have_site_base_ = true;
+    }
+    Eigen::Vector3d b(field[0], field[1], field[2]);
+    const Eigen::Vector3d base(site_base_[0], site_base_[1], site_base_[2]);
+    b = scale_skew_ * (base + sim_.site_factor * (b - base));
+    field = {b(0), b(1), b(2)};
+    out.field = field;  // what the instrument sees
+  }
   f.vreg = sim_.vreg_v + sim_.vreg_noise_v * normal_(rng_);
-  for (std::size_t k = 0; k < 3; ++k)
+  for (std::size_t k = 0; k < 3; ++k) {
     f.acc[k] = acc_level_[k] + sim_.accelerometer_noise_g * normal_(rng_);
+    if (confounded_)  // the accelerometer's thermal zero drift, at the box's temperature
+      f.acc[k] += sim_.accelerometer_zero_drift_g_per_c[k] * (sensor_temp[0] - sim_.accelerometer_reference_c);
+  }
 
   const Eigen::Vector3d box = station_to_box_ * Eigen::Vector3d(field[0], field[1], field[2]);
   const double counts_per_nt = f.vreg / truth_.adc_scale_nt_v_per_count;  // (SET − RESET)/2 per nT of m
   for (int s = 0; s < 2; ++s) {
     const SensorConfig& sensor = truth_.sensor[static_cast<std::size_t>(s)];
-    const double temp = s == 0 ? f.tmp1 : f.tmp2;
+    const double temp = sensor_temp[static_cast<std::size_t>(s)];
     const Eigen::Vector3d p = axes_[static_cast<std::size_t>(s)] * box;  // u_i · B_box
     for (int c = 0; c < 3; ++c) {
       const auto i = static_cast<std::size_t>(3 * s + c);

@@ -11,6 +11,7 @@
 #include <random>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <Eigen/Dense>
 
@@ -59,6 +60,23 @@ class Simulator {
   double noise_nt_ = 0;
   std::uint32_t seq_ = 0;
   std::array<double, kAxisCount> coil_{};
+  // Confounders (issue 16): their own random stream, so that turning one on leaves the noise as it was.
+  bool confounded_ = false;
+  std::mt19937_64 confounder_rng_;
+  Eigen::Matrix3d scale_skew_ = Eigen::Matrix3d::Identity();
+  bool have_site_base_ = false;
+  Vector3 site_base_{};                   // the first field: the site factor scales the variation from it
+  std::array<double, 2> lagged_{};        // the lagged temperature of each sensor (sensor or TMP)
+  std::array<double, 2> lag_input_{};     // the lag's previous input
+  TimeNs last_t_ = 0;
+  bool have_last_ = false;
+  std::int64_t cloud_day_ = INT64_MIN;
+  struct Cloud {
+    TimeNs start;
+    double depth_c;
+  };
+  std::vector<Cloud> clouds_;
+  double cloud_offset(TimeNs t);
 };
 
 }  // namespace moura

@@ -407,6 +407,23 @@ void read_simulator(Section& root, SimulatorConfig& out) {
   out.frame_crc_error_rate = s.fraction("frame_crc_error_rate", d.frame_crc_error_rate);
   out.frame_repeat_rate = s.fraction("frame_repeat_rate", d.frame_repeat_rate);
   out.frame_loss_rate = s.fraction("frame_loss_rate", d.frame_loss_rate);
+  // Confounders (issue 16, docs/joint_fit.md).
+  out.thermal_lag_s = s.numbers<2>("thermal_lag_s", d.thermal_lag_s);
+  out.cloud_events_per_day = s.number("cloud_events_per_day", d.cloud_events_per_day);
+  if (out.cloud_events_per_day < 0)
+    s.fail(s.node("cloud_events_per_day"), "cloud_events_per_day", "must not be negative");
+  out.cloud_depth_c = s.number("cloud_depth_c", d.cloud_depth_c);
+  out.cloud_onset_s = s.positive("cloud_onset_s", d.cloud_onset_s);
+  out.cloud_recovery_s = s.positive("cloud_recovery_s", d.cloud_recovery_s);
+  out.site_factor = s.positive("site_factor", d.site_factor);
+  if (s.has("scale_skew")) {
+    out.scale_skew = s.matrix("scale_skew");
+    if (!(std::abs(to_eigen(out.scale_skew).determinant()) > 1e-6))
+      s.fail(s.node("scale_skew"), "scale_skew", "must be invertible (a scale/skew near the identity)");
+  }
+  out.accelerometer_zero_drift_g_per_c =
+      s.numbers<3>("accelerometer_zero_drift_g_per_c", d.accelerometer_zero_drift_g_per_c);
+  out.accelerometer_reference_c = s.number("accelerometer_reference_c", d.accelerometer_reference_c);
 
   Section f = s.section("field", false);
   const SyntheticFieldConfig df;
@@ -745,6 +762,15 @@ std::string to_toml(const Config& c) {
                           {"frame_crc_error_rate", sc.frame_crc_error_rate},
                           {"frame_repeat_rate", sc.frame_repeat_rate},
                           {"frame_loss_rate", sc.frame_loss_rate},
+                          {"thermal_lag_s", to_array(sc.thermal_lag_s)},
+                          {"cloud_events_per_day", sc.cloud_events_per_day},
+                          {"cloud_depth_c", sc.cloud_depth_c},
+                          {"cloud_onset_s", sc.cloud_onset_s},
+                          {"cloud_recovery_s", sc.cloud_recovery_s},
+                          {"site_factor", sc.site_factor},
+                          {"scale_skew", to_array(sc.scale_skew)},
+                          {"accelerometer_zero_drift_g_per_c", to_array(sc.accelerometer_zero_drift_g_per_c)},
+                          {"accelerometer_reference_c", sc.accelerometer_reference_c},
                           {"field", toml::table{{"main_field_nt", to_array(f.main_field_nt)},
                                                 {"sq_amplitude_nt", f.sq_amplitude_nt},
                                                 {"sq_peak_hour_utc", f.sq_peak_hour_utc},

@@ -216,7 +216,7 @@ Truth run_campaign(const Campaign& cp, JointFit*& fit_out, std::vector<JointFitM
     double t = mean + amp * std::cos(2 * std::numbers::pi * (h - 14) / 24) +
                day_offset[d0] * (1 - f) + day_offset[d0 + 1] * f;
     for (const Cloud& c : clouds)
-      if (ts >= c.t0) t -= c.depth * (1 - std::exp(-(ts - c.t0) / 120)) * std::exp(-(ts - c.t0) / c.decay);
+      if (ts >= c.t0) t -= c.depth * (1 - std::exp(-(ts - c.t0) / 600)) * std::exp(-(ts - c.t0) / c.decay);
     return t;
   };
 
@@ -226,10 +226,11 @@ Truth run_campaign(const Campaign& cp, JointFit*& fit_out, std::vector<JointFitM
   const double phi = std::exp(-60.0 / 7200);
   Eigen::Vector3d ar = Eigen::Vector3d::Zero();
   std::array<double, 2> tsensor{}, ttmp{};
-  double prev_env = env(-sub);
-  for (int s = 0; s < 2; ++s)
-    tsensor[static_cast<std::size_t>(s)] = ttmp[static_cast<std::size_t>(s)] = prev_env;
-  double tclock = 0;
+  // Spun up for 6 h before the campaign, so that the lags are in their steady state at its start.
+  double tclock = -6 * 3600.0;
+  double prev_env = env(tclock);
+  for (std::size_t s = 0; s < 2; ++s)
+    tsensor[s] = ttmp[s] = prev_env + (s == 1 ? 0.3 : 0.0);
   for (std::size_t k = 0; k < n; ++k) {
     const double tsec = static_cast<double>(k) * 60;
     // Temperatures up to this minute.
