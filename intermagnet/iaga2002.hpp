@@ -2,6 +2,8 @@
 // manual, IAGA-2002 appendix). A streaming reader that tolerates what real files do when it is
 // unambiguous, and rejects, with file:line:column, what is not; and a writer whose records are
 // 70 characters with the `|` bars, so that a conformant file read and written again is identical.
+// One header for the format; the code is in iaga2002_reader.cpp, iaga2002_header.cpp (Header and File
+// accessors), iaga2002_writer.cpp and iaga2002_join.cpp.
 #pragma once
 
 #include <array>
@@ -113,9 +115,32 @@ ReadResult parse_text(std::string_view text, const std::string& name, const Sink
 // Whole-file convenience.
 ReadResult read_file(const std::string& path, File& out, const ReadOptions& options = {});
 
-// True when the value is one of the IAGA-2002 gap sentinels; `gap` tells which.
-Gap classify_sentinel(double value);
-double sentinel_value(Gap gap);
+// Which IAGA-2002 gap sentinel the value is, or Gap::present. Inline: the reader calls it per value.
+inline Gap classify_sentinel(double v) {
+  if (v < 88888.0) return Gap::present;  // the common case first
+  if (v == 99999.0) return Gap::missing;
+  if (v == 88888.0) return Gap::not_recorded;
+  if (v == 99999.9) return Gap::missing_tenths;
+  if (v == 88888.8) return Gap::not_recorded_tenths;
+  return Gap::present;
+}
+
+// The value written for a gap.
+inline double sentinel_value(Gap gap) {
+  switch (gap) {
+    case Gap::missing:
+      return 99999.0;
+    case Gap::not_recorded:
+      return 88888.0;
+    case Gap::missing_tenths:
+      return 99999.9;
+    case Gap::not_recorded_tenths:
+      return 88888.8;
+    case Gap::present:
+      break;
+  }
+  return 99999.0;
+}
 
 struct WriteOptions {
   std::optional<LineEnding> line_ending;  // default: the header's

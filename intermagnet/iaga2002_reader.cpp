@@ -1,10 +1,9 @@
-#include "intermagnet/iaga2002.hpp"
-
+// IAGA-2002 reader: the streaming parser (header block, column line, data records) and its
+// entry points read_stream, parse_text and read_file.
 #include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -12,7 +11,12 @@
 
 #include <fmt/format.h>
 
+#include "intermagnet/iaga2002.hpp"
+#include "intermagnet/iaga2002_text.hpp"
+
 namespace moura::iaga {
+
+using namespace detail;
 
 namespace {
 
@@ -29,73 +33,6 @@ constexpr std::array<std::string_view, 13> kKnownLabels = {
     "Elevation",        "Reported",           "Sensor Orientation",
     "Digital Sampling", "Data Interval Type", "Data Type",
     "Publication Date"};
-
-bool is_blank(char c) {
-  return c == ' ' || c == '\t';
-}
-bool is_digit(char c) {
-  return c >= '0' && c <= '9';
-}
-
-std::string_view trim(std::string_view s) {
-  std::size_t b = 0, e = s.size();
-  while (b < e && (is_blank(s[b]) || s[b] == '\0'))
-    ++b;
-  while (e > b && (is_blank(s[e - 1]) || s[e - 1] == '\0'))
-    --e;
-  return s.substr(b, e - b);
-}
-
-std::string_view rtrim(std::string_view s) {
-  std::size_t e = s.size();
-  while (e > 0 && (is_blank(s[e - 1]) || s[e - 1] == '\0'))
-    --e;
-  return s.substr(0, e);
-}
-
-char upper(char c) {
-  return static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-}
-
-bool iequals(std::string_view a, std::string_view b) {
-  if (a.size() != b.size()) return false;
-  for (std::size_t i = 0; i < a.size(); ++i)
-    if (upper(a[i]) != upper(b[i])) return false;
-  return true;
-}
-
-bool istarts_with(std::string_view s, std::string_view prefix) {
-  return s.size() >= prefix.size() && iequals(s.substr(0, prefix.size()), prefix);
-}
-
-std::string to_upper(std::string_view s) {
-  std::string out(s);
-  for (char& c : out)
-    c = upper(c);
-  return out;
-}
-
-// Collapses runs of blanks so that "IAGA  CODE" and "iaga code" compare equal.
-std::string normalise_label(std::string_view s) {
-  std::string out;
-  bool blank = false;
-  for (char c : trim(s)) {
-    if (is_blank(c)) {
-      blank = true;
-      continue;
-    }
-    if (blank && !out.empty()) out += ' ';
-    blank = false;
-    out += upper(c);
-  }
-  return out;
-}
-
-std::string pad(std::string_view s, std::size_t width) {
-  std::string out(s);
-  if (out.size() < width) out.append(width - out.size(), ' ');
-  return out;
-}
 
 struct Number {
   double value = 0;
@@ -281,7 +218,7 @@ class Parser {
             while (i < body.size() && is_blank(body[i]))
               ++i;
             ++j;
-          } else if (upper(body[i]) == upper(label[j])) {
+          } else if (ascii_upper(body[i]) == ascii_upper(label[j])) {
             ++i;
             ++j;
           } else {
@@ -617,211 +554,6 @@ class Parser {
 
 }  // namespace
 
-std::string_view to_string(DataType type) {
-  switch (type) {
-    case DataType::variation:
-      return "variation";
-    case DataType::provisional:
-      return "provisional";
-    case DataType::quasi_definitive:
-      return "quasi-definitive";
-    case DataType::definitive:
-      return "definitive";
-    case DataType::unknown:
-      break;
-  }
-  return "unknown";
-}
-
-Gap classify_sentinel(double v) {
-  if (v < 88888.0) return Gap::present;  // the common case first
-  if (v == 99999.0) return Gap::missing;
-  if (v == 88888.0) return Gap::not_recorded;
-  if (v == 99999.9) return Gap::missing_tenths;
-  if (v == 88888.8) return Gap::not_recorded_tenths;
-  return Gap::present;
-}
-
-double sentinel_value(Gap gap) {
-  switch (gap) {
-    case Gap::missing:
-      return 99999.0;
-    case Gap::not_recorded:
-      return 88888.0;
-    case Gap::missing_tenths:
-      return 99999.9;
-    case Gap::not_recorded_tenths:
-      return 88888.8;
-    case Gap::present:
-      break;
-  }
-  return 99999.0;
-}
-
-std::string Header::field(std::string_view label) const {
-  const std::string want = normalise_label(label);
-  for (const HeaderLine& h : lines)
-    if (h.kind == HeaderLine::Kind::field && normalise_label(h.label) == want) return h.text;
-  return {};
-}
-
-std::optional<double> Header::number_field(std::string_view label) const {
-  const std::string v = field(label);
-  const std::string_view t = trim(v);
-  if (t.empty()) return std::nullopt;
-  double out = 0;
-  const char* b = t.data() + (t[0] == '+' ? 1 : 0);
-  auto r = std::from_chars(b, t.data() + t.size(), out);
-  if (r.ec != std::errc() || !std::isfinite(out)) return std::nullopt;
-  return out;
-}
-
-namespace {
-
-// A comment `# Key   value ...` whose key matches (any case, '-' or blank alike, optional ':').
-std::optional<std::string_view> comment_value(const Header& h, std::string_view key) {
-  for (const HeaderLine& l : h.lines) {
-    if (l.kind != HeaderLine::Kind::comment) continue;
-    const std::string_view t = trim(l.text);
-    std::size_t i = 0, j = 0;
-    while (i < t.size() && j < key.size()) {
-      const char a = upper(t[i]), b = upper(key[j]);
-      if (a == b || ((a == '-' || a == ' ') && (b == '-' || b == ' '))) {
-        ++i;
-        ++j;
-      } else {
-        break;
-      }
-    }
-    if (j != key.size()) continue;
-    if (i < t.size() && t[i] == ':') ++i;
-    if (i < t.size() && !is_blank(t[i])) continue;
-    return trim(t.substr(i));
-  }
-  return std::nullopt;
-}
-
-std::optional<double> leading_number(std::string_view s) {
-  s = trim(s);
-  double v = 0;
-  const char* b = s.data() + (!s.empty() && s[0] == '+' ? 1 : 0);
-  auto r = std::from_chars(b, s.data() + s.size(), v);
-  if (r.ec != std::errc() || !std::isfinite(v)) return std::nullopt;
-  return v;
-}
-
-}  // namespace
-
-std::optional<double> Header::decbas_tenth_arcmin() const {
-  const auto v = comment_value(*this, "DECBAS");
-  if (!v) return std::nullopt;
-  return leading_number(*v);
-}
-
-std::optional<TimeNs> Header::start_time() const {
-  const auto v = comment_value(*this, "Start Time");
-  if (!v) return std::nullopt;
-  // "2020-01-06T00:00:00Z", or date and time as two words: "2020-01-06 00:00:00.000".
-  const std::string_view s = *v;
-  const std::size_t sp = s.find_first_of(" \t");
-  if (auto t = parse_iso8601(s.substr(0, sp))) return t;
-  if (sp == 10) {
-    const std::string_view rest = trim(s.substr(sp));
-    const std::string joined =
-        std::string(s.substr(0, 10)) + "T" + std::string(rest.substr(0, rest.find_first_of(" \t")));
-    return parse_iso8601(joined);
-  }
-  return std::nullopt;
-}
-
-std::optional<double> Header::duration_s() const {
-  const auto v = comment_value(*this, "Duration-in-seconds");
-  if (!v) return std::nullopt;
-  return leading_number(*v);
-}
-
-DataType Header::data_type() const {
-  const std::string t = to_upper(trim(field("Data Type")));
-  if (t.empty()) return DataType::unknown;
-  if (istarts_with(t, "QUASI") || t == "Q") return DataType::quasi_definitive;
-  if (istarts_with(t, "DEF") || t == "D") return DataType::definitive;
-  if (istarts_with(t, "PROV") || istarts_with(t, "ADJ") || t == "P" || t == "A") return DataType::provisional;
-  if (istarts_with(t, "VAR") || istarts_with(t, "REP") || t == "V" || t == "R") return DataType::variation;
-  return DataType::unknown;
-}
-
-std::optional<double> Header::interval_s() const {
-  const std::string t = to_upper(field("Data Interval Type"));
-  if (!t.empty()) {
-    struct Unit {
-      const char* word;
-      double seconds;
-    };
-    static constexpr Unit units[] = {{"SEC", 1}, {"MIN", 60}, {"HOUR", 3600}, {"HOR", 3600}, {"DAY", 86400}};
-    for (const Unit& u : units) {
-      const std::size_t at = t.find(u.word);
-      if (at == std::string::npos) continue;
-      // "1-minute", "10-second"; a bare unit word means one.
-      std::size_t b = at;
-      if (b > 0 && (t[b - 1] == '-' || t[b - 1] == ' ')) --b;
-      std::size_t d = b;
-      while (d > 0 && is_digit(t[d - 1]))
-        --d;
-      double count = 1;
-      if (d < b) count = std::stod(t.substr(d, b - d));
-      return count * u.seconds;
-    }
-    if (t.find("DAILY") != std::string::npos) return 86400.0;
-  }
-  if (auto d = duration_s()) return d;
-  return std::nullopt;
-}
-
-std::string Header::reported() const {
-  std::string s;
-  for (int i = 0; i < layout.columns && i < 4; ++i)
-    s += elements[static_cast<std::size_t>(i)];
-  if (s.empty()) s = to_upper(trim(field("Reported")));
-  return s;
-}
-
-double File::interval_s() const {
-  TimeNs best = 0;
-  for (std::size_t i = 1; i < records.size(); ++i) {
-    const TimeNs d = records[i].time - records[i - 1].time;
-    if (d > 0 && (best == 0 || d < best)) best = d;
-  }
-  if (best > 0) return static_cast<double>(best) / 1e9;
-  return header.interval_s().value_or(0.0);
-}
-
-DataType File::data_type() const {
-  const DataType t = header.data_type();
-  if (t != DataType::unknown) return t;
-  // The file name's letter: esk20031029dmin.min -> d(efinitive).
-  std::string base =
-      path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
-  base = to_upper(base.substr(0, base.find('.')));
-  for (std::string_view suffix : {"MIN", "SEC", "HOR", "DAY"}) {
-    if (base.size() > suffix.size() + 1 &&
-        base.compare(base.size() - suffix.size(), suffix.size(), suffix) == 0) {
-      switch (base[base.size() - suffix.size() - 1]) {
-        case 'V':
-          return DataType::variation;
-        case 'P':
-          return DataType::provisional;
-        case 'Q':
-          return DataType::quasi_definitive;
-        case 'D':
-          return DataType::definitive;
-        default:
-          return DataType::unknown;
-      }
-    }
-  }
-  return DataType::unknown;
-}
-
 namespace {
 
 // Feeds the complete lines of b[pos, total) to the parser; returns where the unfinished rest
@@ -918,127 +650,6 @@ ReadResult read_file(const std::string& path, File& out, const ReadOptions& opti
   ReadResult r = read_stream(path, sink, options);
   out.header.final_newline = r.final_newline;
   return r;
-}
-
-// ---------------------------------------------------------------------------------------------
-// Writer
-
-std::string standard_column_line(std::string_view iaga_code, const std::array<std::string, 4>& elements,
-                                 int element_count) {
-  std::string s = "DATE       TIME         DOY     ";
-  for (int i = 0; i < element_count; ++i) {
-    const std::string name = std::string(iaga_code) + elements[static_cast<std::size_t>(i)];
-    s += i + 1 < element_count ? pad(name, 10) : pad(name, 7);
-  }
-  s += '|';
-  return s;
-}
-
-void append_records(std::string& out, const Header& header, std::span<const Record> records,
-                    std::string_view line_end) {
-  std::int64_t cached_day = std::numeric_limits<std::int64_t>::min();
-  char date[16] = {};
-  int doy = 0;
-  const int n = header.layout.columns;
-  for (const Record& r : records) {
-    std::int64_t day = floor_div(r.time, kNsPerDay);
-    TimeNs in_day = r.time - day * kNsPerDay;
-    // 24:00:00.000 is written as the next day's 00:00:00.000: both name the same instant.
-    if (day != cached_day) {
-      const CivilDate c = civil_from_days(day);
-      fmt::format_to_n(date, sizeof date, "{:04d}-{:02d}-{:02d}", c.year, c.month, c.day);
-      doy = static_cast<int>(day_of_year(c));
-      cached_day = day;
-    }
-    const TimeNs secs = in_day / kNsPerSecond;
-    const int ms = static_cast<int>((in_day % kNsPerSecond) / 1'000'000);
-    fmt::format_to(std::back_inserter(out), "{} {:02d}:{:02d}:{:02d}.{:03d} {:03d}",
-                   std::string_view(date, 10), secs / 3600, secs / 60 % 60, secs % 60, ms, doy);
-    for (int i = 0; i < n; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      double v = r.value[k];
-      if (r.gap[k] != Gap::present)
-        v = sentinel_value(r.gap[k]);
-      else if (!std::isfinite(v))
-        v = 99999.0;
-      fmt::format_to(std::back_inserter(out), "{:>{}.{}f}", v, header.layout.width[k],
-                     header.layout.decimals[k]);
-    }
-    out += line_end;
-  }
-}
-
-std::string write_text(const Header& header, std::span<const Record> records, const WriteOptions& options) {
-  const LineEnding le = options.line_ending.value_or(header.line_ending);
-  const std::string_view eol = le == LineEnding::crlf ? "\r\n" : "\n";
-  std::string out;
-  out.reserve(2048 + records.size() * 72);
-  for (const HeaderLine& h : header.lines) {
-    if (h.kind == HeaderLine::Kind::comment) {
-      out += " #";
-      out += pad(h.text, 67);
-    } else {
-      out += ' ';
-      out += pad(h.label, 23);
-      out += pad(h.text, 45);
-    }
-    out += '|';
-    out += eol;
-  }
-  out += header.column_line.empty()
-             ? standard_column_line(header.iaga_code(), header.elements, header.layout.columns)
-             : header.column_line;
-  out += eol;
-  append_records(out, header, records, eol);
-  if (!options.final_newline.value_or(header.final_newline) && out.size() >= eol.size())
-    out.resize(out.size() - eol.size());
-  return out;
-}
-
-}  // namespace moura::iaga
-
-namespace moura::iaga {
-
-std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& out) {
-  std::vector<const File*> order;
-  for (const File& f : files)
-    order.push_back(&f);
-  std::stable_sort(order.begin(), order.end(), [](const File* a, const File* b) {
-    const TimeNs ta = a->records.empty() ? std::numeric_limits<TimeNs>::max() : a->records.front().time;
-    const TimeNs tb = b->records.empty() ? std::numeric_limits<TimeNs>::max() : b->records.front().time;
-    return ta < tb;
-  });
-  out = Joined{};
-  if (order.empty()) return std::nullopt;
-  out.first = order.front();
-  const Header& h0 = out.first->header;
-  std::size_t total = 0;
-  for (const File* f : order)
-    total += f->records.size();
-  out.records.reserve(total);
-  for (const File* f : order) {
-    const Header& h = f->header;
-    if (h.layout.columns != h0.layout.columns || h.elements != h0.elements)
-      return Error{f->path, 0, 0, "Reported",
-                   fmt::format("elements {} differ from {}'s {}; files can only be joined when they match",
-                               h.reported(), out.first->path, h0.reported())};
-    if (to_upper(h.iaga_code()) != to_upper(h0.iaga_code()))
-      return Error{
-          f->path, 0, 0, "IAGA Code",
-          fmt::format("observatory {} differs from {}'s {}", h.iaga_code(), out.first->path, h0.iaga_code())};
-    std::size_t dropped = 0;
-    for (const Record& r : f->records) {
-      if (!out.records.empty() && r.time <= out.records.back().time) {
-        ++dropped;
-        continue;
-      }
-      out.records.push_back(r);
-    }
-    if (dropped > 0)
-      out.notes.push_back(
-          fmt::format("{}: {} records overlap the files before it and were passed over", f->path, dropped));
-  }
-  return std::nullopt;
 }
 
 }  // namespace moura::iaga
