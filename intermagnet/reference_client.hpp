@@ -15,6 +15,7 @@
 #include "core/error.hpp"
 #include "core/time.hpp"
 #include "intermagnet/frame.hpp"
+#include "intermagnet/hapi_csv.hpp"
 #include "intermagnet/http.hpp"
 
 namespace moura::intermagnet {
@@ -40,11 +41,6 @@ struct ClientConfig {
   double backoff_max_s = 300;
   double backoff_jitter = 0.5;  // each delay is drawn from [d·(1−jitter), d]
   HttpOptions http;
-};
-
-struct ReferenceMinute {
-  TimeNs time = 0;
-  double x, y, z, f;  // nT, north east down; NaN where absent
 };
 
 struct Attempt {
@@ -79,10 +75,6 @@ struct Refusal {
   bool retryable = true;
 };
 std::optional<Refusal> check_response(const HttpResponse& r);
-
-// Parses a HAPI CSV body: `time,x,y,z[,f]` a line; fill values (99999, 88888) are absent.
-std::optional<Error> parse_hapi_csv(std::string_view body, const std::string& name,
-                                    std::vector<ReferenceMinute>& out);
 
 class ReferenceClient {
  public:

@@ -1,11 +1,11 @@
-// libFuzzer target: the HAPI CSV reader of the INTERMAGNET client on any bytes.
+// libFuzzer target: the HAPI CSV reader (intermagnet/hapi_csv) on any bytes.
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
 #include <string_view>
 #include <vector>
 
-#include "intermagnet/reference_client.hpp"
+#include "intermagnet/hapi_csv.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);
