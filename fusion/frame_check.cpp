@@ -9,36 +9,6 @@
 
 namespace moura {
 
-std::string_view to_string(AxisReason r) {
-  switch (r) {
-    case AxisReason::adc_range:
-      return "adc_range";
-    case AxisReason::saturated:
-      return "saturated";
-    case AxisReason::symmetry:
-      return "symmetry";
-    case AxisReason::spike:
-      return "spike";
-  }
-  return "?";
-}
-
-std::string_view to_string(FrameDrop d) {
-  switch (d) {
-    case FrameDrop::none:
-      return "none";
-    case FrameDrop::malformed:
-      return "malformed";
-    case FrameDrop::crc:
-      return "crc";
-    case FrameDrop::repeat:
-      return "repeat";
-    case FrameDrop::time_backwards:
-      return "time_backwards";
-  }
-  return "?";
-}
-
 std::uint64_t FrameCheckStats::transmission_errors(int a) const {
   const auto& r = axis[static_cast<std::size_t>(a)];
   return r[static_cast<std::size_t>(AxisReason::adc_range)] +

@@ -14,6 +14,7 @@
 #include <string_view>
 #include <vector>
 
+#include "core/enum_names.hpp"
 #include "fusion/instrument_config.hpp"
 #include "fusion/raw_frame.hpp"
 #include "fusion/state_archive.hpp"
@@ -22,10 +23,18 @@ namespace moura {
 
 enum class AxisReason : int { adc_range = 0, saturated, symmetry, spike };
 inline constexpr int kAxisReasonCount = 4;
-std::string_view to_string(AxisReason r);
+inline constexpr std::array<std::string_view, kAxisReasonCount> kAxisReasonNames{"adc_range", "saturated",
+                                                                                 "symmetry", "spike"};
+constexpr std::string_view to_string(AxisReason r) {
+  return enum_name(kAxisReasonNames, r);
+}
 
 enum class FrameDrop : int { none = 0, malformed, crc, repeat, time_backwards };
-std::string_view to_string(FrameDrop d);
+inline constexpr std::array<std::string_view, 5> kFrameDropNames{"none", "malformed", "crc", "repeat",
+                                                                 "time_backwards"};
+constexpr std::string_view to_string(FrameDrop d) {
+  return enum_name(kFrameDropNames, d);
+}
 
 struct FrameCheckStats {
   std::uint64_t lines = 0;           // data lines seen (parsed or not)
@@ -47,6 +56,20 @@ struct FrameCheckStats {
     ar(lines, malformed, crc, repeat, time_backwards, gaps, frames_missing, frames, axis);
   }
 };
+
+// The whole-frame drop counters of FrameCheckStats, by name: the four FrameDrop reasons, then the frames
+// lost in sequence gaps. The one list for code that stores or reports them one by one.
+struct FrameDropCounter {
+  std::string_view name;
+  std::uint64_t FrameCheckStats::*count;
+};
+inline constexpr std::array<FrameDropCounter, 5> kFrameDropCounters{{
+    {to_string(FrameDrop::malformed), &FrameCheckStats::malformed},
+    {to_string(FrameDrop::crc), &FrameCheckStats::crc},
+    {to_string(FrameDrop::repeat), &FrameCheckStats::repeat},
+    {to_string(FrameDrop::time_backwards), &FrameCheckStats::time_backwards},
+    {"frames_missing", &FrameCheckStats::frames_missing},
+}};
 
 struct FrameVerdict {
   FrameDrop drop = FrameDrop::none;

@@ -6,6 +6,8 @@
 #include <numbers>
 #include <utility>
 
+#include "core/enum_names.hpp"
+
 namespace moura {
 
 namespace {
@@ -23,19 +25,8 @@ double seconds(TimeNs d) {
 }  // namespace
 
 std::string_view to_string(StormClass c) {
-  switch (c) {
-    case StormClass::weak:
-      return "weak";
-    case StormClass::moderate:
-      return "moderate";
-    case StormClass::intense:
-      return "intense";
-    case StormClass::severe:
-      return "severe";
-    case StormClass::extreme:
-      return "extreme";
-  }
-  return "weak";
+  static constexpr std::array<std::string_view, 5> kNames{"weak", "moderate", "intense", "severe", "extreme"};
+  return enum_name(kNames, c, "weak");
 }
 
 std::optional<StormClass> classify(double dh, const StormThresholds& t) {

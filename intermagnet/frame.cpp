@@ -6,6 +6,8 @@
 
 #include <fmt/format.h>
 
+#include "core/enum_names.hpp"
+
 namespace moura::iaga {
 
 namespace {
@@ -21,15 +23,8 @@ int index_of(const Header& h, std::string_view element) {
 }  // namespace
 
 std::string_view to_string(Scalar s) {
-  switch (s) {
-    case Scalar::f:
-      return "F";
-    case Scalar::g:
-      return "G";
-    case Scalar::none:
-      break;
-  }
-  return "";
+  static constexpr std::array<std::string_view, 3> kNames{"", "F", "G"};
+  return enum_name(kNames, s, "");
 }
 
 std::optional<Error> XyzConverter::make(const Header& h, DataType data_type, const std::string& file,

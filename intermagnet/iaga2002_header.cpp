@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 
+#include "core/enum_names.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "intermagnet/iaga2002_text.hpp"
 
@@ -12,19 +13,9 @@ namespace moura::iaga {
 using namespace detail;
 
 std::string_view to_string(DataType type) {
-  switch (type) {
-    case DataType::variation:
-      return "variation";
-    case DataType::provisional:
-      return "provisional";
-    case DataType::quasi_definitive:
-      return "quasi-definitive";
-    case DataType::definitive:
-      return "definitive";
-    case DataType::unknown:
-      break;
-  }
-  return "unknown";
+  static constexpr std::array<std::string_view, 5> kNames{"unknown", "variation", "provisional",
+                                                          "quasi-definitive", "definitive"};
+  return enum_name(kNames, type, "unknown");
 }
 
 std::string Header::field(std::string_view label) const {

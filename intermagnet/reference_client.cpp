@@ -7,6 +7,9 @@
 
 #include <fmt/format.h>
 
+#include "core/enum_names.hpp"
+#include "core/text.hpp"
+
 namespace moura::intermagnet {
 
 namespace {
@@ -22,49 +25,27 @@ std::string lower(std::string s) {
   return s;
 }
 
-bool starts_with_ci(std::string_view s, std::string_view p) {
-  if (s.size() < p.size()) return false;
-  for (std::size_t i = 0; i < p.size(); ++i)
-    if (std::tolower(static_cast<unsigned char>(s[i])) != std::tolower(static_cast<unsigned char>(p[i])))
-      return false;
-  return true;
-}
+// Names by enumerator value (core/enum_names.hpp).
+constexpr std::array<std::string_view, 2> kApiNames{"gin", "hapi"};
+constexpr std::array<std::string_view, 6> kPublicationStateNames{"best-avail", "definitive", "quasi-def",
+                                                                 "adjusted",   "reported",   "adj-or-rep"};
 
 }  // namespace
 
 std::string_view to_string(Api api) {
-  return api == Api::gin ? "gin" : "hapi";
+  return enum_name(kApiNames, api, "hapi");
 }
 
 std::optional<Api> api_from_string(std::string_view s) {
-  if (s == "gin") return Api::gin;
-  if (s == "hapi") return Api::hapi;
-  return std::nullopt;
+  return enum_from_name<Api>(kApiNames, s);
 }
 
 std::string_view to_string(PublicationState s) {
-  switch (s) {
-    case PublicationState::best_avail:
-      return "best-avail";
-    case PublicationState::definitive:
-      return "definitive";
-    case PublicationState::quasi_def:
-      return "quasi-def";
-    case PublicationState::adjusted:
-      return "adjusted";
-    case PublicationState::reported:
-      return "reported";
-    case PublicationState::adj_or_rep:
-      break;
-  }
-  return "adj-or-rep";
+  return enum_name(kPublicationStateNames, s, "adj-or-rep");
 }
 
 std::optional<PublicationState> publication_state_from_string(std::string_view s) {
-  for (auto st : {PublicationState::best_avail, PublicationState::definitive, PublicationState::quasi_def,
-                  PublicationState::adjusted, PublicationState::reported, PublicationState::adj_or_rep})
-    if (to_string(st) == s) return st;
-  return std::nullopt;
+  return enum_from_name<PublicationState>(kPublicationStateNames, s);
 }
 
 std::string gin_data_url(const ClientConfig& c, std::int64_t first_day, int days) {
@@ -87,8 +68,8 @@ std::optional<Refusal> check_response(const HttpResponse& r) {
   std::string_view body = r.body;
   while (!body.empty() && std::isspace(static_cast<unsigned char>(body.front())))
     body.remove_prefix(1);
-  const bool html = starts_with_ci(r.content_type, "text/html") || starts_with_ci(body, "<!doctype") ||
-                    starts_with_ci(body, "<html") || starts_with_ci(body, "<?xml");
+  const bool html = istarts_with(r.content_type, "text/html") || istarts_with(body, "<!doctype") ||
+                    istarts_with(body, "<html") || istarts_with(body, "<?xml");
   if (r.status < 200 || r.status >= 300) {
     // 408, 429 and 5xx are the server's trouble, worth another try; other 4xx are ours.
     const bool retry = r.status == 408 || r.status == 429 || r.status >= 500;
