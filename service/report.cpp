@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "fusion/instrument_config.hpp"
 #include "service/atomic_file.hpp"
 #include "service/report/assets.hpp"  // generated at build time (service/report/embed.cmake)
 #include "service/version.hpp"
@@ -26,7 +27,6 @@ using json = nlohmann::ordered_json;
 
 constexpr int kMinutesPerDay = 1440;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr std::array<const char*, 6> kAxes{"X1", "Y1", "Z1", "X2", "Y2", "Z2"};
 constexpr std::array<const char*, 4> kComponents{"X", "Y", "Z", "H"};
 // The frame check's reasons (fusion/frame_check.hpp) in the order shown; saturation is not a
 // transmission error (Table 13 counts range, symmetry and spike).
@@ -212,7 +212,7 @@ void read_data(Store& store, const ReportOptions& o, ReportData& d) {
       d.axis_residual[a][static_cast<std::size_t>(i)] = c.residual[a];
   }
 
-  d.axes.assign(kAxes.begin(), kAxes.end());
+  d.axes.assign(kAxisNames.begin(), kAxisNames.end());
   for (const EstimateRow& e : store.estimates(o.station, d.history_start, d.end)) {
     if (std::find(d.axes.begin(), d.axes.end(), e.axis) == d.axes.end()) d.axes.push_back(e.axis);
     d.history_estimates[e.axis].rows.push_back(e);
@@ -321,7 +321,7 @@ json report_json(const ReportOptions& o, const ReportData& d) {
   }
   json axis_residual = json::object();
   for (std::size_t a = 0; a < 6; ++a)
-    axis_residual[kAxes[a]] = jarray(d.axis_residual[a], kNtDecimals);
+    axis_residual[kAxisNames[a]] = jarray(d.axis_residual[a], kNtDecimals);
 
   json storms = json::array();
   for (const StormRow& s : d.storms)
@@ -410,7 +410,7 @@ std::string minutes_csv(const ReportData& d) {
   for (const char* stream : {"res1", "res2"})
     for (const char* c : {"x", "y", "z", "h"})
       out += fmt::format(",{}_{}", stream, c);
-  for (const char* a : kAxes)
+  for (const char* a : kAxisNames)
     out += fmt::format(",r_{}", a);
   out += ",tmp1,tmp2\n";
   for (int i = 0; i < kMinutesPerDay; ++i) {

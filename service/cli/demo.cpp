@@ -38,7 +38,6 @@ namespace fs = std::filesystem;
 // estimators should find (a few times Table 5's coefficients' size).
 constexpr std::array<double, kAxisCount> kTrueDifference{+0.0010, -0.0008, +0.0015,
                                                          -0.0012, +0.0020, +0.0050};
-constexpr std::array<const char*, kAxisCount> kAxes{"X1", "Y1", "Z1", "X2", "Y2", "Z2"};
 
 struct DemoOptions {
   std::string dir = "var/demo";
@@ -140,7 +139,7 @@ class DemoMonitor {
     if (pending.empty()) return;
     if (floor_div(t, 3600 * kNsPerSecond) % 6 == 0) {
       std::string line;
-      for (const char* a : kAxes)
+      for (const char* a : kAxisNames)
         if (auto it = pending.find(a); it != pending.end()) line += "  " + it->second;
       print("estimate {}  ΔOFFSET /°C{}", format_iso8601(t).substr(0, 16), line);
     }
@@ -293,13 +292,13 @@ int run_demo(const DemoOptions& o) {
       const double truth_i = applied + kTrueDifference[i];
       const EstimateRow* last = nullptr;
       for (const EstimateRow& e : estimates)
-        if (e.axis == kAxes[i]) last = &e;
+        if (e.axis == kAxisNames[i]) last = &e;
       if (last && std::isfinite(last->per_c))
         fmt::print(
             "    {}  true {:+.5f}  estimated {:+.5f} ± {:.5f}  (applied {:+.5f}; Eq. 22 {:+.0f} ppm/°C)\n",
-            kAxes[i], truth_i, last->per_c, last->stderr_per_c, applied, last->eq22_ppm_per_c);
+            kAxisNames[i], truth_i, last->per_c, last->stderr_per_c, applied, last->eq22_ppm_per_c);
       else
-        fmt::print("    {}  true {:+.5f}  no estimate yet{}\n", kAxes[i], truth_i,
+        fmt::print("    {}  true {:+.5f}  no estimate yet{}\n", kAxisNames[i], truth_i,
                    last ? " (" + last->status + ")" : "");
     }
     const auto storms = store->storms(st.name, start, end + kNsPerDay);

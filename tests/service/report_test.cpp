@@ -41,7 +41,6 @@ constexpr const char* kReportDate = "2013-06-28";
 constexpr const char* kStation = "TOLEDO";
 constexpr const char* kObservatory = "SPT";
 constexpr std::array<double, kAxisCount> kDeltaOffset{+0.0010, -0.0008, +0.0015, -0.0012, +0.0020, +0.0050};
-const std::array<const char*, 6> kAxisNames{"X1", "Y1", "Z1", "X2", "Y2", "Z2"};
 
 // What the campaign left out, on the report day.
 constexpr TimeNs kReportStart = kReportDay * kNsPerDay;
