@@ -4,6 +4,7 @@
 #pragma once
 
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -16,6 +17,15 @@ using TimeNs = std::int64_t;
 inline constexpr TimeNs kNsPerSecond = 1'000'000'000;
 inline constexpr TimeNs kNsPerMinute = 60 * kNsPerSecond;
 inline constexpr TimeNs kNsPerDay = 86'400 * kNsPerSecond;
+
+// Seconds (a double: configurations, durations) to TimeNs, rounded to the nearest nanosecond, and back:
+// the one rule for such conversions.
+inline TimeNs ns_from_seconds(double s) {
+  return static_cast<TimeNs>(std::llround(s * 1e9));
+}
+constexpr double seconds_from_ns(TimeNs t) {
+  return static_cast<double>(t) / 1e9;
+}
 
 // Days that TimeNs can hold whole (1677-09-22 .. 2262-04-10): dates outside are rejected at the edges.
 inline constexpr std::int64_t kFirstDay = -106'751;

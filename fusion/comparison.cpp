@@ -57,7 +57,7 @@ AxisOffsetModel axis_model(const InstrumentConfig& in, int i) {
 
 OffsetDriftOptions drift_options(const ComparisonConfig& c) {
   OffsetDriftOptions o;
-  o.block = static_cast<TimeNs>(std::llround(c.drift_block_s * 1e9));
+  o.block = ns_from_seconds(c.drift_block_s);
   o.window_blocks = std::max<std::size_t>(
       1, static_cast<std::size_t>(std::llround(c.drift_window_days * 86400 / c.drift_block_s)));
   o.eq22_blocks = std::max<std::size_t>(
@@ -136,7 +136,7 @@ Comparison::Comparison(const Config& config, std::string reference_source, Compa
     : config_(config),
       reference_source_(std::move(reference_source)),
       outputs_(outputs),
-      clock_correction_ns_(static_cast<TimeNs>(std::llround(config.comparison.clock_offset_s * 1e9))),
+      clock_correction_ns_(ns_from_seconds(config.comparison.clock_offset_s)),
       checker_(config.instrument),
       calibrator_(config.instrument),
       smoother_(config.instrument.tilt.mode == TiltConfig::Mode::accelerometer
@@ -144,7 +144,7 @@ Comparison::Comparison(const Config& config, std::string reference_source, Compa
                     : 0.0),
       acc_to_box_(to_eigen(config.instrument.tilt.acc_to_box)),
       filter_(kChannels),
-      aligner_(static_cast<TimeNs>(std::llround(config.comparison.horizon_s * 1e9))),
+      aligner_(ns_from_seconds(config.comparison.horizon_s)),
       clock_{ClockOffsetEstimator(clock_options(config.comparison)),
              ClockOffsetEstimator(clock_options(config.comparison)),
              ClockOffsetEstimator(clock_options(config.comparison))},
@@ -386,7 +386,7 @@ ComparisonResult Comparison::result() const {
 
   // Clock offset: the component whose differenced series correlates best.
   ClockOffsetSummary& co = out.clock_offset;
-  co.applied_s = static_cast<double>(clock_correction_ns_) * 1e-9;
+  co.applied_s = seconds_from_ns(clock_correction_ns_);
   co.reason = "no component gave a correlation peak";
   double best = -1;
   for (std::size_t k = 0; k < 3; ++k) {

@@ -18,10 +18,6 @@ constexpr TimeNs kScWindow = 5 * kNsPerMinute;    // a commencement is a rise of
 constexpr TimeNs kHour = 60 * kNsPerMinute;
 constexpr int kBins = 48;
 
-double seconds(TimeNs d) {
-  return static_cast<double>(d) / kNsPerSecond;
-}
-
 }  // namespace
 
 std::string_view to_string(StormClass c) {
@@ -66,7 +62,7 @@ void StormDetector::push(TimeNs t, double x, double y, double z) {
 }
 
 double StormDetector::sq_at(TimeNs t) const {
-  const double pos = seconds(t - floor_div(t, kNsPerDay) * kNsPerDay) / (kSecPerDay / kBins) - 0.5;
+  const double pos = seconds_from_ns(t - floor_div(t, kNsPerDay) * kNsPerDay) / (kSecPerDay / kBins) - 0.5;
   const int b0 = static_cast<int>(std::floor(pos));
   const double f = pos - b0;
   const auto bin = [](int b) { return static_cast<std::size_t>(((b % kBins) + kBins) % kBins); };
@@ -79,7 +75,7 @@ void StormDetector::learn(TimeNs t, double h, double dt_s) {
   level_ += a_level * (h - sq_at(t) - level_);
   // Each bin is visited 1/48 of the day: its time constant in visited time is tau/48.
   const double a_sq = 1 - std::exp(-dt_s / (o_.sq_tau_days * kSecPerDay / kBins));
-  const double pos = seconds(t - floor_div(t, kNsPerDay) * kNsPerDay) / (kSecPerDay / kBins) - 0.5;
+  const double pos = seconds_from_ns(t - floor_div(t, kNsPerDay) * kNsPerDay) / (kSecPerDay / kBins) - 0.5;
   const int b0 = static_cast<int>(std::floor(pos));
   const double f = pos - b0;
   const double target = h - level_;
@@ -118,7 +114,7 @@ void StormDetector::process(TimeNs t, double h) {
   }
   if (!warmed_) {
     warm_h_.push_back(h);
-    if (seconds(t - first_t_) < o_.warmup_min * 60.0) return;
+    if (seconds_from_ns(t - first_t_) < o_.warmup_min * 60.0) return;
     std::nth_element(warm_h_.begin(), warm_h_.begin() + static_cast<std::ptrdiff_t>(warm_h_.size() / 2),
                      warm_h_.end());
     level_ = warm_h_[warm_h_.size() / 2];
@@ -139,7 +135,7 @@ void StormDetector::process(TimeNs t, double h) {
     last_above_onset_ = t;
     return;
   }
-  const double dt_s = have_last_ ? std::min(seconds(t - last_t_), 600.0) : 60.0;
+  const double dt_s = have_last_ ? std::min(seconds_from_ns(t - last_t_), 600.0) : 60.0;
   last_t_ = t;
   const double dh = h - level_ - sq_at(t);
   last_dh_ = dh;
@@ -172,7 +168,8 @@ void StormDetector::process(TimeNs t, double h) {
     // The rise goes on for a few minutes after it is seen (a filtered step is spread out).
     sc_candidate_->amplitude_nt = std::max(sc_candidate_->amplitude_nt, h - sc_base_h_);
   } else if (!open_) {
-    if (sc_candidate_ && seconds(t - sc_candidate_->time) > o_.sc_max_lead_h * 3600) sc_candidate_.reset();
+    if (sc_candidate_ && seconds_from_ns(t - sc_candidate_->time) > o_.sc_max_lead_h * 3600)
+      sc_candidate_.reset();
     // The lowest sample, the latest of equals: a flat stretch before the rise is not its start.
     auto lowest = sc_window_.begin();
     for (auto p = sc_window_.begin(); p != sc_window_.end(); ++p)
@@ -182,7 +179,7 @@ void StormDetector::process(TimeNs t, double h) {
     for (auto p = sc_window_.begin(); p != lowest; ++p)
       if (!p->quiet) disturbed = p->t;
     // …from a quiet magnetosphere: after sc_quiet_before_h of quiet, else it is an electrojet.
-    const bool quiet_before = seconds(lowest->t - disturbed) >= o_.sc_quiet_before_h * 3600;
+    const bool quiet_before = seconds_from_ns(lowest->t - disturbed) >= o_.sc_quiet_before_h * 3600;
     // The largest rise of the last sc_max_lead_h wins: a storm has one commencement, noise many.
     if (lowest->quiet && quiet_before && rise >= o_.sc_min_nt &&
         (!sc_candidate_ || rise > sc_candidate_->amplitude_nt)) {
@@ -206,7 +203,7 @@ void StormDetector::process(TimeNs t, double h) {
       e.delta_h_min_1min_nt = dh;
       e.delta_h_min_1min_time = t;
       if (sc_candidate_ && sc_candidate_->time <= e.onset &&
-          seconds(e.onset - sc_candidate_->time) <= o_.sc_max_lead_h * 3600) {
+          seconds_from_ns(e.onset - sc_candidate_->time) <= o_.sc_max_lead_h * 3600) {
         e.sudden_commencement = sc_candidate_;
         e.onset = sc_candidate_->time;
         sc_candidate_.reset();
@@ -225,7 +222,7 @@ void StormDetector::process(TimeNs t, double h) {
     if (hour_valid && hour_mean >= o_.thresholds.weak) {
       if (open_->sudden_commencement) sc_candidate_ = open_->sudden_commencement;
       open_.reset();
-    } else if (seconds(t - opened_at_) >= o_.confirm_h * 3600) {
+    } else if (seconds_from_ns(t - opened_at_) >= o_.confirm_h * 3600) {
       confirmed_ = true;
     }
   }
@@ -246,9 +243,10 @@ void StormDetector::process(TimeNs t, double h) {
     } else if (hour_valid) {
       recovered_since_.reset();
     }
-    if (confirmed_ && recovered_since_ && seconds(t - *recovered_since_) >= o_.recovery_hold_h * 3600) {
+    if (confirmed_ && recovered_since_ &&
+        seconds_from_ns(t - *recovered_since_) >= o_.recovery_hold_h * 3600) {
       close_event(*recovered_since_, false);
-    } else if (confirmed_ && seconds(t - open_->onset) > o_.max_event_days * kSecPerDay) {
+    } else if (confirmed_ && seconds_from_ns(t - open_->onset) > o_.max_event_days * kSecPerDay) {
       // Too long for a storm: take the last hour as the new quiet level.
       std::vector<double> v;
       for (const Point& p : recent_h_)
@@ -297,9 +295,10 @@ StormAgreement agree(const std::vector<StormEvent>& a, const std::vector<StormEv
     }
     used_b[*best] = true;
     const StormEvent& eb = b[*best];
-    r.matched.push_back(
-        {i, *best, seconds(eb.onset - a[i].onset), seconds(eb.minimum_time - a[i].minimum_time),
-         a[i].delta_h_nt != 0 ? eb.delta_h_nt / a[i].delta_h_nt : 0.0, eb.storm_class == a[i].storm_class});
+    r.matched.push_back({i, *best, seconds_from_ns(eb.onset - a[i].onset),
+                         seconds_from_ns(eb.minimum_time - a[i].minimum_time),
+                         a[i].delta_h_nt != 0 ? eb.delta_h_nt / a[i].delta_h_nt : 0.0,
+                         eb.storm_class == a[i].storm_class});
   }
   for (std::size_t j = 0; j < b.size(); ++j)
     if (!used_b[j]) r.only_b.push_back(j);

@@ -20,7 +20,7 @@ class TiltSmoother {
 
   Vector3 push(TimeNs t, const Vector3& acc) {
     if (!(tau_s_ > 0)) return acc;
-    const double dt = started_ ? static_cast<double>(t - last_) * 1e-9 : 0;
+    const double dt = started_ ? seconds_from_ns(t - last_) : 0;
     if (!started_ || dt <= 0 || dt > tau_s_) {
       mean_ = acc;
       started_ = true;

@@ -151,7 +151,7 @@ double File::interval_s() const {
     const TimeNs d = records[i].time - records[i - 1].time;
     if (d > 0 && (best == 0 || d < best)) best = d;
   }
-  if (best > 0) return static_cast<double>(best) / 1e9;
+  if (best > 0) return seconds_from_ns(best);
   return header.interval_s().value_or(0.0);
 }
 

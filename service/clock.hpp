@@ -27,7 +27,7 @@ class ServiceClock {
   TimeNs now() const {
     if (!simulated_) return host_utc_ns();
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-    return origin_ + static_cast<TimeNs>(wall * speed_ * 1e9);
+    return origin_ + ns_from_seconds(wall * speed_);
   }
   // Wall seconds that `service_s` seconds of this clock take.
   double wall_seconds(double service_s) const { return service_s / speed_; }

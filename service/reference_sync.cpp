@@ -29,7 +29,7 @@ std::vector<std::int64_t> ReferenceSync::plan(TimeNs now) const {
       out.push_back(d);  // never fetched (or every attempt failed)
       continue;
     }
-    const double since_s = static_cast<double>(now - it->second.fetched) / 1e9;
+    const double since_s = seconds_from_ns(now - it->second.fetched);
     const bool complete = it->second.minutes >= 1440;
     if (!complete && since_s >= config_.min_refetch_interval_s)
       out.push_back(d);

@@ -23,7 +23,7 @@ input::Status SimulatorSource::next(std::string& line, double timeout_s) {
     const TimeNs now = clock_.now();
     if (t > now) {
       const auto wait =
-          std::chrono::duration<double>(clock_.wall_seconds(static_cast<double>(t - now) * 1e-9));
+          std::chrono::duration<double>(clock_.wall_seconds(seconds_from_ns(t - now)));
       const Clock::time_point until =
           std::min(deadline, Clock::now() + std::chrono::duration_cast<Clock::duration>(wait));
 

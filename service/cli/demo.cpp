@@ -193,11 +193,11 @@ int run_demo(const DemoOptions& o) {
   if (marker) std::fclose(marker);
 
   const TimeNs start = config.simulator.start;  // 2013-02-21, the paper's first campaign
-  const TimeNs end = start + static_cast<TimeNs>(o.days * 86400e9);
+  const TimeNs end = start + ns_from_seconds(o.days * 86400);
   SimulatorConfig& sim = config.simulator;
   sim.rate_hz = o.rate_hz;
   sim.field.storm = true;
-  sim.field.storm_onset = start + static_cast<TimeNs>(std::floor(o.days * 0.55 * 24) * 3600e9);
+  sim.field.storm_onset = start + ns_from_seconds(std::floor(o.days * 0.55 * 24) * 3600);
   StationConfig& st = config.station;
   st.name = "DEMO-1";
   st.store.path = (dir / "moura.db").string();
