@@ -15,6 +15,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/text.hpp"
 #include "fusion/minute_filter.hpp"
 #include "fusion/storm_detector.hpp"
 #include "intermagnet/frame.hpp"
@@ -25,12 +26,6 @@
 namespace moura::cli {
 
 namespace {
-
-bool iequals(std::string_view a, std::string_view b) {
-  return a.size() == b.size() && std::equal(a.begin(), a.end(), b.begin(), [](char x, char y) {
-           return std::tolower(static_cast<unsigned char>(x)) == std::tolower(static_cast<unsigned char>(y));
-         });
-}
 
 // ---- moura filter ----------------------------------------------------------------------------
 
