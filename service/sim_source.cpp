@@ -22,8 +22,7 @@ input::Status SimulatorSource::next(std::string& line, double timeout_s) {
     const TimeNs t = first_ + static_cast<TimeNs>(std::llround(static_cast<double>(k_) * step_ns_));
     const TimeNs now = clock_.now();
     if (t > now) {
-      const auto wait =
-          std::chrono::duration<double>(clock_.wall_seconds(seconds_from_ns(t - now)));
+      const auto wait = std::chrono::duration<double>(clock_.wall_seconds(seconds_from_ns(t - now)));
       const Clock::time_point until =
           std::min(deadline, Clock::now() + std::chrono::duration_cast<Clock::duration>(wait));
 
