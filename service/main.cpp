@@ -13,11 +13,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", std::string("moura ") + moura::kVersion);
   app.require_subcommand(1);
   int exit_code = moura::cli::kOk;
-  moura::cli::add_iaga_commands(app, exit_code);
-  moura::cli::add_comparison_commands(app, exit_code);
-  moura::cli::add_compare_command(app, exit_code);
-  moura::cli::add_instrument_commands(app, exit_code);
-  moura::cli::add_fetch_command(app, exit_code);
+  moura::cli::add_tool_commands(app, exit_code);
   moura::cli::add_monitor_command(app, exit_code);
   moura::cli::add_report_command(app, exit_code);
   moura::cli::add_serve_command(app, exit_code);

@@ -8,11 +8,15 @@ namespace moura::cli {
 
 enum Exit : int { kOk = 0, kFailure = 1, kBadInput = 2 };
 
+// The offline tools (moura_tools: no DDS, SQLite or systemd), all of the following six.
+void add_tool_commands(CLI::App& app, int& exit_code);
 void add_iaga_commands(CLI::App& app, int& exit_code);
-void add_comparison_commands(CLI::App& app, int& exit_code);  // filter, storms
+void add_filter_command(CLI::App& app, int& exit_code);       // filter (one-second to one-minute)
+void add_storms_command(CLI::App& app, int& exit_code);       // storms (storm flags from H)
 void add_compare_command(CLI::App& app, int& exit_code);      // compare (batch comparison)
 void add_instrument_commands(CLI::App& app, int& exit_code);  // config check, simulate, calibrate
 void add_fetch_command(CLI::App& app, int& exit_code);        // fetch (INTERMAGNET)
+// The subcommands that run or read the service (service/cli/daemon/).
 void add_monitor_command(CLI::App& app, int& exit_code);      // monitor (DDS)
 void add_report_command(CLI::App& app, int& exit_code);       // report (the nightly report of one day)
 void add_serve_command(CLI::App& app, int& exit_code);        // serve (the live service)
