@@ -19,7 +19,7 @@
 
 #include "fusion/offset_drift.hpp"
 #include "service/cli/command.hpp"
-#include "service/cli/serve.hpp"
+#include "service/cli/daemon/serve.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
 #include "service/default_config.hpp"

@@ -16,7 +16,7 @@
 #include <spdlog/spdlog.h>
 
 #include "service/cli/command.hpp"
-#include "service/cli/serve.hpp"
+#include "service/cli/daemon/serve.hpp"
 #include "service/config.hpp"
 #include "service/service.hpp"
 #include "service/systemd.hpp"
