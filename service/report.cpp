@@ -1,7 +1,5 @@
 #include "service/report.hpp"
 
-#include <sqlite3.h>
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -588,44 +586,6 @@ ReportOutcome write_report(Store& store, const ReportOptions& o) {
     r.suppressed_frames += n;
   r.page_bytes = html.size();
   return r;
-}
-
-std::optional<StoreSubjects> store_subjects(const std::string& db_path, std::string& error) {
-  sqlite3* db = nullptr;
-  if (sqlite3_open_v2(db_path.c_str(), &db, SQLITE_OPEN_READONLY, nullptr) != SQLITE_OK) {
-    error = fmt::format("{}: {}", db_path, db ? sqlite3_errmsg(db) : "cannot open");
-    sqlite3_close(db);
-    return std::nullopt;
-  }
-  sqlite3_busy_timeout(db, 2000);
-  StoreSubjects s;
-  const auto column = [&](const char* sql, std::vector<std::string>& out) {
-    sqlite3_stmt* st = nullptr;
-    if (sqlite3_prepare_v2(db, sql, -1, &st, nullptr) != SQLITE_OK) {
-      error = fmt::format("{}: {}", db_path, sqlite3_errmsg(db));
-      return false;
-    }
-    int rc = 0;
-    while ((rc = sqlite3_step(st)) == SQLITE_ROW)
-      if (const unsigned char* t = sqlite3_column_text(st, 0))
-        out.emplace_back(reinterpret_cast<const char*>(t));
-    sqlite3_finalize(st);
-    if (rc != SQLITE_DONE) {
-      error = fmt::format("{}: {}", db_path, sqlite3_errmsg(db));
-      return false;
-    }
-    return true;
-  };
-  const bool ok =
-      column(
-          "SELECT station FROM minutes GROUP BY station UNION SELECT station FROM comparisons GROUP BY "
-          "station "
-          "UNION SELECT station FROM estimates GROUP BY station ORDER BY 1",
-          s.stations) &&
-      column("SELECT observatory FROM reference_minutes GROUP BY observatory ORDER BY 1", s.observatories);
-  sqlite3_close(db);
-  if (!ok) return std::nullopt;
-  return s;
 }
 
 }  // namespace moura

@@ -41,11 +41,4 @@ struct ReportOutcome {
 
 ReportOutcome write_report(Store& store, const ReportOptions& options);
 
-// The stations (minutes, comparisons) and observatories (reference minutes) a store holds, for the
-// command line's defaults. nullopt, with `error`, when the file cannot be read.
-struct StoreSubjects {
-  std::vector<std::string> stations, observatories;
-};
-std::optional<StoreSubjects> store_subjects(const std::string& db_path, std::string& error);
-
 }  // namespace moura

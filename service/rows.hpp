@@ -1,12 +1,12 @@
 // The one mapping from the comparison's outputs (fusion/comparison.hpp) to the store's rows
-// (service/store.hpp). `moura serve` stores through it, and tests that build a store from a
+// (service/store_rows.hpp). `moura serve` stores through it, and tests that build a store from a
 // simulated campaign use it too, so both hold the same numbers.
 #pragma once
 
 #include <string>
 
 #include "fusion/comparison.hpp"
-#include "service/store.hpp"
+#include "service/store_rows.hpp"
 
 namespace moura {
 

@@ -465,6 +465,36 @@ std::vector<std::tuple<std::string, std::string, std::int64_t>> Store::suppressi
   return out;
 }
 
+std::optional<StoreSubjects> Store::subjects(std::string& error) {
+  const auto column = [&](const char* sql, std::vector<std::string>& out) {
+    sqlite3_stmt* st = nullptr;
+    if (sqlite3_prepare_v2(db_, sql, -1, &st, nullptr) != SQLITE_OK) {
+      error = fmt::format("{}: {}", path_, sqlite3_errmsg(db_));
+      return false;
+    }
+    int rc = 0;
+    while ((rc = sqlite3_step(st)) == SQLITE_ROW)
+      if (const unsigned char* t = sqlite3_column_text(st, 0))
+        out.emplace_back(reinterpret_cast<const char*>(t));
+    sqlite3_finalize(st);
+    if (rc != SQLITE_DONE) {
+      error = fmt::format("{}: {}", path_, sqlite3_errmsg(db_));
+      return false;
+    }
+    return true;
+  };
+  StoreSubjects s;
+  const bool ok =
+      column(
+          "SELECT station FROM minutes GROUP BY station UNION SELECT station FROM comparisons GROUP BY "
+          "station "
+          "UNION SELECT station FROM estimates GROUP BY station ORDER BY 1",
+          s.stations) &&
+      column("SELECT observatory FROM reference_minutes GROUP BY observatory ORDER BY 1", s.observatories);
+  if (!ok) return std::nullopt;
+  return s;
+}
+
 // ---------------------------------------------------------------------------------------------
 
 namespace {

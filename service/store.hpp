@@ -21,77 +21,11 @@
 #include <vector>
 
 #include "core/time.hpp"
+#include "service/store_rows.hpp"
 
 namespace moura {
 
 inline constexpr int kSchemaVersion = 1;
-
-struct MinuteRow {
-  std::string station;
-  TimeNs time = 0;
-  std::array<double, 3> b1{}, b2{};
-  double tmp1 = 0, tmp2 = 0;
-  double coverage = 0;
-};
-
-struct ReferenceRow {
-  std::string observatory;
-  TimeNs time = 0;
-  double x = 0, y = 0, z = 0, f = 0;
-  std::string data_type;  // variation < provisional < quasi-definitive < definitive
-};
-
-struct ComparisonRow {
-  std::string station;
-  TimeNs time = 0;
-  std::array<double, 3> reference{}, sensor1{}, sensor2{};
-  std::array<double, 6> residual{};
-  double temperature1 = 0, temperature2 = 0;
-};
-
-struct EstimateRow {
-  std::string station, axis;
-  TimeNs time = 0;
-  double eq22_ppm_per_c = 0, per_c = 0, stderr_per_c = 0, bias_nt = 0, temperature_span_c = 0;
-  std::int64_t n = 0;
-  std::string status;
-};
-
-struct StormRow {
-  std::string station, source;
-  TimeNs onset = 0, minimum_time = 0, end = 0;  // end 0 while it goes on
-  double delta_h_nt = 0;
-  std::string storm_class;
-  TimeNs sudden_commencement = 0;
-  double sudden_commencement_nt = 0;
-};
-
-// A frame-rate sample (kept only when [store] frame_samples is on).
-struct SampleRow {
-  std::string station;
-  TimeNs time = 0;
-  std::uint32_t seq = 0;
-  std::array<double, 3> b1{}, b2{};
-  std::uint32_t flags = 0;
-};
-
-// Where fetching stands for one observatory and day.
-struct FetchDayRow {
-  std::string observatory;
-  std::int64_t day = 0;   // days since the epoch
-  int minutes = 0;        // complete minutes stored
-  std::string data_type;  // the best publication state stored
-  TimeNs fetched = 0;     // when last fetched
-  std::string modified;   // the service's modification stamp, when it gives one
-};
-
-struct FetchLogRow {
-  TimeNs time = 0;
-  std::string url;
-  long status = 0;
-  std::string outcome;
-  double seconds = 0;
-};
 
 // Rank of a publication state: a stored minute is replaced only by one of equal or better rank.
 int data_type_rank(const std::string& data_type);
@@ -142,6 +76,8 @@ class Store {
   std::vector<std::tuple<std::string, std::string, std::int64_t>> suppressions(const std::string& station,
                                                                                std::int64_t first_day,
                                                                                std::int64_t last_day);
+  // The stations and observatories the store holds; nullopt, with `error`, when they cannot be read.
+  std::optional<StoreSubjects> subjects(std::string& error);
 
   std::string last_error() const;
 

@@ -68,9 +68,14 @@ int run_report(const ReportCliOptions& c) {
   o.history_days = c.history_days;
   o.station = c.station;
   o.observatory = c.observatory;
+  std::string error;
+  auto store = Store::open(c.db, error, /*read_only=*/true);
+  if (!store) {
+    fmt::print(stderr, "{}\n", error);
+    return kFailure;
+  }
   {
-    std::string error;
-    const auto subjects = store_subjects(c.db, error);
+    const auto subjects = store->subjects(error);
     if (!subjects) {
       fmt::print(stderr, "{}\n", error);
       return kFailure;
@@ -78,12 +83,6 @@ int run_report(const ReportCliOptions& c) {
     if (!pick(subjects->stations, "station", "--station", o.station) ||
         !pick(subjects->observatories, "observatory", "--observatory", o.observatory))
       return kBadInput;
-  }
-  std::string error;
-  auto store = Store::open(c.db, error, /*read_only=*/true);
-  if (!store) {
-    fmt::print(stderr, "{}\n", error);
-    return kFailure;
   }
   const auto t0 = std::chrono::steady_clock::now();
   const ReportOutcome r = write_report(*store, o);

@@ -1,0 +1,87 @@
+// The store's rows (service/store.hpp reads and writes them): plain structs, no SQLite, so that
+// what maps the comparison's outputs to them (service/rows.hpp) serves the offline tools too.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/time.hpp"
+
+namespace moura {
+
+struct MinuteRow {
+  std::string station;
+  TimeNs time = 0;
+  std::array<double, 3> b1{}, b2{};
+  double tmp1 = 0, tmp2 = 0;
+  double coverage = 0;
+};
+
+struct ReferenceRow {
+  std::string observatory;
+  TimeNs time = 0;
+  double x = 0, y = 0, z = 0, f = 0;
+  std::string data_type;  // variation < provisional < quasi-definitive < definitive
+};
+
+struct ComparisonRow {
+  std::string station;
+  TimeNs time = 0;
+  std::array<double, 3> reference{}, sensor1{}, sensor2{};
+  std::array<double, 6> residual{};
+  double temperature1 = 0, temperature2 = 0;
+};
+
+struct EstimateRow {
+  std::string station, axis;
+  TimeNs time = 0;
+  double eq22_ppm_per_c = 0, per_c = 0, stderr_per_c = 0, bias_nt = 0, temperature_span_c = 0;
+  std::int64_t n = 0;
+  std::string status;
+};
+
+struct StormRow {
+  std::string station, source;
+  TimeNs onset = 0, minimum_time = 0, end = 0;  // end 0 while it goes on
+  double delta_h_nt = 0;
+  std::string storm_class;
+  TimeNs sudden_commencement = 0;
+  double sudden_commencement_nt = 0;
+};
+
+// A frame-rate sample (kept only when [store] frame_samples is on).
+struct SampleRow {
+  std::string station;
+  TimeNs time = 0;
+  std::uint32_t seq = 0;
+  std::array<double, 3> b1{}, b2{};
+  std::uint32_t flags = 0;
+};
+
+// Where fetching stands for one observatory and day.
+struct FetchDayRow {
+  std::string observatory;
+  std::int64_t day = 0;   // days since the epoch
+  int minutes = 0;        // complete minutes stored
+  std::string data_type;  // the best publication state stored
+  TimeNs fetched = 0;     // when last fetched
+  std::string modified;   // the service's modification stamp, when it gives one
+};
+
+struct FetchLogRow {
+  TimeNs time = 0;
+  std::string url;
+  long status = 0;
+  std::string outcome;
+  double seconds = 0;
+};
+
+// The stations (minutes, comparisons, estimates) and observatories (reference minutes) a store
+// holds, for the command line's defaults (Store::subjects).
+struct StoreSubjects {
+  std::vector<std::string> stations, observatories;
+};
+
+}  // namespace moura
