@@ -46,7 +46,7 @@
 #include "fusion/simulator.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
-#include "service/http_server.hpp"
+#include "support/http_server.hpp"
 #include "service/synthetic_reference.hpp"
 
 extern char** environ;

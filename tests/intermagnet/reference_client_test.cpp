@@ -7,7 +7,7 @@
 #include <chrono>
 #include <cmath>
 
-#include "service/http_server.hpp"
+#include "support/http_server.hpp"
 #include "test_support.hpp"
 
 namespace moura::intermagnet {

@@ -5,7 +5,7 @@
 #include <atomic>
 #include <string>
 
-#include "service/http_server.hpp"
+#include "support/http_server.hpp"
 #include "test_support.hpp"
 
 namespace moura::test {

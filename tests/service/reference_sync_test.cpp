@@ -8,7 +8,7 @@
 #include <algorithm>
 #include <atomic>
 
-#include "service/http_server.hpp"
+#include "support/http_server.hpp"
 #include "test_support.hpp"
 
 namespace moura {

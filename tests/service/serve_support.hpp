@@ -24,7 +24,7 @@
 #include "fusion/raw_frame.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
-#include "service/http_server.hpp"
+#include "support/http_server.hpp"
 #include "service/rows.hpp"
 #include "service/store.hpp"
 #include "service/synthetic_reference.hpp"

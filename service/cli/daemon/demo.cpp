@@ -19,11 +19,11 @@
 
 #include "fusion/offset_drift.hpp"
 #include "service/cli/command.hpp"
+#include "service/cli/daemon/loopback_http.hpp"
 #include "service/cli/daemon/serve.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
 #include "service/default_config.hpp"
-#include "service/http_server.hpp"
 #include "service/service.hpp"
 #include "service/store.hpp"
 #include "service/synthetic_reference.hpp"
@@ -214,14 +214,14 @@ int run_demo(const DemoOptions& o) {
   const std::string code = st.reference.observatory;
   std::atomic<const ServiceClock*> clock{nullptr};
   std::atomic<std::uint64_t> requests{0};
-  HttpServer server([&](const std::string& target) {
+  LoopbackHttpServer server([&](int fd, const std::string& target) {
     ++requests;
     const ServiceClock* c = clock.load();
     const auto req = parse_gin_request(target);
-    if (!req || !c) return HttpReply{404, "text/plain", "no such data\n"};
+    if (!req || !c) return LoopbackHttpServer::reply(fd, 404, "text/plain", "no such data\n");
     const TimeNs published = c->now() - 600 * kNsPerSecond;
-    return HttpReply{200, "text/plain",
-                     synthetic_iaga(sim.field, code, req->first_day, req->days, published)};
+    LoopbackHttpServer::reply(fd, 200, "text/plain",
+                              synthetic_iaga(sim.field, code, req->first_day, req->days, published));
   });
   st.reference.base_url = server.base_url() + "/GIN_V1";
   st.reference.api = "gin";

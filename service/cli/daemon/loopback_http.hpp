@@ -1,7 +1,6 @@
-// A small HTTP/1.1 server on 127.0.0.1 only (an ephemeral port): `moura demo` serves its reference
-// IAGA-2002 from it, and the tests use it to misbehave the way real servers do (error statuses, HTML
-// pages served with 200, bodies cut short, stalls, slow answers, connections closed without a word).
-// One connection at a time; it stops with the object.
+// A small HTTP/1.1 server on 127.0.0.1 only (an ephemeral port), one connection at a time; it stops
+// with the object. `moura demo` serves its synthetic reference observatory from it. The tests' server
+// (tests/support/http_server.hpp) is this one with a responder that misbehaves on purpose.
 #pragma once
 
 #include <arpa/inet.h>
@@ -21,21 +20,12 @@
 
 namespace moura {
 
-struct HttpReply {
-  enum class Mode { normal, truncate, stall, close_silently };
-  int status = 200;
-  std::string content_type = "text/plain";
-  std::string body;
-  Mode mode = Mode::normal;
-  int delay_ms = 0;  // before answering
-  int stall_ms = 0;  // stall: after half the body, wait this long, then close
-};
-
-class HttpServer {
+class LoopbackHttpServer {
  public:
-  using Handler = std::function<HttpReply(const std::string& target)>;
+  // Answers the request for `target` on the connection `fd`, which the server closes after.
+  using Responder = std::function<void(int fd, const std::string& target)>;
 
-  explicit HttpServer(Handler handler) : handler_(std::move(handler)) {
+  explicit LoopbackHttpServer(Responder respond) : respond_(std::move(respond)) {
     fd_ = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
     if (fd_ < 0) throw std::runtime_error("socket");
     int one = 1;
@@ -52,17 +42,39 @@ class HttpServer {
     thread_ = std::thread([this] { serve(); });
   }
 
-  ~HttpServer() {
+  ~LoopbackHttpServer() {
     stop_ = true;
     thread_.join();
     ::close(fd_);
   }
+  LoopbackHttpServer(const LoopbackHttpServer&) = delete;
+  LoopbackHttpServer& operator=(const LoopbackHttpServer&) = delete;
 
   std::string base_url() const { return "http://127.0.0.1:" + std::to_string(port_); }
   int port() const { return port_; }
+  // The targets asked for, in order.
   std::vector<std::string> requests() const {
     std::lock_guard<std::mutex> l(mu_);
     return requests_;
+  }
+
+  // The status line and headers of an answer of `length` bytes.
+  static std::string head(int status, const std::string& content_type, std::size_t length) {
+    return "HTTP/1.1 " + std::to_string(status) + " X\r\nContent-Type: " + content_type +
+           "\r\nContent-Length: " + std::to_string(length) + "\r\nConnection: close\r\n\r\n";
+  }
+  static void send_all(int c, const std::string& s) {
+    std::size_t off = 0;
+    while (off < s.size()) {
+      const ssize_t n = ::send(c, s.data() + off, s.size() - off, MSG_NOSIGNAL);
+      if (n <= 0) return;
+      off += static_cast<std::size_t>(n);
+    }
+  }
+  // A whole answer: head and body.
+  static void reply(int c, int status, const std::string& content_type, const std::string& body) {
+    send_all(c, head(status, content_type, body.size()));
+    send_all(c, body);
   }
 
  private:
@@ -95,36 +107,10 @@ class HttpServer {
       std::lock_guard<std::mutex> l(mu_);
       requests_.push_back(target);
     }
-    const HttpReply r = handler_(target);
-    if (r.delay_ms > 0) sleep_ms(r.delay_ms);
-    if (r.mode == HttpReply::Mode::close_silently) return;
-    const std::string head =
-        "HTTP/1.1 " + std::to_string(r.status) + " X\r\nContent-Type: " + r.content_type +
-        "\r\nContent-Length: " + std::to_string(r.body.size()) + "\r\nConnection: close\r\n\r\n";
-    send_all(c, head);
-    if (r.mode == HttpReply::Mode::normal) {
-      send_all(c, r.body);
-    } else {
-      send_all(c, r.body.substr(0, r.body.size() / 2));
-      if (r.mode == HttpReply::Mode::stall) sleep_ms(r.stall_ms);
-    }
+    respond_(c, target);
   }
 
-  void sleep_ms(int ms) {
-    for (int t = 0; t < ms && !stop_; t += 10)
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-
-  static void send_all(int c, const std::string& s) {
-    std::size_t off = 0;
-    while (off < s.size()) {
-      const ssize_t n = ::send(c, s.data() + off, s.size() - off, MSG_NOSIGNAL);
-      if (n <= 0) return;
-      off += static_cast<std::size_t>(n);
-    }
-  }
-
-  Handler handler_;
+  Responder respond_;
   int fd_ = -1;
   int port_ = 0;
   std::atomic<bool> stop_{false};
