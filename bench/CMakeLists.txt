@@ -16,12 +16,12 @@ endfunction()
 # IAGA-2002 (issue 2): a year of one-minute data into X Y Z F, against `wc -l`.
 moura_add_bench(bench_iaga_read iaga_read_bench.cpp LIBS moura_intermagnet)
 # The instrument model (issue 3): calibration arithmetic, read+parse, `moura calibrate`, in one run.
-moura_add_bench(bench_instrument instrument_bench.cpp LIBS moura_service SPAWNS_MOURA)
+moura_add_bench(bench_instrument instrument_bench.cpp LIBS moura_config moura_common SPAWNS_MOURA)
 # The comparison stages after calibration (issue 4): minute filter and per-minute estimators, 90 days at 1 Hz.
 moura_add_bench(bench_comparison comparison_bench.cpp LIBS moura_fusion)
 # `moura compare` (issue 4) over generated 30- and 90-day campaigns: wall time and max RSS of the command,
 # and, in the same run, read+parse against the fusion stages after calibration.
-moura_add_bench(bench_compare compare_bench.cpp LIBS moura_service SPAWNS_MOURA)
+moura_add_bench(bench_compare compare_bench.cpp LIBS moura_config moura_common SPAWNS_MOURA)
 # The live service: `moura serve` end to end (TCP input → CalibratedSample on DDS) at 10 Hz and 1 kHz beside
 # ddsperf in the same run, its CPU at 10 Hz, and its resident memory through a simulated week.
 moura_add_bench(bench_serve serve_bench.cpp LIBS moura_service SPAWNS_MOURA)

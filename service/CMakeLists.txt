@@ -1,13 +1,44 @@
-# moura_service: the daemon and its I/O, and the subcommands of the `moura` executable.
+# service/: the daemon and its I/O, the offline tools, and the `moura` executable that has them all.
 configure_file(version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/service/version.hpp @ONLY)
 # The shipped configuration, compiled in for `moura demo` (configure runs again when the file changes).
 file(READ ${PROJECT_SOURCE_DIR}/config/moura-qm.toml MOURA_DEFAULT_CONFIG)
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/config/moura-qm.toml)
 configure_file(default_config.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/service/default_config.hpp @ONLY)
 
-file(GLOB MOURA_SERVICE_SOURCES CONFIGURE_DEPENDS
-     ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli/daemon/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/dds/*.cpp)
-list(REMOVE_ITEM MOURA_SERVICE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
+# The libraries, by what they need. A new file goes where its needs are: in cli/ when it is an offline
+# tool (core/, fusion/, intermagnet/, files, curl: no DDS, SQLite or systemd), in cli/daemon/ when it is a
+# subcommand that runs or reads the service, in dds/ when it speaks DDS, and otherwise in service/
+# itself, which is the daemon (moura_service) except for the few files the lists below give to a
+# library of their own.
+set(MOURA_CONFIG_SOURCES config.cpp)                                # the TOML loader
+set(MOURA_COMMON_SOURCES atomic_file.cpp raw_frame_file.cpp rows.cpp)  # what the tools share with the daemon
+set(MOURA_STORE_SOURCES store.cpp)                                  # SQLite
+set(MOURA_REPORT_SOURCES report.cpp)                                # the nightly report, through Store
+file(GLOB MOURA_DAEMON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+list(REMOVE_ITEM MOURA_DAEMON_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/main.cpp)
+foreach(src ${MOURA_CONFIG_SOURCES} ${MOURA_COMMON_SOURCES} ${MOURA_STORE_SOURCES} ${MOURA_REPORT_SOURCES})
+  list(REMOVE_ITEM MOURA_DAEMON_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/${src})
+endforeach()
+file(GLOB MOURA_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+file(GLOB MOURA_DAEMON_COMMAND_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/daemon/*.cpp)
+file(GLOB MOURA_DDS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dds/*.cpp)
+find_package(Threads REQUIRED)
+
+# The include roots of everything here: the repository, and the headers configured above.
+add_library(moura_service_headers INTERFACE)
+target_include_directories(moura_service_headers INTERFACE ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
+
+add_library(moura_config STATIC ${MOURA_CONFIG_SOURCES})
+target_link_libraries(moura_config PUBLIC moura_service_headers moura_fusion tomlplusplus::tomlplusplus fmt::fmt)
+
+add_library(moura_common STATIC ${MOURA_COMMON_SOURCES})
+target_link_libraries(moura_common PUBLIC moura_service_headers moura_fusion fmt::fmt)
+
+# The offline tools: iaga, filter, storms, compare, config check, simulate, calibrate, fetch.
+add_library(moura_tools STATIC ${MOURA_TOOL_SOURCES})
+target_link_libraries(moura_tools PUBLIC moura_common moura_config moura_intermagnet moura_fusion CLI11::CLI11
+                                         nlohmann_json::nlohmann_json fmt::fmt)
+
 # The DDS types, compiled from the IDL by idlc (C, designated initialisers: DESIGN.md §5).
 idlc_generate(TARGET moura_idl FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DEFAULT_EXTENSIBILITY final)
 install(FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DESTINATION share/moura/idl)
@@ -17,17 +48,64 @@ target_link_libraries(moura_dds_types PRIVATE moura_idl PUBLIC CycloneDDS::ddsc)
 target_include_directories(moura_dds_types PUBLIC ${CMAKE_CURRENT_BINARY_DIR})
 set_target_properties(moura_dds_types PROPERTIES LINKER_LANGUAGE C)
 
-add_library(moura_service STATIC ${MOURA_SERVICE_SOURCES})
-target_include_directories(moura_service PUBLIC ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
-find_package(Threads REQUIRED)
-target_link_libraries(moura_service PUBLIC moura_intermagnet moura_fusion tomlplusplus::tomlplusplus Threads::Threads CLI11::CLI11
-                      nlohmann_json::nlohmann_json spdlog::spdlog fmt::fmt moura_dds_types SQLite::SQLite3 PkgConfig::SYSTEMD util)
+add_library(moura_dds STATIC ${MOURA_DDS_SOURCES})
+target_link_libraries(moura_dds PUBLIC moura_service_headers moura_fusion moura_dds_types nlohmann_json::nlohmann_json
+                                       fmt::fmt)
 
-add_executable(moura main.cpp)
-target_link_libraries(moura PRIVATE moura_service)
+add_library(moura_store STATIC ${MOURA_STORE_SOURCES})
+target_link_libraries(moura_store PUBLIC moura_service_headers SQLite::SQLite3 fmt::fmt)
+
+add_library(moura_report STATIC ${MOURA_REPORT_SOURCES})
+target_link_libraries(moura_report PUBLIC moura_store moura_common nlohmann_json::nlohmann_json fmt::fmt)
+
+# The daemon: the hub, its input, journal, reference thread and systemd.
+add_library(moura_service STATIC ${MOURA_DAEMON_SOURCES})
+target_link_libraries(moura_service PUBLIC moura_config moura_common moura_store moura_report moura_dds
+                                           moura_intermagnet moura_fusion Threads::Threads spdlog::spdlog fmt::fmt
+                                           PkgConfig::SYSTEMD util)
+
+add_executable(moura main.cpp ${MOURA_DAEMON_COMMAND_SOURCES})
+target_link_libraries(moura PRIVATE moura_tools moura_service CLI11::CLI11)
 # The executable sits at build/moura.
 set_target_properties(moura PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 install(TARGETS moura RUNTIME DESTINATION bin)
+
+# The offline tools link none of Cyclone DDS, SQLite or systemd (nor a library that does): checked here,
+# at configure time, over every library they link, directly or through another.
+function(moura_link_closure target out)
+  set(seen)
+  set(todo ${target})
+  while(todo)
+    list(POP_FRONT todo t)
+    if(t IN_LIST seen OR NOT TARGET ${t})
+      continue()
+    endif()
+    list(APPEND seen ${t})
+    get_target_property(type ${t} TYPE)
+    set(props INTERFACE_LINK_LIBRARIES)
+    if(NOT type STREQUAL "INTERFACE_LIBRARY")
+      list(APPEND props LINK_LIBRARIES)
+    endif()
+    foreach(prop ${props})
+      get_target_property(libs ${t} ${prop})
+      if(libs)
+        foreach(l ${libs})
+          string(REGEX REPLACE "^\\$<LINK_ONLY:(.*)>$" "\\1" l "${l}")
+          list(APPEND todo ${l})
+        endforeach()
+      endif()
+    endforeach()
+  endwhile()
+  set(${out} ${seen} PARENT_SCOPE)
+endfunction()
+moura_link_closure(moura_tools MOURA_TOOLS_LINKS)
+foreach(forbidden CycloneDDS::ddsc SQLite::SQLite3 PkgConfig::SYSTEMD moura_dds_types moura_dds moura_store
+                  moura_report moura_service)
+  if(forbidden IN_LIST MOURA_TOOLS_LINKS)
+    message(FATAL_ERROR "moura_tools (the offline tools) links ${forbidden}: they must need no DDS, SQLite or "
+                        "systemd (service/CMakeLists.txt)")
+  endif()
+endforeach()
 
 # The nightly report's page embeds uPlot (npm, pinned in service/report/web/package-lock.json) and its own
 # template and script; all are compiled into the binary so that the page opens with no network.
@@ -48,4 +126,4 @@ add_custom_command(
   DEPENDS ${MOURA_REPORT_ASSET_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/report/embed.cmake ${MOURA_REPORT_WEB}/package-lock.json
   COMMENT "Embedding the report page's assets (uPlot, template, script)" VERBATIM)
 add_custom_target(moura_report_assets DEPENDS ${MOURA_REPORT_ASSETS})
-add_dependencies(moura_service moura_report_assets)
+add_dependencies(moura_report moura_report_assets)

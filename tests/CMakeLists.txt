@@ -46,6 +46,14 @@ if(MOURA_SANITIZE)
   target_compile_definitions(moura_test_support INTERFACE MOURA_SANITIZED=1)
 endif()
 
+# The offline tools linked to moura_tools alone: a tool that came to call the store, DDS or systemd
+# fails this link (the configure check in service/CMakeLists.txt sees only the declared links), and
+# the test runs one of them.
+add_executable(moura_tools_alone tools_alone.cpp)
+target_link_libraries(moura_tools_alone PRIVATE moura_tools)
+add_test(NAME tools.alone COMMAND moura_tools_alone iaga --help)
+set_tests_properties(tools.alone PROPERTIES LABELS unit PASS_REGULAR_EXPRESSION "iaga")
+
 moura_add_test_dir(core unit moura_core)
 moura_add_test_dir(intermagnet unit moura_intermagnet)
 moura_add_test_dir(fusion unit moura_fusion moura_intermagnet)
