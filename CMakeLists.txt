@@ -66,6 +66,10 @@ add_subdirectory(service)
 set(CMAKE_SKIP_INSTALL_ALL_DEPENDENCY ON)
 add_subdirectory(deploy)
 
+# What the tests and the benchmarks share (no gtest): tests/support/.
+if(MOURA_TESTS OR MOURA_BENCH)
+  add_subdirectory(tests/support)
+endif()
 if(MOURA_TESTS)
   enable_testing()
   add_subdirectory(tests)

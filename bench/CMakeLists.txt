@@ -24,6 +24,4 @@ moura_add_bench(bench_comparison comparison_bench.cpp LIBS moura_fusion)
 moura_add_bench(bench_compare compare_bench.cpp LIBS moura_config moura_common SPAWNS_MOURA)
 # The live service: `moura serve` end to end (TCP input → CalibratedSample on DDS) at 10 Hz and 1 kHz beside
 # ddsperf in the same run, its CPU at 10 Hz, and its resident memory through a simulated week.
-moura_add_bench(bench_serve serve_bench.cpp LIBS moura_service SPAWNS_MOURA)
-# The tests' HTTP server (tests/support/http_server.hpp) serves its reference observatory.
-target_include_directories(bench_serve PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+moura_add_bench(bench_serve serve_bench.cpp LIBS moura_service moura_test_support_lib SPAWNS_MOURA)

@@ -46,7 +46,9 @@
 #include "fusion/simulator.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
-#include "support/http_server.hpp"
+#include "support/files.hpp"
+#include "support/process.hpp"
+#include "support/reference_server.hpp"
 #include "service/synthetic_reference.hpp"
 
 extern char** environ;
@@ -56,6 +58,7 @@ namespace {
 namespace fs = std::filesystem;
 using namespace moura;
 using Clock = std::chrono::steady_clock;
+using test::read_all;
 
 std::int64_t steady_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
@@ -64,12 +67,6 @@ TimeNs system_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
              std::chrono::system_clock::now().time_since_epoch())
       .count();
-}
-std::string read_all(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
 }
 std::string tail(const fs::path& p, std::size_t n = 2000) {
   const std::string s = read_all(p);
@@ -81,83 +78,8 @@ std::string loadavg() {
 }
 
 // ------------------------------------------------------------------ child processes
-// A program in the background, stdout and stderr to files, with extra environment. It dies with this
-// process (PR_SET_PDEATHSIG), and is killed when the object goes.
-class Child {
- public:
-  Child(const std::vector<std::string>& args, const std::vector<std::string>& extra_env, const fs::path& out,
-        const fs::path& err) {
-    std::vector<std::string> a = args;
-    std::vector<std::string> env = extra_env;
-    for (char** e = environ; *e; ++e) {
-      const std::string kv = *e;
-      const std::string name = kv.substr(0, kv.find('=') + 1);
-      if (std::none_of(extra_env.begin(), extra_env.end(),
-                       [&](const std::string& x) { return x.rfind(name, 0) == 0; }))
-        env.push_back(kv);
-    }
-    std::vector<char*> argv, envp;
-    for (auto& s : a)
-      argv.push_back(s.data());
-    argv.push_back(nullptr);
-    for (auto& s : env)
-      envp.push_back(s.data());
-    envp.push_back(nullptr);
-    const pid_t parent = ::getpid();
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-      if (::getppid() != parent) ::_exit(127);
-      const int o = ::open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      const int e = ::open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (o < 0 || e < 0) ::_exit(127);
-      ::dup2(o, 1);
-      ::dup2(e, 2);
-      ::execve(argv[0], argv.data(), envp.data());
-      ::_exit(127);
-    }
-  }
-  ~Child() { stop(0); }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
-
-  pid_t pid() const { return pid_; }
-  bool running() { return !reap(); }
-  // Exit code (128 + signal), or -1 when it is still running after `seconds`.
-  int wait(double seconds) {
-    const auto end = Clock::now() + std::chrono::duration<double>(seconds);
-    while (!reap() && Clock::now() < end)
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    return done_ ? code_ : -1;
-  }
-  // SIGTERM, then SIGKILL when it has not ended within `seconds`.
-  int stop(double seconds) {
-    if (pid_ <= 0 || reap()) return code_;
-    if (seconds > 0) {
-      ::kill(pid_, SIGTERM);
-      if (wait(seconds) >= 0) return code_;
-    }
-    ::kill(pid_, SIGKILL);
-    ::waitpid(pid_, nullptr, 0);
-    done_ = true;
-    code_ = 128 + SIGKILL;
-    return code_;
-  }
-
- private:
-  bool reap() {
-    if (done_ || pid_ <= 0) return true;
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-      done_ = true;
-      code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    return done_;
-  }
-  pid_t pid_ = -1;
-  bool done_ = false;
-  int code_ = -1;
-};
+// Child processes: tests/support/process.hpp (Process), as the tests have them.
+using Child = test::Process;
 
 // utime + stime of a process, seconds (/proc/<pid>/stat fields 14 and 15).
 double cpu_seconds(pid_t pid) {
@@ -294,32 +216,8 @@ Config shipped_config() {
   return c;
 }
 
-// The reference observatory: the synthetic field, published 10 minutes after the fact on a clock that
-// runs `speed` times the wall clock from `origin` (as tests/service/serve_test.cpp's).
-class ReferenceServer {
- public:
-  ReferenceServer(const SyntheticFieldConfig& field, double speed, TimeNs origin)
-      : field_(field), speed_(speed), origin_(origin) {}
-  std::string base_url() const { return server_.base_url() + "/GIN_V1"; }
-  std::size_t requests() const { return server_.requests().size(); }
-
- private:
-  TimeNs now() const {
-    return origin_ +
-           static_cast<TimeNs>(std::chrono::duration<double>(Clock::now() - wall0_).count() * speed_ * 1e9);
-  }
-  HttpReply answer(const std::string& target) {
-    const auto req = parse_gin_request(target);
-    if (!req) return HttpReply{404, "text/plain", "no such request\n"};
-    return HttpReply{200, "text/plain",
-                     synthetic_iaga(field_, "SPT", req->first_day, req->days, now() - 600 * kNsPerSecond)};
-  }
-  SyntheticFieldConfig field_;
-  double speed_;
-  TimeNs origin_;
-  Clock::time_point wall0_ = Clock::now();
-  HttpServer server_{[this](const std::string& t) { return answer(t); }};
-};
+// The reference observatory: tests/support/reference_server.hpp, as the tests have it.
+using test::ReferenceServer;
 
 // The station: the shipped calibration, a store and raw journal in `dir`, DDS on loopback.
 Config station_config(const fs::path& dir, int domain, const std::string& base_url) {
@@ -678,7 +576,7 @@ WeekResult run_week(int domain, double speed, int days) {
   r.db_bytes = fs::file_size(dir / "moura.db", ec);
   for (const auto& e : fs::directory_iterator(dir / "raw", ec))
     r.raw_bytes += e.file_size();
-  fmt::print("  requests to the reference server: {}\n", ref.requests());
+  fmt::print("  requests to the reference server: {}\n", ref.requests().size());
   if (!r.ok) fmt::print("  serve log:\n{}\n", tail(dir / "serve.err"));
   fs::remove_all(dir, ec);
   return r;

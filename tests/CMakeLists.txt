@@ -35,12 +35,12 @@ function(moura_add_test_dir dir label)
 endfunction()
 
 add_library(moura_test_support INTERFACE)
-target_include_directories(moura_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+# The gtest side of the helpers (test_support.hpp); what bench/ shares with the tests is
+# moura_test_support_lib (tests/support/).
+target_link_libraries(moura_test_support INTERFACE moura_test_support_lib)
 target_compile_definitions(moura_test_support INTERFACE
   MOURA_SHARED_DIR="${MOURA_SHARED_DIR}"
-  MOURA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
-  MOURA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  MOURA_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  MOURA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 if(MOURA_SANITIZE)
   # Tests whose pace is a measure of speed take it down a notch under ASan (docs/reliability.md).
   target_compile_definitions(moura_test_support INTERFACE MOURA_SANITIZED=1)

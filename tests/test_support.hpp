@@ -1,4 +1,5 @@
-// Small helpers shared by the tests: where the data are, temporary folders, running `moura`.
+// Small helpers shared by the tests: where the data are, temporary folders, running `moura`. What
+// the benchmarks share with them is in tests/support/ (no gtest there).
 #pragma once
 
 #include <gtest/gtest.h>
@@ -10,6 +11,9 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+
+#include "support/files.hpp"
+#include "support/process.hpp"
 
 namespace moura::test {
 
@@ -32,18 +36,6 @@ inline bool have_shared() {
     if (!::moura::test::have_shared())                                                        \
       GTEST_SKIP() << "skipped: " << ::moura::test::shared_dir() << " is absent (CI has it)"; \
   } while (0)
-
-inline std::string read_all(const std::filesystem::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-inline void write_all(const std::filesystem::path& p, const std::string& text) {
-  std::ofstream out(p, std::ios::binary | std::ios::trunc);
-  out << text;
-}
 
 // A fresh folder under the build tree, removed at the end of the test.
 class TempDir {
@@ -76,8 +68,7 @@ struct RunResult {
 
 // Runs the built `moura` with arguments (a shell command line; tests pass only their own paths).
 inline RunResult run_moura(const std::string& args, const TempDir& dir) {
-  const char* bin = std::getenv("MOURA_BINARY");
-  const std::string exe = bin ? bin : (std::string(MOURA_BINARY_DIR) + "/moura");
+  const std::string exe = moura_binary();
   const auto out = dir / "stdout.txt", err = dir / "stderr.txt";
   const std::string cmd = "'" + exe + "' " + args + " >'" + out.string() + "' 2>'" + err.string() + "'";
   const int status = std::system(cmd.c_str());
@@ -105,68 +96,6 @@ inline RunResult run_moura(const std::string& args, const TempDir& dir) {
 extern char** environ;
 
 namespace moura::test {
-
-// `moura` with arguments in the background, stdout and stderr to files; killed when destroyed.
-class Background {
- public:
-  Background(const std::vector<std::string>& args, const std::filesystem::path& out,
-             const std::filesystem::path& err) {
-    const char* bin = std::getenv("MOURA_BINARY");
-    const std::string exe = bin ? bin : (std::string(MOURA_BINARY_DIR) + "/moura");
-    std::vector<std::string> all{exe};
-    all.insert(all.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (auto& a : all)
-      argv.push_back(a.data());
-    argv.push_back(nullptr);
-    // fork/exec rather than posix_spawn: the child asks to be killed when the test process dies, so
-    // a test that crashes leaves no service running behind it.
-    const pid_t parent = ::getpid();
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::prctl(PR_SET_PDEATHSIG, SIGKILL);
-      if (::getppid() != parent) ::_exit(127);
-      const int o = ::open(out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      const int e = ::open(err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (o < 0 || e < 0) ::_exit(127);
-      ::dup2(o, 1);
-      ::dup2(e, 2);
-      ::execve(exe.c_str(), argv.data(), environ);
-      ::_exit(127);
-    }
-  }
-  ~Background() {
-    if (pid_ > 0 && !done_) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
-    }
-  }
-  // Exit code, or -1 when it did not end within the time.
-  int wait(double seconds) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
-    while (std::chrono::steady_clock::now() < end) {
-      if (poll_exit()) return code_;
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    return -1;
-  }
-  bool running() { return !poll_exit(); }
-  pid_t pid() const { return pid_; }
-
- private:
-  bool poll_exit() {
-    if (done_ || pid_ <= 0) return true;
-    int status = 0;
-    if (::waitpid(pid_, &status, WNOHANG) == pid_) {
-      done_ = true;
-      code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    return done_;
-  }
-  pid_t pid_ = -1;
-  bool done_ = false;
-  int code_ = -1;
-};
 
 // A DDS domain id of the test process's own, so that tests running side by side never hear each
 // other: an even id in [100, 160), held with a lock file in the temporary folder for the process's

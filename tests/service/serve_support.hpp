@@ -24,17 +24,15 @@
 #include "fusion/raw_frame.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
-#include "support/http_server.hpp"
 #include "service/rows.hpp"
 #include "service/store.hpp"
 #include "service/synthetic_reference.hpp"
+#include "support/reference_server.hpp"
 #include "test_support.hpp"
 
 namespace moura::test {
 
 using Clock = std::chrono::steady_clock;
-
-inline constexpr TimeNs kStart = 1361404800LL * kNsPerSecond;  // 2013-02-21T00:00:00Z
 
 inline Config shipped_config() {
   Config c;
@@ -43,44 +41,6 @@ inline Config shipped_config() {
   EXPECT_TRUE(r) << (r.error ? r.error->to_string() : "");
   return c;
 }
-
-// The reference observatory: the synthetic field, published 10 minutes after the fact on a clock
-// that runs like the service's (`speed` times the wall clock from `start`).
-class ReferenceServer {
- public:
-  ReferenceServer(const SyntheticFieldConfig& field, double speed) : field_(field), speed_(speed) {}
-  std::function<HttpReply(const std::string&)> fault;  // when set and it answers, that answer is given
-  std::string base_url() const { return server_.base_url() + "/GIN_V1"; }
-  std::vector<std::string> requests() const { return server_.requests(); }
-  void restart_clock(TimeNs at) {
-    std::lock_guard l(mu_);
-    origin_ = at;
-    wall0_ = Clock::now();
-  }
-  TimeNs now() const {
-    std::lock_guard l(mu_);
-    return origin_ +
-           static_cast<TimeNs>(std::chrono::duration<double>(Clock::now() - wall0_).count() * speed_ * 1e9);
-  }
-
- private:
-  HttpReply answer(const std::string& target) {
-    if (fault) {
-      HttpReply r = fault(target);
-      if (r.status != 0) return r;
-    }
-    const auto req = parse_gin_request(target);
-    if (!req) return HttpReply{404, "text/plain", "no such request\n"};
-    return HttpReply{200, "text/plain",
-                     synthetic_iaga(field_, "SPT", req->first_day, req->days, now() - 600 * kNsPerSecond)};
-  }
-  SyntheticFieldConfig field_;
-  double speed_;
-  mutable std::mutex mu_;
-  TimeNs origin_ = kStart;
-  Clock::time_point wall0_ = Clock::now();
-  HttpServer server_{[this](const std::string& t) { return answer(t); }};
-};
 
 struct Station {
   TempDir& dir;
