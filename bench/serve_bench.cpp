@@ -46,12 +46,10 @@
 #include "fusion/simulator.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
+#include "service/synthetic_reference.hpp"
 #include "support/files.hpp"
 #include "support/process.hpp"
 #include "support/reference_server.hpp"
-#include "service/synthetic_reference.hpp"
-
-extern char** environ;
 
 namespace {
 
