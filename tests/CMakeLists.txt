@@ -35,16 +35,24 @@ function(moura_add_test_dir dir label)
 endfunction()
 
 add_library(moura_test_support INTERFACE)
-target_include_directories(moura_test_support INTERFACE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR})
+# The gtest side of the helpers (test_support.hpp); what bench/ shares with the tests is
+# moura_test_support_lib (tests/support/).
+target_link_libraries(moura_test_support INTERFACE moura_test_support_lib)
 target_compile_definitions(moura_test_support INTERFACE
   MOURA_SHARED_DIR="${MOURA_SHARED_DIR}"
-  MOURA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
-  MOURA_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  MOURA_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  MOURA_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 if(MOURA_SANITIZE)
   # Tests whose pace is a measure of speed take it down a notch under ASan (docs/reliability.md).
   target_compile_definitions(moura_test_support INTERFACE MOURA_SANITIZED=1)
 endif()
+
+# The offline tools linked to moura_tools alone: a tool that came to call the store, DDS or systemd
+# fails this link (the configure check in service/CMakeLists.txt sees only the declared links), and
+# the test runs one of them.
+add_executable(moura_tools_alone tools_alone.cpp)
+target_link_libraries(moura_tools_alone PRIVATE moura_tools)
+add_test(NAME tools.alone COMMAND moura_tools_alone iaga --help)
+set_tests_properties(tools.alone PROPERTIES LABELS unit PASS_REGULAR_EXPRESSION "iaga")
 
 moura_add_test_dir(core unit moura_core)
 moura_add_test_dir(intermagnet unit moura_intermagnet)

@@ -17,7 +17,7 @@
 #include "fusion/comparison.hpp"
 #include "intermagnet/reference_client.hpp"
 #include "service/dds/dds.hpp"
-#include "service/store.hpp"
+#include "service/store_rows.hpp"
 
 namespace moura::dds {
 
