@@ -1,4 +1,4 @@
-// The one time type of moura (DESIGN.md §8): UTC, int64 nanoseconds since the Unix epoch inside,
+// The one time type of moura (docs/architecture.md §8): UTC, int64 nanoseconds since the Unix epoch inside,
 // ISO 8601 with `Z` at the edges. Leap seconds are not represented (neither IAGA-2002 nor the
 // instrument stamps them).
 #pragma once

@@ -1,4 +1,4 @@
-// The aligner's join (DESIGN.md §1): MOURA minutes and reference minutes, by minute. The reference
+// The aligner's join (docs/architecture.md §1): MOURA minutes and reference minutes, by minute. The reference
 // comes late and out of order (hours, days), so a MOURA minute is held until its reference minute
 // arrives or the horizon has passed, and released in time order: the oldest held minute goes when it
 // is matched, or when the newest MOURA minute is more than `horizon` later (then unmatched).

@@ -1,4 +1,4 @@
-// Raw frame → calibrated sample (DESIGN.md §1, §4): Eq. 1 flip and VREG normalisation, Eq. 18 gain
+// Raw frame → calibrated sample (docs/architecture.md §1, §4): Eq. 1 flip and VREG normalisation, Eq. 18 gain
 // and offset at TMP1/TMP2, offset-coil removal with C_i(T) (Table 11 fit), B_box = U_s⁻¹ · p_s per
 // sensor (Table 7 or an explicit matrix), tilt (Eqs. 9, 14–17 or fixed), then the station frame and the
 // gradient. Pure arithmetic; the per-config work (matrix inverses) is done once, in the constructor.

@@ -1,4 +1,4 @@
-// Clock offset of the MOURA stream against the reference (DESIGN.md §1, aligner): the lag of the
+// Clock offset of the MOURA stream against the reference (docs/architecture.md §1, aligner): the lag of the
 // peak of the cross-correlation of the two series' first differences, refined below one sample by
 // interpolating the peak (see PeakInterpolation). First differences, because the field's level, the offsets
 // and the daily variation would otherwise dominate the correlation and smear its peak over hours.

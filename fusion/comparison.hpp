@@ -1,4 +1,4 @@
-// The comparison of MOURA with an observatory (DESIGN.md §1, issue 4): the one object that both
+// The comparison of MOURA with an observatory (docs/architecture.md §1, issue 4): the one object that both
 // `moura compare` (batch) and `moura serve` (live) run. Raw frames in, reference minutes in, streams
 // out; pure and deterministic (no I/O, clocks or threads: time comes with the data).
 //

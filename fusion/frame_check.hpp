@@ -1,4 +1,4 @@
-// Transmission-error detection and suppression (DESIGN.md §3; the paper's Table 13 counts them).
+// Transmission-error detection and suppression (docs/architecture.md §3; the paper's Table 13 counts them).
 //  Whole frame: a line that does not parse or whose CRC fails (counted by `reject_line`), a repeated
 //  frame counter, time not increasing. A sequence gap is counted and flagged; the frame is kept.
 //  One axis alone: a value beyond the ADC's range, a saturated ADC, a broken SET/RESET symmetry (the

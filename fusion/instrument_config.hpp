@@ -1,4 +1,4 @@
-// The MOURA instrument's parameters (paper Sections 2–3, DESIGN.md §4), the simulator's settings and
+// The MOURA instrument's parameters (paper Sections 2–3, docs/architecture.md §4), the simulator's settings and
 // the comparison's, as plain value types: the science configuration, all that fusion/ takes. One loader
 // (service/config.hpp) fills them from TOML and validates them; fusion/ only reads them. The station's
 // settings (DDS, store, reference, input, report) are the service's: service/station_config.hpp.
@@ -94,7 +94,7 @@ struct OrientationConfig {
   bool operator==(const OrientationConfig&) const = default;
 };
 
-// Transmission-error detection (DESIGN.md §3; Table 13 counts what it finds).
+// Transmission-error detection (docs/architecture.md §3; Table 13 counts what it finds).
 struct FrameCheckConfig {
   int window = 9;                     // frames of each axis's recent history (median and MAD)
   int warmup = 2;                     // accepted frames needed before spikes are judged
@@ -108,7 +108,7 @@ struct FrameCheckConfig {
 
 struct InstrumentConfig {
   std::string name = "MOURA";
-  double adc_scale_nt_v_per_count = 11.111;  // S (DESIGN.md §4): 5 V / 0.45 counts/nT (Table 2)
+  double adc_scale_nt_v_per_count = 11.111;  // S (docs/architecture.md §4): 5 V / 0.45 counts/nT (Table 2)
   double adc_limit_counts = 32767;           // |SET|, |RESET| above this cannot come from the ADC
   double saturation_counts = 32000;          // |SET|, |RESET| at or above this: the axis is saturated
   double gradiometer_baseline_m = 0.1;       // sensor 2 − sensor 1 distance for the gradient

@@ -1,4 +1,4 @@
-// The MOURA instrument model of DESIGN.md §4 (paper Eqs. 1, 4, 9, 14–18; Tables 5, 7, 11), in both
+// The MOURA instrument model of docs/architecture.md §4 (paper Eqs. 1, 4, 9, 14–18; Tables 5, 7, 11), in both
 // directions: the calibrator inverts it, the simulator runs it forwards. Angles in radians inside.
 //
 //   m_i = S · (SET_i − RESET_i) / (2 · VREG)                                      (Eq. 1, with S)

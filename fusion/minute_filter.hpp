@@ -1,4 +1,4 @@
-// One-second → one-minute filter of INTERMAGNET (DESIGN.md §1, §7): a 91-tap Gaussian centred on
+// One-second → one-minute filter of INTERMAGNET (docs/architecture.md §1, §7): a 91-tap Gaussian centred on
 // the minute, weights renormalised over missing seconds, no value when less than 90 % of the
 // window's weight is present.
 //

@@ -1,7 +1,7 @@
 // The offset-temperature coefficient ΔOFFSET_i of one axis (X1 … Z2), re-estimated continuously from
-// the comparison with the observatory (paper §4, Eq. 22; DESIGN.md §4 and erratum 5).
+// the comparison with the observatory (paper §4, Eq. 22; docs/architecture.md §4 and erratum 5).
 //
-// Instrument model (DESIGN.md §4, paper Eq. 18), axis i, T the sensor's temperature:
+// Instrument model (docs/architecture.md §4, paper Eq. 18), axis i, T the sensor's temperature:
 //   m_i = GAIN·(1 − ΔGAIN·(T − T_G))·(u_i·B) + C·coil − OFFSET·(1 − ΔOFFSET·(T − T_OFFSET))
 // A calibrator that inverts it with a ΔOFFSET_applied leaves, on the calibrated projection, the
 // residual against the reference (p_i − u_i·B_ref, nT)

@@ -1,4 +1,4 @@
-// Raw frames, CSV v1 (DESIGN.md §3): one acquisition cycle a line. Pure text in, text out: the
+// Raw frames, CSV v1 (docs/architecture.md §3): one acquisition cycle a line. Pure text in, text out: the
 // service's file reader splits lines and hands them here, so the fuzzer reaches the same code.
 // The CRC is zlib's CRC-32 (IEEE 802.3) of the line's bytes before its last comma, 8 hex digits.
 #pragma once

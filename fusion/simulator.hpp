@@ -1,4 +1,4 @@
-// The instrument model run forwards (DESIGN.md §4): a field in the station frame and the temperatures
+// The instrument model run forwards (docs/architecture.md §4): a field in the station frame and the temperatures
 // become the raw frame the instrument would send, with the noise of Table 2 (0.85 nT/√Hz at 0.5 Hz,
 // single samples: σ = 0.85 · √(rate/2) nT in each m_i), ADC quantisation, the offset coils engaged
 // above the nominal range (Table 2: ±65 µT, extended to ±130 µT), and transmission errors at the

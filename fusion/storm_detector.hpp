@@ -1,4 +1,4 @@
-// Storm flags from the horizontal intensity H = √(X² + Y²) of one stream (DESIGN.md §1), the way
+// Storm flags from the horizontal intensity H = √(X² + Y²) of one stream (docs/architecture.md §1), the way
 // the paper reads its Fig. 15: a storm is a drop of H from its quiet level.
 //
 // ΔH = H − (quiet level + quiet daily variation). The baseline is causal and learnt only from quiet

@@ -73,7 +73,7 @@ XyzSample XyzConverter::convert(const Record& r) const {
     case Kind::hdz: {
       if (d0_ != 0) {
         // Variation data with a baseline: USGS publishes h d Z, h along the variometer's fixed axis
-        // (turned by D0) and d = atan(e/h) (geomag-algorithms, docs/XYZ.md): e = h tan d, then the
+        // (turned by D0) and d = atan(e/h) (geomag-algorithms, its XYZ.md): e = h tan d, then the
         // fixed frame turned by D0. This is H = h / cos d at D = D0 + d, not H = h.
         const double e = a * std::tan(b * kArcMinute);
         const double cs = std::cos(d0_), sn = std::sin(d0_);

@@ -1,5 +1,5 @@
 // A checked HTTP GET over libcurl, for the INTERMAGNET web services. Unlike the public clients
-// (DESIGN.md §6) it always has a connect timeout, a total timeout and a stall limit, verifies TLS,
+// (docs/architecture.md §6) it always has a connect timeout, a total timeout and a stall limit, verifies TLS,
 // bounds the body, and reports status and content type so that callers can refuse an error page.
 #pragma once
 

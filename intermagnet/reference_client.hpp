@@ -24,7 +24,7 @@ enum class Api { gin, hapi };
 std::string_view to_string(Api api);
 std::optional<Api> api_from_string(std::string_view s);
 
-// GIN publication states (DESIGN.md §6).
+// GIN publication states (docs/architecture.md §6).
 enum class PublicationState { best_avail, definitive, quasi_def, adjusted, reported, adj_or_rep };
 std::string_view to_string(PublicationState s);
 std::optional<PublicationState> publication_state_from_string(std::string_view s);

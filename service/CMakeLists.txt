@@ -39,7 +39,7 @@ add_library(moura_tools STATIC ${MOURA_TOOL_SOURCES})
 target_link_libraries(moura_tools PUBLIC moura_common moura_config moura_intermagnet moura_fusion CLI11::CLI11
                                          nlohmann_json::nlohmann_json fmt::fmt)
 
-# The DDS types, compiled from the IDL by idlc (C, designated initialisers: DESIGN.md §5).
+# The DDS types, compiled from the IDL by idlc (C, designated initialisers: docs/architecture.md §5).
 idlc_generate(TARGET moura_idl FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DEFAULT_EXTENSIBILITY final)
 install(FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DESTINATION share/moura/idl)
 # Compiled here, once: the generated source is known only in this directory.

@@ -1,4 +1,4 @@
-// moura: one executable, git-style subcommands (DESIGN.md §2).
+// moura: one executable, git-style subcommands (docs/architecture.md §2).
 #include <cstdio>
 
 #include <fmt/format.h>

@@ -1,4 +1,4 @@
-// The report of one UTC day (DESIGN.md §1, the nightly job; docs/report.md): from the store, a
+// The report of one UTC day (docs/architecture.md §1, the nightly job; docs/report.md): from the store, a
 // self-contained HTML page with plots (uPlot, embedded at build time, no network), report.json with
 // every plotted series, and CSV files with the same numbers, written atomically into one folder.
 // `moura serve` calls it from its scheduler with a read-only Store; `moura report` on demand.

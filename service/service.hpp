@@ -1,4 +1,4 @@
-// The live service (DESIGN.md §1; `moura serve`, `moura demo`): instrument input → the comparison
+// The live service (docs/architecture.md §1; `moura serve`, `moura demo`): instrument input → the comparison
 // (fusion/comparison.hpp, the very object `moura compare` runs) → DDS and the SQLite store; the
 // reference observatory fetched on its own thread; Health; the nightly report.
 //

@@ -1,4 +1,4 @@
-// `moura compare`: the whole comparison of issue 4 in batch (DESIGN.md §2). It wires files to the
+// `moura compare`: the whole comparison of issue 4 in batch (docs/architecture.md §2). It wires files to the
 // very object the live service runs (fusion/comparison.hpp): raw frames (CSV v1) from
 // service/raw_frame_file, reference minutes from IAGA-2002 files (X Y Z in the station frame), the
 // config from service/config. The two inputs are merged in time, as they would arrive live with no

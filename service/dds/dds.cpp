@@ -12,12 +12,6 @@
 
 namespace moura::dds {
 
-const char* const kLoopbackConfig =
-    "<CycloneDDS><Domain Id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
-    "<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>"
-    "<MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer Address=\"127.0.0.1\"/></Peers>"
-    "</Discovery></Domain></CycloneDDS>";
-
 namespace {
 
 // One domain entity per domain id per process, shared by the participants in it.
@@ -82,7 +76,7 @@ int sample_history(const Config& c) {
 
 dds_qos_t* make_security_qos(const Security& s) {
   dds_qos_t* q = dds_create_qos();
-  // The plugins by name: Debian's loader finds them in its own folder (DDS-SECURITY.md).
+  // The plugins by name: Debian's loader finds them in its own folder (docs/security.md).
   dds_qset_prop(q, DDS_SEC_PROP_AUTH_LIBRARY_PATH, "dds_security_auth");
   dds_qset_prop(q, DDS_SEC_PROP_AUTH_LIBRARY_INIT, "init_authentication");
   dds_qset_prop(q, DDS_SEC_PROP_AUTH_LIBRARY_FINALIZE, "finalize_authentication");

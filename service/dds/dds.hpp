@@ -1,4 +1,4 @@
-// moura on DDS (Cyclone DDS C API; DESIGN.md §5): the topics, their QoS, and a participant that is
+// moura on DDS (Cyclone DDS C API; docs/architecture.md §5): the topics, their QoS, and a participant that is
 // confined to loopback unless the station's configuration names its own interface.
 #pragma once
 

@@ -9,7 +9,11 @@ namespace moura::dds {
 
 // The project's default: loopback only, unicast, auto participant index (a station opts into its
 // real interface in its own config). The same as deploy/dds/loopback.xml.
-extern const char* const kLoopbackConfig;
+inline constexpr const char* kLoopbackConfig =
+    "<CycloneDDS><Domain Id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
+    "<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>"
+    "<MaxAutoParticipantIndex>30</MaxAutoParticipantIndex><Peers><Peer Address=\"127.0.0.1\"/></Peers>"
+    "</Discovery></Domain></CycloneDDS>";
 
 // DDS Security (docs/security.md): files, given to Cyclone's authentication, access-control and
 // cryptography plugins as `dds.sec.*` properties of the participant's QoS. Per participant rather

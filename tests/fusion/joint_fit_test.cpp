@@ -1,6 +1,6 @@
 // The joint fit (fusion/joint_fit.hpp): its pieces (polar decomposition, IRLS with outliers, the
 // separability verdict) and a calibration test of its uncertainties on seeded campaigns of a
-// minute-level forward model of the instrument (DESIGN.md §4, the model fusion/simulator.cpp runs at
+// minute-level forward model of the instrument (docs/architecture.md §4, the model fusion/simulator.cpp runs at
 // frame level: the true ΔOFFSET/ΔGAIN/τ/rotation/scale applied at the projection level, then the
 // calibrator's inversion with the lab values), across the confounders of issue 16, alone and together,
 // winter and summer, quiet and stormy, with AR(1) site noise that lasts hours.

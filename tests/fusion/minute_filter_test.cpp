@@ -1,4 +1,4 @@
-// The INTERMAGNET minute filter: the convolution against USGS's own minutes (DESIGN.md §7), the
+// The INTERMAGNET minute filter: the convolution against USGS's own minutes (docs/architecture.md §7), the
 // shipped symmetric coefficients, the 90 % rule and the reduction of faster input.
 #include "fusion/minute_filter.hpp"
 

@@ -1,5 +1,5 @@
 // ΔOFFSET re-estimation (Eq. 22 and the regression) on simulated campaigns through the instrument
-// model of DESIGN.md §4: a week at a field site whose mean temperature (5 °C) is far from the lab's
+// model of docs/architecture.md §4: a week at a field site whose mean temperature (5 °C) is far from the lab's
 // T_OFFSET (18 °C, as in the paper), with a daily swing, per axis X1 … Z2 with Table 5's values.
 #include "fusion/offset_drift.hpp"
 
@@ -67,7 +67,7 @@ OffsetDriftEstimate simulate(const AxisTruth& a, const Campaign& c, OffsetDriftO
     walk = damping * walk + kick * normal(rng);
     const double ub = a.projection_x * s.x + a.projection_y * s.y + a.projection_z * s.z;
     const double gain = m.gain * (1 - m.gain_drift_per_c * (temp - m.gain_reference_c));
-    // DESIGN.md §4 (paper Eq. 18), no coil; the site sees the field plus its crustal difference.
+    // docs/architecture.md §4 (paper Eq. 18), no coil; the site sees the field plus its crustal difference.
     const double m_i = gain * (ub + c.site_bias_nt + walk) -
                        m.offset_nt * (1 - a.true_offset_drift_per_c * (temp - m.offset_reference_c)) +
                        c.noise_nt * normal(rng);

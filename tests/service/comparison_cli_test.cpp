@@ -42,7 +42,7 @@ TEST(FilterCommand, FiltersLloSecondsToMinutesCloseToUsgs) {
         ++n;
       }
   EXPECT_GT(n, 700u);
-  // The shipped filter is the symmetric one; USGS's is off-centre by half a second (DESIGN.md §7).
+  // The shipped filter is the symmetric one; USGS's is off-centre by half a second (docs/architecture.md §7).
   EXPECT_LT(worst, 6.0);
   EXPECT_GT(worst, 0.05);
   // The NUL column stays missing.

@@ -267,6 +267,35 @@ TEST(SourceRules, TheLayeringRuleCatchesWhatItLooksFor) {
   EXPECT_TRUE(check("service/x.cpp", text).empty());
 }
 
+// The design the code relies on travels with it: a source cites the project's own docs (each
+// `docs/NAME.md` it names exists), never a notes file outside the repository.
+TEST(SourceRules, TheCodeCitesOnlyTheProjectsOwnDocs) {
+  const fs::path root = MOURA_SOURCE_DIR;
+  std::vector<std::string> found;
+  std::size_t cites = 0;
+  for (const auto& s : sources()) {
+    const std::string text = read_all(root / s.path);
+    for (const char* outside : {"DESIGN.md", "STYLE.md", "shared/notes"})
+      for (std::size_t at = text.find(outside); at != std::string::npos; at = text.find(outside, at + 1))
+        found.push_back(s.path + ":" + std::to_string(line_of(text, at)) + ": cites " + outside);
+    for (std::size_t at = text.find("docs/"); at != std::string::npos; at = text.find("docs/", at + 1)) {
+      std::size_t end = at + 5;
+      while (end < text.size() && (std::isalnum(static_cast<unsigned char>(text[end])) || text[end] == '_' ||
+                                   text[end] == '-' || text[end] == '.'))
+        ++end;
+      std::string doc = text.substr(at, end - at);
+      while (!doc.empty() && doc.back() == '.')
+        doc.pop_back();
+      if (!doc.ends_with(".md")) continue;
+      ++cites;
+      if (!fs::exists(root / doc))
+        found.push_back(s.path + ":" + std::to_string(line_of(text, at)) + ": cites " + doc + ", which is not there");
+    }
+  }
+  EXPECT_GT(cites, 20u);
+  EXPECT_TRUE(found.empty()) << joined(found);
+}
+
 // No shell, and no other program either: the service opens files, sockets and a serial line, and
 // spawns nothing, so no string of a config file can end up on a command line.
 TEST(SourceRules, NothingStartsAProgramOrAShell) {

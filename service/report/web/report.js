@@ -237,7 +237,7 @@
         "window), both in ppm/°C, hourly. Eq. 22 cannot tell the site's crustal difference from the drift; the " +
         "regression keeps the two apart, once the temperatures span 3 °C.");
     main.appendChild(el("div", {class: "eq"}, [
-      "Eq. 22 (paper, sign as corrected in DESIGN.md erratum 5):  ΔOFFSET/ΔT [ppm/°C] = " +
+      "Eq. 22 (paper, sign as corrected in docs/architecture.md §4, erratum 5):  ΔOFFSET/ΔT [ppm/°C] = " +
         "((OFFSET − Δ(MOURA − REF)) / OFFSET − 1) / (T_OFFSET − T_REF) · 10⁶.   " +
         "Regression:  r = bias + δ · OFFSET·(T − T_OFFSET)/GAIN(T),  ΔOFFSET = ΔOFFSET_applied + δ.",
     ]));
