@@ -29,7 +29,7 @@ add_library(moura_service_headers INTERFACE)
 target_include_directories(moura_service_headers INTERFACE ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 
 add_library(moura_config STATIC ${MOURA_CONFIG_SOURCES})
-target_link_libraries(moura_config PUBLIC moura_service_headers moura_fusion tomlplusplus::tomlplusplus fmt::fmt)
+target_link_libraries(moura_config PUBLIC moura_service_headers moura_fusion moura_intermagnet tomlplusplus::tomlplusplus fmt::fmt)
 
 add_library(moura_common STATIC ${MOURA_COMMON_SOURCES})
 target_link_libraries(moura_common PUBLIC moura_service_headers moura_fusion fmt::fmt)
