@@ -8,7 +8,7 @@ if(MOURA_FUZZERS_ONLY)
   # The configuration loader lives in service/, which this build does not make whole.
   add_library(moura_config_for_fuzzing STATIC ${PROJECT_SOURCE_DIR}/service/config.cpp)
   target_include_directories(moura_config_for_fuzzing PUBLIC ${PROJECT_SOURCE_DIR})
-  target_link_libraries(moura_config_for_fuzzing PUBLIC moura_fusion tomlplusplus::tomlplusplus fmt::fmt)
+  target_link_libraries(moura_config_for_fuzzing PUBLIC moura_intermagnet moura_fusion tomlplusplus::tomlplusplus fmt::fmt)
   foreach(src ${MOURA_FUZZ_SOURCES})
     get_filename_component(name ${src} NAME_WE)
     add_executable(${name} ${src})
