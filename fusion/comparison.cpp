@@ -55,6 +55,46 @@ AxisOffsetModel axis_model(const InstrumentConfig& in, int i) {
   return m;
 }
 
+// The joint fit's model: the lab values the calibrator applied, and their σ (issue 16).
+JointFitModel joint_fit_model(const InstrumentConfig& in, const std::array<Eigen::Matrix3d, 2>& axes) {
+  JointFitModel m;
+  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i) {
+    const SensorConfig& s = in.sensor[i / 3];
+    const AxisCalibration& a = s.axis[i % 3];
+    JointFitAxisModel& j = m.axis[i];
+    j.name = std::string(kAxisNames[i]);
+    j.gain = a.gain;
+    j.gain_drift_per_c = a.gain_drift_per_c;
+    j.gain_reference_c = s.gain_reference_temperature_c;
+    j.offset_nt = a.offset_nt;
+    j.offset_drift_per_c = a.offset_drift_per_c;
+    j.offset_reference_c = s.offset_reference_temperature_c;
+    j.coil_constant = a.coil_constant;
+    j.coil_constant_per_c = a.coil_constant_per_c;
+    j.coil_reference_c = s.coil_reference_temperature_c;
+  }
+  m.axes = axes;
+  return m;
+}
+
+LabUncertainty lab_uncertainty(const InstrumentConfig& in, const ComparisonConfig& c) {
+  LabUncertainty u;
+  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i) {
+    const AxisCalibration& a = in.sensor[i / 3].axis[i % 3];
+    u.gain_drift_per_c[i] = a.gain_drift_sigma_per_c;
+    u.coil_constant_per_c[i] = a.coil_constant_sigma_per_c;
+  }
+  u.accelerometer_zero_drift_g_per_c = c.accelerometer_drift_sigma_g_per_c;
+  u.accelerometer_reference_c = c.accelerometer_reference_c;
+  u.gravity_alignment_deg = c.rotation_gravity_sigma_deg;
+  return u;
+}
+
+// How long a minute waits before it goes into the joint fit: the storm detector confirms an event
+// confirm_h (2 h) after its onset, plus its median's latency.
+constexpr TimeNs kJointFitHold = 3 * 3600 * kNsPerSecond;
+constexpr TimeNs kJointFitBeforeOnset = 3600 * kNsPerSecond;
+
 OffsetDriftOptions drift_options(const ComparisonConfig& c) {
   OffsetDriftOptions o;
   o.block = ns_from_seconds(c.drift_block_s);
@@ -159,6 +199,11 @@ Comparison::Comparison(const InstrumentConfig& instrument, const ComparisonConfi
   storms_[0].source = "sensor1";
   storms_[1].source = "sensor2";
   storms_[2].source = reference_source_;
+  if (outputs_.joint_fit) {
+    JointFitOptions o;
+    o.window_days = config_.joint_fit_window_days;
+    joint_.emplace(joint_fit_model(instrument_, axes_), lab_uncertainty(instrument_, config_), o);
+  }
 }
 
 void Comparison::reject_line(bool crc) {
@@ -173,6 +218,11 @@ void Comparison::push_frame(const RawFrame& frame) {
   if (frames_ == 0) first_frame_ = f.time;
   last_frame_ = f.time;
   ++frames_;
+  if (joint_) {
+    // The coil commanded at each minute (the frame nearest the minute's centre opens it).
+    const TimeNs minute = floor_div(f.time + kNsPerMinute / 2, kNsPerMinute) * kNsPerMinute;
+    if (coil_.empty() || coil_.back().first < minute) coil_.emplace_back(minute, f.coil);
+  }
   // The calibrator's tilt reads the smoothed accelerometer (as `moura calibrate` does).
   f.acc = smoother_.push(f.time, f.acc);
   const std::uint32_t unusable = v.suppressed | v.saturated;
@@ -336,8 +386,66 @@ void Comparison::on_aligned(AlignedMinute<MouraMinute, ReferenceMinute>& a) {
         ++configured_n_;
       }
     }
+    if (joint_) push_joint_fit(c);
   }
   if (outputs_.comparisons) comparisons_.push_back(std::move(c));
+}
+
+bool Comparison::in_storm(TimeNs t) const {
+  const TimeNs margin = ns_from_seconds(config_.joint_fit_storm_margin_h * 3600);
+  const auto inside = [&](const StormEvent& e) {
+    return t >= e.onset - kJointFitBeforeOnset && (!e.end || t <= *e.end + margin);
+  };
+  for (std::size_t s = 0; s < kStormStreams; ++s) {
+    for (const StormEvent& e : storms_[s].events)
+      if (inside(e)) return true;
+    if (const auto& open = storm_[s].open_event(); open && inside(*open)) return true;
+  }
+  return false;
+}
+
+void Comparison::push_joint_fit(const ComparisonMinute& c) {
+  const MouraMinute& m = c.moura;
+  const ReferenceMinute& r = *c.reference;
+  JointFitMinute j;
+  j.time = c.time;
+  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
+    j.projection[i] = m.projection[i];
+  while (!coil_.empty() && coil_.front().first < c.time)
+    coil_.pop_front();
+  j.coil.fill(0);
+  if (!coil_.empty() && coil_.front().first == c.time) j.coil = coil_.front().second;
+  j.tmp1 = m.tmp1;
+  j.tmp2 = m.tmp2;
+  j.down_box = finite(m.down_box) ? Eigen::Vector3d(m.down_box[0], m.down_box[1], m.down_box[2])
+                                  : Eigen::Vector3d(kNaN, kNaN, kNaN);
+  j.box_to_station = m.box_to_station;
+  j.reference = Eigen::Vector3d(r.x, r.y, r.z);
+  j.reference_f = r.f;
+  // A strongly disturbed hour: the reference's ΔH (station nT, from its quiet baseline) beyond the threshold.
+  if (std::abs(storm_[2].last_delta_h_nt()) > config_.joint_fit_disturbed_delta_h_nt) {
+    const std::int64_t hour = floor_div(c.time, 3600 * kNsPerSecond);
+    if (disturbed_hours_.empty() || disturbed_hours_.back() != hour) disturbed_hours_.push_back(hour);
+  }
+  joint_pending_.push_back(j);
+  release_joint_fit(false);
+}
+
+void Comparison::release_joint_fit(bool all) {
+  while (!joint_pending_.empty() &&
+         (all || joint_pending_.front().time <= joint_pending_.back().time - kJointFitHold)) {
+    JointFitMinute& j = joint_pending_.front();
+    const std::int64_t hour = floor_div(j.time, 3600 * kNsPerSecond);
+    while (!disturbed_hours_.empty() && disturbed_hours_.front() < hour)
+      disturbed_hours_.pop_front();
+    const bool storm = in_storm(j.time);
+    const bool disturbed = !disturbed_hours_.empty() && disturbed_hours_.front() == hour;
+    j.disturbed = storm || disturbed;
+    joint_storm_minutes_ += storm ? 1 : 0;
+    joint_disturbed_minutes_ += !storm && disturbed ? 1 : 0;
+    joint_->push(j);
+    joint_pending_.pop_front();
+  }
 }
 
 void Comparison::finish() {
@@ -345,6 +453,7 @@ void Comparison::finish() {
   drain_filter();
   aligner_.finish();
   drain_aligner();
+  if (joint_) release_joint_fit(true);
   if (outputs_.offset_drift && have_drift_block_)
     for (const OffsetDriftEstimator& d : drift_)
       drift_out_.push_back(d.result());
@@ -352,11 +461,18 @@ void Comparison::finish() {
     drain_storms(s);
 }
 
-double Comparison::new_coefficient(int axis, std::string* source) const {
+double Comparison::new_coefficient(int axis, std::string* source, const JointFitResult* joint) const {
   const OffsetDriftEstimate e = drift_[static_cast<std::size_t>(axis)].result();
   const double applied = instrument_.sensor[static_cast<std::size_t>(axis / 3)]
                              .axis[static_cast<std::size_t>(axis % 3)]
                              .offset_drift_per_c;
+  if (joint) {
+    const JointFitSensorResult& s = joint->sensor[static_cast<std::size_t>(axis / 3)];
+    if (s.valid) {
+      if (source) *source = "joint_fit";
+      return s.axes[static_cast<std::size_t>(axis % 3)].offset_drift_per_c.value;
+    }
+  }
   if (e.regression.valid) {
     if (source) *source = "regression";
     return e.regression.per_c;
@@ -412,14 +528,27 @@ ComparisonResult Comparison::result() const {
     rs.difference_deg = std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) / kDeg;
   }
 
+  if (joint_) {
+    out.joint_fit = joint_->result();
+    out.joint_fit_storm_minutes = joint_storm_minutes_;
+    out.joint_fit_disturbed_minutes = joint_disturbed_minutes_;
+  }
   std::array<double, kAxisCount> delta{};
   for (int i = 0; i < kAxisCount; ++i) {
     const auto ui = static_cast<std::size_t>(i);
     AxisComparison& a = out.axes[ui];
     a.axis = kAxisNames[ui];
     a.applied_per_c = instrument_.sensor[ui / 3].axis[ui % 3].offset_drift_per_c;
-    a.new_per_c = new_coefficient(i, &a.new_source);
+    a.new_per_c = new_coefficient(i, &a.new_source, out.joint_fit ? &*out.joint_fit : nullptr);
     a.estimate = drift_[ui].result();
+    if (a.new_source == "joint_fit") {
+      const Uncertain& u = out.joint_fit->sensor[ui / 3].axes[ui % 3].offset_drift_per_c;
+      a.new_sigma_per_c = u.sigma;
+      a.new_sigma_statistical_per_c = u.statistical;
+      a.new_sigma_systematic_per_c = u.systematic;
+    } else if (a.new_source == "regression") {
+      a.new_sigma_statistical_per_c = a.estimate.regression.stderr_per_c;
+    }
     delta[ui] = a.new_per_c - a.applied_per_c;
     const AxisSums& t = axis_sums_[ui];
     const double d = delta[ui];

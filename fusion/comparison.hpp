@@ -32,9 +32,11 @@
 #include <cstddef>
 #include <cstdint>
 #include <deque>
+#include <limits>
 #include <optional>
 #include <string>
 #include <string_view>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Dense>
@@ -45,6 +47,7 @@
 #include "fusion/clock_offset.hpp"
 #include "fusion/frame_check.hpp"
 #include "fusion/instrument_config.hpp"
+#include "fusion/joint_fit.hpp"
 #include "fusion/minute_filter.hpp"
 #include "fusion/offset_drift.hpp"
 #include "fusion/raw_frame.hpp"
@@ -63,6 +66,10 @@ struct ComparisonOutputs {
   bool comparisons = false;  // ComparisonMinute per released minute
   bool offset_drift = true;  // an estimate per axis at the end of each drift block
   bool storms = true;        // StormEvent when an event closes
+  // The joint fit of issue 16 (fusion/joint_fit.hpp) on the aligned minutes, in result(). Batch only
+  // (`moura compare`): its state is not in checkpoints yet (save_state() leaves it out, restore_state()
+  // starts it empty), so the live service leaves it off.
+  bool joint_fit = false;
 };
 
 // One MOURA minute (INTERMAGNET filter of the frames around it).
@@ -120,8 +127,13 @@ struct ResidualSummary {
 struct AxisComparison {
   std::string axis;
   double applied_per_c = 0;  // ΔOFFSET the calibrator applied (config)
-  double new_per_c = 0;      // the regression's when valid, else Eq. 22's when valid, else applied
-  std::string new_source;    // "regression", "eq22" or "applied"
+  double new_per_c = 0;      // the joint fit's when valid, else the regression's, else Eq. 22's, else applied
+  std::string new_source;    // "joint_fit", "regression", "eq22" or "applied"
+  // new_per_c's 1σ: total = √(statistical² + systematic²). From the joint fit; for the regression only its
+  // statistical standard error (systematic and total NaN: not assessed); NaN for eq22 and applied.
+  double new_sigma_per_c = std::numeric_limits<double>::quiet_NaN();
+  double new_sigma_statistical_per_c = std::numeric_limits<double>::quiet_NaN();
+  double new_sigma_systematic_per_c = std::numeric_limits<double>::quiet_NaN();
   OffsetDriftEstimate estimate;
   ResidualSummary residual;
 };
@@ -166,6 +178,10 @@ struct ComparisonResult {
   std::array<std::array<ResidualSummary, 3>, 2> station_residual{};  // [sensor][n, e, d]
   std::array<StreamStorms, 3> storms;                                // sensor 1, sensor 2, reference
   std::vector<StormAgreementSummary> agreement;                      // 1/2, 1/ref, 2/ref
+  // With ComparisonOutputs::joint_fit: the joint fit over its window (the last joint_fit_window_days).
+  std::optional<JointFitResult> joint_fit;
+  std::size_t joint_fit_storm_minutes = 0;      // minutes the storm events kept out of it
+  std::size_t joint_fit_disturbed_minutes = 0;  // minutes of hours with a reference |ΔH| over the threshold
 };
 
 class Comparison {
@@ -220,7 +236,10 @@ class Comparison {
   void drain_aligner();
   void on_aligned(AlignedMinute<MouraMinute, ReferenceMinute>& a);
   void drain_storms(int stream);
-  double new_coefficient(int axis, std::string* source) const;
+  void push_joint_fit(const ComparisonMinute& c);
+  void release_joint_fit(bool all);
+  bool in_storm(TimeNs t) const;
+  double new_coefficient(int axis, std::string* source, const JointFitResult* joint) const;
 
   // Made from the constructor's arguments (not in checkpoints): instrument_, config_,
   // reference_source_, outputs_, the calibrator, axes_, axes_inverse_, acc_to_box_; channels_ is
@@ -281,6 +300,14 @@ class Comparison {
   std::deque<ComparisonMinute> comparisons_;
   std::deque<OffsetDriftEstimate> drift_out_;
   std::deque<StormEvent> storm_out_;
+
+  // The joint fit (outputs_.joint_fit; not in checkpoints, see ComparisonOutputs). Minutes wait in
+  // joint_pending_ for kJointFitHold so that a storm confirmed after its onset still gates them.
+  std::optional<JointFit> joint_;
+  std::deque<JointFitMinute> joint_pending_;
+  std::deque<std::pair<TimeNs, std::array<double, kAxisCount>>> coil_;  // commanded coil per minute
+  std::deque<std::int64_t> disturbed_hours_;                             // hours with |ΔH_ref| over the threshold
+  std::size_t joint_storm_minutes_ = 0, joint_disturbed_minutes_ = 0;
 
   friend class cereal::access;
   template <class Archive>

@@ -28,6 +28,9 @@ struct AxisCalibration {
   double offset_drift_per_c = 0;   // ΔOFFSET_i (Table 5), 1/°C, referred to T_OFFSET
   double coil_constant = 1;        // C_i at the coil reference temperature (Table 11 fit), nT/nT
   double coil_constant_per_c = 0;  // dC_i/dT (Table 11 fit, erratum 3), (nT/nT)/°C
+  // The lab values' 1σ (issue 16; the joint fit's systematic σ, docs/joint_fit.md).
+  double gain_drift_sigma_per_c = 5e-5;     // of ΔGAIN_i (Table 5's ±), 1/°C
+  double coil_constant_sigma_per_c = 2e-5;  // of dC_i/dT (the Table 11 fit's slope), (nT/nT)/°C
 
   bool operator==(const AxisCalibration&) const = default;
 };
@@ -200,6 +203,15 @@ struct ComparisonConfig {
   double drift_min_span_c = 3;              // temperature span the regression needs
   bool storm_latitude_scaling = true;
   std::optional<double> storm_geomagnetic_latitude_deg;  // default: the dipole latitude from the data
+  // The joint fit (issue 16, fusion/joint_fit.hpp; batch only in this version).
+  double joint_fit_window_days = 14;           // the minutes it keeps (the last ones of a longer run)
+  double joint_fit_storm_margin_h = 3;         // kept out after a storm event's end (and 1 h before onset)
+  double joint_fit_disturbed_delta_h_nt = 50;  // an hour with a reference |ΔH| above this is kept out
+  double accelerometer_drift_sigma_g_per_c = 5e-4;  // 1σ of the accelerometer's zero drift (placeholder)
+  double accelerometer_reference_c = 25;            // where the tilt fit (Table 8) was made
+  // Whether the adopted rotation is applied to the published samples (phase 3: the live service);
+  // today it is read, printed and reported, and applies to nothing.
+  bool apply_rotation = false;
 
   bool operator==(const ComparisonConfig&) const = default;
 };

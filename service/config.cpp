@@ -273,6 +273,9 @@ void read_sensor(Section& root, int index, SensorConfig& out) {
     ax.offset_drift_per_c = a.number("offset_drift_per_c", 0.0);
     ax.coil_constant = a.positive("coil_constant", 1.0);
     ax.coil_constant_per_c = a.number("coil_constant_per_c", 0.0);
+    ax.gain_drift_sigma_per_c = a.positive("gain_drift_sigma_per_c", AxisCalibration{}.gain_drift_sigma_per_c);
+    ax.coil_constant_sigma_per_c =
+        a.positive("coil_constant_sigma_per_c", AxisCalibration{}.coil_constant_sigma_per_c);
     a.finish();
   }
   const bool has_axes = s.has("axes"), has_table7 = s.has("table7");
@@ -497,6 +500,18 @@ void read_comparison(Section& root, ComparisonConfig& out) {
              "must be within ±90°");
     out.storm_geomagnetic_latitude_deg = lat;
   }
+  out.joint_fit_window_days = s.positive("joint_fit_window_days", d.joint_fit_window_days);
+  if (out.joint_fit_window_days < 3)
+    s.fail(s.node("joint_fit_window_days"), "joint_fit_window_days",
+           "must be at least 3 days (the joint fit's standard errors come from daily clusters)");
+  out.joint_fit_storm_margin_h = s.number("joint_fit_storm_margin_h", d.joint_fit_storm_margin_h);
+  if (out.joint_fit_storm_margin_h < 0)
+    s.fail(s.node("joint_fit_storm_margin_h"), "joint_fit_storm_margin_h", "must not be negative");
+  out.joint_fit_disturbed_delta_h_nt = s.positive("joint_fit_disturbed_delta_h_nt", d.joint_fit_disturbed_delta_h_nt);
+  out.accelerometer_drift_sigma_g_per_c =
+      s.positive("accelerometer_drift_sigma_g_per_c", d.accelerometer_drift_sigma_g_per_c);
+  out.accelerometer_reference_c = s.number("accelerometer_reference_c", d.accelerometer_reference_c);
+  out.apply_rotation = s.boolean("apply_rotation", d.apply_rotation);
   s.finish();
 }
 
@@ -723,12 +738,20 @@ std::string to_toml(const Config& c) {
                   {"coil_reference_temperature_c", sc.coil_reference_temperature_c}};
     for (std::size_t k = 0; k < 3; ++k) {
       const AxisCalibration& a = sc.axis[k];
-      t.insert(kComponents[k], toml::table{{"gain", a.gain},
-                                           {"gain_drift_per_c", a.gain_drift_per_c},
-                                           {"offset_nt", a.offset_nt},
-                                           {"offset_drift_per_c", a.offset_drift_per_c},
-                                           {"coil_constant", a.coil_constant},
-                                           {"coil_constant_per_c", a.coil_constant_per_c}});
+      toml::table axis{{"gain", a.gain},
+                       {"gain_drift_per_c", a.gain_drift_per_c},
+                       {"offset_nt", a.offset_nt},
+                       {"offset_drift_per_c", a.offset_drift_per_c},
+                       {"coil_constant", a.coil_constant},
+                       {"coil_constant_per_c", a.coil_constant_per_c}};
+      // The lab σ keys of issue 16 only when set: a default configuration keeps the effective TOML, and
+      // so the live service's checkpoint fingerprint (service.cpp), of earlier versions.
+      const AxisCalibration da;
+      if (a.gain_drift_sigma_per_c != da.gain_drift_sigma_per_c)
+        axis.insert("gain_drift_sigma_per_c", a.gain_drift_sigma_per_c);
+      if (a.coil_constant_sigma_per_c != da.coil_constant_sigma_per_c)
+        axis.insert("coil_constant_sigma_per_c", a.coil_constant_sigma_per_c);
+      t.insert(kComponents[k], std::move(axis));
     }
     if (sc.geometry.kind == AxisGeometry::Kind::matrix) {
       t.insert("axes", to_array(sc.geometry.axes));
@@ -827,6 +850,20 @@ std::string to_toml(const Config& c) {
                          {"storm_latitude_scaling", cc.storm_latitude_scaling}};
   if (cc.storm_geomagnetic_latitude_deg)
     comparison.insert("storm_geomagnetic_latitude_deg", *cc.storm_geomagnetic_latitude_deg);
+  // The joint fit's keys (issue 16) only when set, as the lab σ keys above (the checkpoint fingerprint);
+  // so `moura config check` prints apply_rotation = true when it is set (docs/config.md: what it does today).
+  const ComparisonConfig dc;
+  if (cc.apply_rotation != dc.apply_rotation) comparison.insert("apply_rotation", cc.apply_rotation);
+  if (cc.joint_fit_window_days != dc.joint_fit_window_days)
+    comparison.insert("joint_fit_window_days", cc.joint_fit_window_days);
+  if (cc.joint_fit_storm_margin_h != dc.joint_fit_storm_margin_h)
+    comparison.insert("joint_fit_storm_margin_h", cc.joint_fit_storm_margin_h);
+  if (cc.joint_fit_disturbed_delta_h_nt != dc.joint_fit_disturbed_delta_h_nt)
+    comparison.insert("joint_fit_disturbed_delta_h_nt", cc.joint_fit_disturbed_delta_h_nt);
+  if (cc.accelerometer_drift_sigma_g_per_c != dc.accelerometer_drift_sigma_g_per_c)
+    comparison.insert("accelerometer_drift_sigma_g_per_c", cc.accelerometer_drift_sigma_g_per_c);
+  if (cc.accelerometer_reference_c != dc.accelerometer_reference_c)
+    comparison.insert("accelerometer_reference_c", cc.accelerometer_reference_c);
   root.insert("comparison", std::move(comparison));
   const StationConfig& st = c.station;
   root.insert("station", toml::table{{"name", st.name}, {"health_interval_s", st.health_interval_s}});
