@@ -16,11 +16,14 @@
 #include <utility>
 #include <vector>
 
+#include <numbers>
+
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "fusion/comparison.hpp"
 #include "fusion/minute_filter.hpp"
+#include "fusion/rotation.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "service/cli/command.hpp"
@@ -90,7 +93,9 @@ struct RunStats {
 // One pass over the raw file through a Comparison. nullopt (reported) when the file cannot be read.
 std::optional<ComparisonResult> run_pass(const Config& config, const std::string& raw, const Reference& ref,
                                          bool report_bad_lines, RunStats& stats) {
-  Comparison comparison(config.instrument, config.comparison, ref.code);
+  ComparisonOutputs outputs;
+  outputs.joint_fit = true;  // batch: the joint fit of issue 16 (the live service: phase 3)
+  Comparison comparison(config.instrument, config.comparison, ref.code, outputs);
   const auto take_estimates = [&] {
     while (auto e = comparison.pop_offset_drift())
       stats.estimates.push_back(estimate_row(config.instrument.name, *e));
@@ -173,6 +178,120 @@ Json estimate_json(const EstimateRow& e) {
               {"status", e.status}};
 }
 
+// An estimate with its 1σ split (fusion/joint_fit.hpp's Uncertain).
+Json uncertain_json(const Uncertain& u, int decimals) {
+  return Json{{"value", num(u.value, decimals)},
+              {"sigma", num(u.sigma, decimals + 2)},
+              {"statistical", num(u.statistical, decimals + 2)},
+              {"systematic", num(u.systematic, decimals + 2)}};
+}
+
+Json joint_axis_json(const JointFitAxisResult& a) {
+  return Json{{"bias_nt", uncertain_json(a.bias_nt, 3)},
+              {"offset_drift_per_c", uncertain_json(a.offset_drift_per_c, 7)},
+              {"gain_drift_per_c", uncertain_json(a.gain_drift_per_c, 7)},
+              {"thermal_nt_per_c", uncertain_json(a.thermal_nt_per_c, 4)},
+              {"coil_constant_per_c", uncertain_json(a.coil_constant_per_c, 7)},
+              {"offset_gain_correlation", num(a.offset_gain_correlation, 4)},
+              {"gain_separable", a.gain_separable},
+              {"verdict", a.verdict},
+              {"eq22_per_c", uncertain_json(a.eq22_per_c, 7)},
+              {"mean_projection_nt", num(a.mean_projection_nt, 1)},
+              {"residual_scale_nt", num(a.scale_nt, 3)},
+              {"residual_rms_before_nt", num(a.rms_before_nt, 3)},
+              {"residual_rms_after_nt", num(a.rms_after_nt, 3)},
+              {"n", a.n}};
+}
+
+constexpr double kDegree = std::numbers::pi / 180;
+
+// The adopted box→station rotation from the joint fit: the two sensors' small angles ω (R·M0ᵀ = exp([ω]×))
+// averaged with inverse-variance weights per angle; their errors share the site's and the reference's
+// noise, so the σ is combined as for fully correlated errors (w₁σ₁ + w₂σ₂), which never claims more than
+// the better sensor alone.
+struct AdoptedRotation {
+  bool valid = false;
+  Eigen::Matrix3d matrix = Eigen::Matrix3d::Identity(), configured = Eigen::Matrix3d::Identity();
+  std::array<Uncertain, 3> angle_deg{};  // north, east, down
+  Eigen::Matrix3d scale_skew = Eigen::Matrix3d::Zero(), scale_skew_sigma = Eigen::Matrix3d::Zero();
+};
+
+AdoptedRotation adopted_rotation(const JointFitResult& jf) {
+  AdoptedRotation out;
+  std::vector<const JointFitSensorResult*> ok;
+  for (const JointFitSensorResult& s : jf.sensor)
+    if (s.valid) ok.push_back(&s);
+  if (ok.empty()) return out;
+  out.valid = true;
+  out.configured = ok[0]->configured;
+  Eigen::Vector3d omega = Eigen::Vector3d::Zero();
+  for (int k = 0; k < 3; ++k) {
+    const auto uk = static_cast<std::size_t>(k);
+    double wsum = 0;
+    for (const JointFitSensorResult* s : ok) wsum += 1 / std::max(1e-30, s->angle_deg[uk].sigma * s->angle_deg[uk].sigma);
+    Uncertain& u = out.angle_deg[uk];
+    for (const JointFitSensorResult* s : ok) {
+      const Uncertain& a = s->angle_deg[uk];
+      const double w = 1 / std::max(1e-30, a.sigma * a.sigma) / wsum;
+      u.value += w * a.value;
+      u.sigma += w * a.sigma;
+      u.statistical += w * a.statistical;
+      u.systematic += w * a.systematic;
+    }
+    omega(k) = u.value * kDegree;
+  }
+  for (const JointFitSensorResult* s : ok) {
+    out.scale_skew += s->scale_skew / static_cast<double>(ok.size());
+    out.scale_skew_sigma += s->scale_skew_sigma / static_cast<double>(ok.size());
+  }
+  const double a = omega.norm();
+  const Eigen::Matrix3d r = a > 0 ? Eigen::AngleAxisd(a, omega / a).toRotationMatrix() : Eigen::Matrix3d::Identity();
+  out.matrix = r * out.configured;
+  return out;
+}
+
+Json joint_sensor_json(const JointFitSensorResult& s) {
+  Json angles = Json::object();
+  constexpr std::array<const char*, 3> kNed{"north", "east", "down"};
+  for (std::size_t k = 0; k < 3; ++k)
+    angles[kNed[k]] = uncertain_json(s.angle_deg[k], 4);
+  Json j{{"valid", s.valid}, {"reason", s.reason}};
+  if (!s.valid) return j;
+  j["thermal_lag_s"] = uncertain_json(s.tau_s, 1);
+  j["clock_s"] = uncertain_json(s.clock_s, 3);
+  j["rotation"] = Json{{"matrix", matrix_json(s.rotation)},
+                       {"response", matrix_json(s.response)},
+                       {"symmetric", matrix_json(s.symmetric)},
+                       {"scale_skew", matrix_json(s.scale_skew)},
+                       {"scale_skew_sigma", matrix_json(s.scale_skew_sigma)},
+                       {"angles_deg", angles},
+                       {"difference_from_configured_deg", num(s.rotation_difference_deg, 4)},
+                       {"used_gravity", s.used_gravity},
+                       {"gravity_sigma_deg", num(s.gravity_sigma_deg, 4)}};
+  const ScalarCheck& c = s.scalar;
+  j["scalar_check"] = Json{{"valid", c.valid},
+                           {"n", c.n},
+                           {"mean_before_nt", num(c.mean_before_nt, 3)},
+                           {"rms_before_nt", num(c.rms_before_nt, 3)},
+                           {"slope_before_nt_per_c", num(c.slope_before_nt_per_c, 4)},
+                           {"mean_after_nt", num(c.mean_after_nt, 3)},
+                           {"rms_after_nt", num(c.rms_after_nt, 3)},
+                           {"slope_after_nt_per_c", num(c.slope_after_nt_per_c, 4)}};
+  j["temperature_c"] = Json{{"mean", num(s.temperature_mean_c, 3)},
+                            {"p02", num(s.temperature_p02_c, 3)},
+                            {"p98", num(s.temperature_p98_c, 3)},
+                            {"span", num(s.temperature_span_c, 3)}};
+  j["n"] = s.n;
+  j["days"] = s.days;
+  j["gated_minutes"] = s.gated_minutes;
+  j["tmp_spikes"] = s.tmp_spikes;
+  j["gravity_spikes"] = s.gravity_spikes;
+  j["iterations"] = s.iterations;
+  j["converged"] = s.converged;
+  j["notes"] = s.notes;
+  return j;
+}
+
 Json agreement_json(const StormAgreementSummary& g, const char* a_name, const char* b_name) {
   Json matched = Json::array();
   for (const StormMatch& m : g.agreement.matched)
@@ -192,9 +311,11 @@ Json agreement_json(const StormAgreementSummary& g, const char* a_name, const ch
 
 // The schema of docs/comparison.md ("JSON of moura compare"), with the additions documented there.
 Json result_json(const ComparisonResult& r, const RunStats& stats, const std::vector<std::string>& files,
-                 double first_pass_offset_s, bool two_pass) {
+                 double first_pass_offset_s, bool two_pass, bool config_apply_rotation) {
   Json j;
-  j["schema"] = "moura.compare/1";
+  j["schema"] = "moura.compare/2";
+  const JointFitResult* jf = r.joint_fit ? &*r.joint_fit : nullptr;
+  const bool jf_clock = jf && (jf->sensor[0].valid || jf->sensor[1].valid);
   j["station"] = r.instrument;
   j["reference"] = Json{{"observatory", r.reference_source}, {"files", files}};
   j["span"] = Json{{"start", maybe_time(r.frames > 0, r.first_frame)},
@@ -206,8 +327,12 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
                    {"lines", stats.lines}};
 
   const ClockOffsetSummary& co = r.clock_offset;
-  // The offset of the raw stamps: what was corrected in this run plus what is still found.
-  j["clock_offset_s"] = co.valid ? num(co.applied_s + co.offset_s, 3) : Json(nullptr);
+  // The offset of the raw stamps: what was corrected in this run plus what is still found; the joint
+  // fit's (with its σ) when it is valid, else the cross-correlation's.
+  if (jf_clock)
+    j["clock_offset_s"] = num(co.applied_s + jf->clock_s.value, 3);
+  else
+    j["clock_offset_s"] = co.valid ? num(co.applied_s + co.offset_s, 3) : Json(nullptr);
   Json per = Json::object();
   const ClockOffsetResult* best = nullptr;
   for (std::size_t k = 0; k < 3; ++k) {
@@ -231,10 +356,15 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
                            {"two_pass", two_pass},
                            {"first_pass_s", two_pass ? num(first_pass_offset_s, 3) : Json(nullptr)},
                            {"component", co.component},
-                           {"per_component", per}};
+                           {"per_component", per},
+                           {"source", jf_clock ? "joint_fit" : (co.valid ? "correlation" : "none")},
+                           {"correlation_offset_s", co.valid ? num(co.applied_s + co.offset_s, 3) : Json(nullptr)},
+                           {"sigma_s", jf_clock ? num(jf->clock_s.sigma, 3) : Json(nullptr)},
+                           {"sigma_statistical_s", jf_clock ? num(jf->clock_s.statistical, 3) : Json(nullptr)},
+                           {"sigma_systematic_s", jf_clock ? num(jf->clock_s.systematic, 3) : Json(nullptr)}};
 
   const RotationResult& rot = r.rotation.estimate;
-  j["rotation"] = Json{
+  const Json vector_fit{
       {"valid", rot.valid},
       {"reason", rot.reason},
       {"matrix", matrix_json(rot.box_to_station)},
@@ -248,8 +378,59 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
       {"ill_conditioned", rot.ill_conditioned},
       {"warning", rot.warning},
       {"n", rot.n},
-      {"configured_matrix", matrix_json(r.rotation.configured)},
       {"difference_from_configured_deg", rot.valid ? num(r.rotation.difference_deg, 4) : Json(nullptr)}};
+  const AdoptedRotation adopted = jf ? adopted_rotation(*jf) : AdoptedRotation{};
+  const Json apply_rotation{{"configured", config_apply_rotation},
+                            {"applied", false},
+                            {"note", config_apply_rotation
+                                         ? "comparison.apply_rotation = true: reported only; moura compare's "
+                                           "residuals use the configured matrix, applying the adopted one to the "
+                                           "published samples is the live service's (issue 16, phase 3)"
+                                         : "reported only (comparison.apply_rotation = false)"}};
+  if (adopted.valid) {
+    const Eigen::Vector3d e = euler_zyx(adopted.matrix) / kDegree;
+    const Eigen::Matrix3d d = adopted.matrix * r.rotation.configured.transpose();
+    const double diff = std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) / kDegree;
+    const auto& a = adopted.angle_deg;
+    const auto part = [&](auto get) {
+      return Json{{"north", num(get(a[0]), 4)}, {"east", num(get(a[1]), 4)}, {"down", num(get(a[2]), 4)}};
+    };
+    j["rotation"] = Json{
+        {"valid", true},
+        {"reason", ""},
+        {"source", "joint_fit"},
+        {"matrix", matrix_json(adopted.matrix)},
+        {"angles_deg", Json{{"roll", num(e(0), 4)}, {"pitch", num(e(1), 4)}, {"yaw", num(e(2), 4)}}},
+        {"uncertainty_deg",
+         Json{{"north", num(a[0].sigma, 4)},
+              {"east", num(a[1].sigma, 4)},
+              {"down", num(a[2].sigma, 4)},
+              {"total", num(std::sqrt(a[0].sigma * a[0].sigma + a[1].sigma * a[1].sigma + a[2].sigma * a[2].sigma), 4)},
+              {"statistical", part([](const Uncertain& u) { return u.statistical; })},
+              {"systematic", part([](const Uncertain& u) { return u.systematic; })}}},
+        {"angles_from_configured_deg", part([](const Uncertain& u) { return u.value; })},
+        {"scale_skew", matrix_json(adopted.scale_skew)},
+        {"scale_skew_sigma", matrix_json(adopted.scale_skew_sigma)},
+        {"residual_rms_nt", vector_fit["residual_rms_nt"]},
+        {"used_gravity", (jf->sensor[0].valid && jf->sensor[0].used_gravity) ||
+                             (jf->sensor[1].valid && jf->sensor[1].used_gravity)},
+        {"ill_conditioned", false},
+        {"warning", ""},
+        {"n", jf->sensor[0].n + jf->sensor[1].n},
+        {"configured_matrix", matrix_json(r.rotation.configured)},
+        {"difference_from_configured_deg", num(diff, 4)},
+        {"apply_rotation", apply_rotation},
+        {"vector_fit", vector_fit}};
+  } else {
+    Json v = vector_fit;
+    v["source"] = "vector_fit";
+    v["uncertainty_deg"]["total"] =
+        num(std::sqrt(rot.sigma_deg.squaredNorm()), 4);
+    v["configured_matrix"] = matrix_json(r.rotation.configured);
+    v["apply_rotation"] = apply_rotation;
+    v["vector_fit"] = vector_fit;
+    j["rotation"] = v;
+  }
 
   const FrameCheckStats& fc = r.frame_check;
   Json axes = Json::object();
@@ -257,6 +438,8 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
     const AxisComparison& a = r.axes[i];
     const Eq22Estimate& e = a.estimate.eq22;
     const RegressionEstimate& g = a.estimate.regression;
+    const JointFitAxisResult* jf_axis =
+        jf && jf->sensor[i / 3].valid ? &jf->sensor[i / 3].axes[i % 3] : nullptr;
     Json reasons = Json::object();
     for (int k = 0; k < kAxisReasonCount; ++k)
       reasons[std::string(to_string(static_cast<AxisReason>(k)))] = fc.axis[i][static_cast<std::size_t>(k)];
@@ -283,7 +466,12 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
                                   {"clusters", g.clusters}}},
               {"applied_per_c", num(a.applied_per_c, 7)},
               {"new_per_c", num(a.new_per_c, 7)},
-              {"new_source", a.new_source}}},
+              {"new_source", a.new_source},
+              {"new_sigma_per_c", num(a.new_sigma_per_c, 9)},
+              {"new_sigma_statistical_per_c", num(a.new_sigma_statistical_per_c, 9)},
+              {"new_sigma_systematic_per_c", num(a.new_sigma_systematic_per_c, 9)},
+              {"eq22_sigma_per_c", jf_axis ? num(jf_axis->eq22_per_c.sigma, 9) : Json(nullptr)},
+              {"joint_fit", jf_axis ? joint_axis_json(*jf_axis) : Json(nullptr)}}},
         {"residual_rms_nt",
          Json{{"before", num(a.residual.rms_before_nt, 3)}, {"after", num(a.residual.rms_after_nt, 3)}}},
         {"residual", residual_json(a.residual)},
@@ -314,7 +502,21 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
   Json storms = Json::array();
   for (const StreamStorms& s : r.storms)
     for (const StormEvent& e : s.events)
-      storms.push_back(storm_json(e, s.latitude_scale));
+    {
+      // delta_h_nt is the OBSERVED ΔH (station nT); the detector's Dst-equivalent (latitude-scaled) one
+      // is delta_h_scaled_nt (the scale is fixed once the detector has warmed up).
+      Json ej = storm_json(e, s.latitude_scale);
+      Json out;
+      for (auto it = ej.begin(); it != ej.end(); ++it) {
+        if (it.key() == "delta_h_nt") {
+          out["delta_h_nt"] = num(s.latitude_scale > 0 ? e.delta_h_nt / s.latitude_scale : e.delta_h_nt, 1);
+          out["delta_h_scaled_nt"] = it.value();
+        } else {
+          out[it.key()] = it.value();
+        }
+      }
+      storms.push_back(std::move(out));
+    }
   j["storms"] = storms;
   Json estimates = Json::array();
   for (const EstimateRow& e : stats.estimates)
@@ -328,6 +530,19 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
                            {"latitude_deg", num(s.latitude_deg, 2)},
                            {"latitude_scale", num(s.latitude_scale, 3)}});
   j["storm_streams"] = streams;
+  if (jf) {
+    Json sensors = Json::object();
+    for (std::size_t s = 0; s < 2; ++s)
+      sensors[fmt::format("sensor{}", s + 1)] = joint_sensor_json(jf->sensor[s]);
+    j["joint_fit"] = Json{{"valid", jf->sensor[0].valid || jf->sensor[1].valid},
+                          {"minutes", jf->minutes},
+                          {"storm_minutes", r.joint_fit_storm_minutes},
+                          {"disturbed_minutes", r.joint_fit_disturbed_minutes},
+                          {"clock_s", uncertain_json(jf->clock_s, 3)},
+                          {"sensors", sensors}};
+  } else {
+    j["joint_fit"] = nullptr;
+  }
   // r.agreement: sensor1/sensor2, sensor1/reference, sensor2/reference.
   j["storm_agreement"] = agreement_json(r.agreement[1], "moura", "reference");
   Json pairs = Json::array();
@@ -388,7 +603,7 @@ int run_compare(const CompareOptions& o) {
   if (result->alignment.matched == 0)
     fmt::print(stderr, "note: no MOURA minute found its reference minute ({} MOURA, {} reference minutes)\n",
                result->moura_minutes, result->reference_minutes);
-  return write_output(o.out, result_json(*result, stats, o.reference, first_pass_s, two_pass).dump(2) + "\n");
+  return write_output(o.out, result_json(*result, stats, o.reference, first_pass_s, two_pass, config.comparison.apply_rotation).dump(2) + "\n");
 }
 
 }  // namespace

@@ -10,8 +10,11 @@
 #include <regex>
 #include <string>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/time.hpp"
+#include "fusion/synthetic_field.hpp"
 #include "test_support.hpp"
 
 namespace moura {
@@ -63,7 +66,15 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   const auto r = compare(shipped_config(), raw_, out);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto j = nlohmann::json::parse(test::read_all(out));
-  EXPECT_EQ(j["schema"], "moura.compare/1");
+  EXPECT_EQ(j["schema"], "moura.compare/2");
+  // One day: too few daily clusters for the joint fit, which says why; the /1 estimators stand.
+  ASSERT_TRUE(j["joint_fit"].is_object()) << j["joint_fit"].dump();
+  EXPECT_FALSE(j["joint_fit"]["valid"].get<bool>());
+  EXPECT_NE(j["joint_fit"]["sensors"]["sensor1"]["reason"].get<std::string>().find("needed"), std::string::npos)
+      << j["joint_fit"].dump();
+  EXPECT_EQ(j["rotation"]["source"], "vector_fit");
+  EXPECT_EQ(j["clock_offset"]["source"], "correlation");
+  EXPECT_FALSE(j["rotation"]["apply_rotation"]["applied"].get<bool>());
   EXPECT_EQ(j["reference"]["observatory"], "ESK");
   EXPECT_GT(j["span"]["matched"].get<int>(), 1430);
   // No clock offset was injected: what is found is within 1 s of zero.
@@ -103,9 +114,14 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   // The Halloween storm's first day: each stream has its storm list; the ESK one is flagged.
   bool esk = false, sensor = false;
   for (const auto& e : j["storms"]) {
-    for (const char* k :
-         {"source", "onset", "minimum_time", "delta_h_nt", "class", "end", "sudden_commencement"})
+    for (const char* k : {"source", "onset", "minimum_time", "delta_h_nt", "delta_h_scaled_nt", "class", "end",
+                          "sudden_commencement"})
       EXPECT_TRUE(e.contains(k)) << k;
+    // delta_h_nt is the observed ΔH; the Dst-equivalent one is latitude_scale times it.
+    EXPECT_NEAR(e["delta_h_scaled_nt"].get<double>(), e["delta_h_nt"].get<double>() * e["latitude_scale"].get<double>(),
+                0.1 + 1e-3 * std::abs(e["delta_h_scaled_nt"].get<double>()))
+        << e.dump();
+    EXPECT_LE(e["delta_h_min_1min_nt"].get<double>(), e["delta_h_nt"].get<double>() + 0.05) << e.dump();
     esk = esk || e["source"] == "ESK";
     sensor = sensor || e["source"] == "sensor1";
   }
@@ -179,6 +195,111 @@ TEST_F(CompareCommand, EstimatesListEveryOffsetDriftEstimateInOrderWithFullPreci
   }
   std::printf("%zu estimates, %zu valid; last Z2: %s\n", estimates.size(), ok,
               estimates.back().dump().c_str());
+}
+
+// A synthetic observatory (Sq that changes from day to day, irregular activity of a few nT) as IAGA-2002
+// minutes, X Y Z F.
+void write_synthetic_reference(const std::filesystem::path& path, TimeNs start, int days, std::uint64_t seed) {
+  SyntheticFieldOptions fo;
+  fo.x0 = 25900, fo.y0 = -450, fo.z0 = 36300;
+  fo.noise_nt = 0.05;
+  fo.walk_nt_per_sqrt_h = 3;
+  fo.seed = seed;
+  SyntheticField field(fo);
+  std::string os;
+  const auto line = [&](const std::string& label, const std::string& value) {
+    os += fmt::format(" {:<22} {:<44}|\n", label, value);
+  };
+  line("Format", "IAGA-2002");
+  line("Source of Data", "compare_cli_test (synthetic)");
+  line("Station Name", "San Pablo de los Montes");
+  line("IAGA CODE", "SPT");
+  line("Geodetic Latitude", "39.550");
+  line("Geodetic Longitude", "355.650");
+  line("Elevation", "922");
+  line("Reported", "XYZF");
+  line("Sensor Orientation", "XYZF");
+  line("Digital Sampling", "1.0 seconds");
+  line("Data Interval Type", "Filtered 1-minute (00:15-01:45)");
+  line("Data Type", "variation");
+  os += "DATE       TIME         DOY     SPTX      SPTY      SPTZ      SPTF   |\n";
+  const auto n = static_cast<std::size_t>(days) * 1440;
+  for (const FieldSample& b : field.generate(start, kNsPerMinute, n)) {
+    const double f = std::sqrt(b.x * b.x + b.y * b.y + b.z * b.z);
+    const std::string iso = format_iso8601(b.time);
+    const CivilDate d = civil_from_days(floor_div(b.time, kNsPerDay));
+    os += fmt::format("{} {}.000 {:03d}   {:10.2f}{:10.2f}{:10.2f}{:10.2f}\n", iso.substr(0, 10), iso.substr(11, 8),
+                      day_of_year(d), b.x, b.y, b.z, f);
+  }
+  test::write_all(path, os);
+}
+
+// moura.compare/2 on a 4-day campaign (a synthetic observatory, clouds, a thermal lag): the joint fit is
+// valid, Z2's injected ΔOFFSET is within 2σ of new_per_c, and every new σ is positive, finite and adds up.
+TEST_F(CompareCommand, JointFitGivesTheAdoptedOffsetDriftWithItsSigma) {
+  const auto reference = dir_ / "syn.min";
+  write_synthetic_reference(reference, 1361404800LL * kNsPerSecond, 4, 11);
+  std::string truth = test::read_all(truth_);
+  const std::string key = "frame_loss_rate = 0.0";
+  const auto at = truth.find(key);
+  ASSERT_NE(at, std::string::npos);
+  truth.replace(at, key.size(), key + "\ncloud_events_per_day = 3.0\nthermal_lag_s = [600.0, 300.0]");
+  const auto truth4 = dir_ / "truth4.toml";
+  test::write_all(truth4, truth);
+  const auto raw = dir_ / "raw4.csv";
+  auto r = test::run_moura("simulate --config " + q(truth4) + " --reference " + q(reference) + " --out " + q(raw) +
+                               " --seed 9",
+                           dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto out = dir_ / "result4.json";
+  r = test::run_moura("compare --config " + q(shipped_config()) + " --raw " + q(raw) + " --reference " +
+                          q(reference) + " --out " + q(out),
+                      dir_);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(test::read_all(out));
+  EXPECT_EQ(j["schema"], "moura.compare/2");
+  ASSERT_TRUE(j["joint_fit"]["valid"].get<bool>()) << j["joint_fit"].dump();
+  for (const char* axis : {"X1", "Y1", "Z1", "X2", "Y2", "Z2"}) {
+    const auto& a = j["axes"][axis]["offset_drift"];
+    ASSERT_EQ(a["new_source"], "joint_fit") << axis << " " << a.dump();
+    for (const char* k : {"new_sigma_per_c", "new_sigma_statistical_per_c", "new_sigma_systematic_per_c"}) {
+      ASSERT_TRUE(a[k].is_number()) << axis << " " << k;
+      EXPECT_GT(a[k].get<double>(), 0) << axis << " " << k;
+      EXPECT_TRUE(std::isfinite(a[k].get<double>())) << axis << " " << k;
+    }
+    const double total = a["new_sigma_per_c"].get<double>(), stat = a["new_sigma_statistical_per_c"].get<double>(),
+                 sys = a["new_sigma_systematic_per_c"].get<double>();
+    EXPECT_NEAR(total * total, stat * stat + sys * sys, 4e-9 * total + 1e-16) << axis;  // 9 decimals each
+    const auto& jf = a["joint_fit"];
+    for (const char* k : {"bias_nt", "gain_drift_per_c", "offset_drift_per_c"})
+      EXPECT_GT(jf[k]["sigma"].get<double>(), 0) << axis << " " << k;
+    EXPECT_TRUE(jf["offset_gain_correlation"].is_number()) << axis;
+    EXPECT_FALSE(jf["verdict"].get<std::string>().empty()) << axis;
+    EXPECT_TRUE(a["eq22_sigma_per_c"].is_number()) << axis;
+  }
+  const auto& z2 = j["axes"]["Z2"]["offset_drift"];
+  const double z = (z2["new_per_c"].get<double>() - -0.0339) / z2["new_sigma_per_c"].get<double>();
+  EXPECT_LT(std::abs(z), 2.0) << z2.dump();
+  EXPECT_EQ(j["rotation"]["source"], "joint_fit");
+  EXPECT_EQ(j["rotation"]["matrix"].size(), 3u);
+  EXPECT_GT(j["rotation"]["uncertainty_deg"]["total"].get<double>(), 0);
+  EXPECT_TRUE(j["rotation"]["uncertainty_deg"]["down"].is_number());
+  EXPECT_EQ(j["rotation"]["scale_skew"].size(), 3u);
+  EXPECT_EQ(j["clock_offset"]["source"], "joint_fit");
+  EXPECT_GT(j["clock_offset"]["sigma_s"].get<double>(), 0);
+  EXPECT_LT(std::abs(j["clock_offset_s"].get<double>()), 1.0 + 2 * j["clock_offset"]["sigma_s"].get<double>());
+  for (const char* s : {"sensor1", "sensor2"}) {
+    const auto& js = j["joint_fit"]["sensors"][s];
+    ASSERT_TRUE(js["valid"].get<bool>()) << s;
+    EXPECT_GT(js["thermal_lag_s"]["sigma"].get<double>(), 0) << s;
+    EXPECT_TRUE(js["scalar_check"]["valid"].get<bool>()) << s;
+  }
+  std::printf("Z2: new %.6f (truth -0.0339), σ %.6f (stat %.6f, sys %.6f), z %.2f; rotation %s; τ %s / %s\n",
+              z2["new_per_c"].get<double>(), z2["new_sigma_per_c"].get<double>(),
+              z2["new_sigma_statistical_per_c"].get<double>(), z2["new_sigma_systematic_per_c"].get<double>(), z,
+              j["rotation"]["uncertainty_deg"].dump().c_str(),
+              j["joint_fit"]["sensors"]["sensor1"]["thermal_lag_s"].dump().c_str(),
+              j["joint_fit"]["sensors"]["sensor2"]["thermal_lag_s"].dump().c_str());
 }
 
 TEST_F(CompareCommand, ReplayGivesByteIdenticalJson) {
