@@ -311,11 +311,16 @@ Json agreement_json(const StormAgreementSummary& g, const char* a_name, const ch
 
 // The schema of docs/comparison.md ("JSON of moura compare"), with the additions documented there.
 Json result_json(const ComparisonResult& r, const RunStats& stats, const std::vector<std::string>& files,
-                 double first_pass_offset_s, bool two_pass, bool config_apply_rotation) {
+                 double first_pass_offset_s, bool two_pass, bool config_apply_rotation,
+                 double rotation_warn_sigma_deg) {
   Json j;
   j["schema"] = "moura.compare/2";
   const JointFitResult* jf = r.joint_fit ? &*r.joint_fit : nullptr;
-  const bool jf_clock = jf && (jf->sensor[0].valid || jf->sensor[1].valid);
+  // The joint fit's clock is adopted when it is valid and tells the clock to within kClockAdoptSigmaS (1σ);
+  // a quiet campaign whose variation is one daily shape leaves it at tens of seconds.
+  constexpr double kClockAdoptSigmaS = 1.0;
+  const bool jf_clock =
+      jf && (jf->sensor[0].valid || jf->sensor[1].valid) && jf->clock_s.sigma <= kClockAdoptSigmaS;
   j["station"] = r.instrument;
   j["reference"] = Json{{"observatory", r.reference_source}, {"files", files}};
   j["span"] = Json{{"start", maybe_time(r.frames > 0, r.first_frame)},
@@ -387,7 +392,14 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
                                            "residuals use the configured matrix, applying the adopted one to the "
                                            "published samples is the live service's (issue 16, phase 3)"
                                          : "reported only (comparison.apply_rotation = false)"}};
-  if (adopted.valid) {
+  // The joint fit's rotation is adopted only when it is certain to rotation_warn_sigma_deg (total 1σ):
+  // where the variations do not span three directions (a synthetic Sq of one daily shape) the full 3×3 G
+  // is not determined, and its polar factor can be tens of degrees off with a linearised σ of ~1°.
+  const double adopted_total =
+      std::sqrt(adopted.angle_deg[0].sigma * adopted.angle_deg[0].sigma +
+                adopted.angle_deg[1].sigma * adopted.angle_deg[1].sigma + adopted.angle_deg[2].sigma * adopted.angle_deg[2].sigma);
+  const bool adopt_rotation = adopted.valid && adopted_total <= rotation_warn_sigma_deg;
+  if (adopt_rotation) {
     const Eigen::Vector3d e = euler_zyx(adopted.matrix) / kDegree;
     const Eigen::Matrix3d d = adopted.matrix * r.rotation.configured.transpose();
     const double diff = std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) / kDegree;
@@ -424,6 +436,11 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
   } else {
     Json v = vector_fit;
     v["source"] = "vector_fit";
+    v["joint_fit_not_adopted"] =
+        adopted.valid ? fmt::format("the joint fit's rotation is uncertain to {:.3f}° (total 1σ), more than "
+                                    "rotation_warn_sigma_deg = {:g}°: see joint_fit.sensors.*.rotation",
+                                    adopted_total, rotation_warn_sigma_deg)
+                      : std::string(jf ? "the joint fit is not valid" : "no joint fit");
     v["uncertainty_deg"]["total"] =
         num(std::sqrt(rot.sigma_deg.squaredNorm()), 4);
     v["configured_matrix"] = matrix_json(r.rotation.configured);
@@ -603,7 +620,8 @@ int run_compare(const CompareOptions& o) {
   if (result->alignment.matched == 0)
     fmt::print(stderr, "note: no MOURA minute found its reference minute ({} MOURA, {} reference minutes)\n",
                result->moura_minutes, result->reference_minutes);
-  return write_output(o.out, result_json(*result, stats, o.reference, first_pass_s, two_pass, config.comparison.apply_rotation).dump(2) + "\n");
+  return write_output(o.out, result_json(*result, stats, o.reference, first_pass_s, two_pass, config.comparison.apply_rotation,
+                                              config.comparison.rotation_warn_sigma_deg).dump(2) + "\n");
 }
 
 }  // namespace

@@ -280,24 +280,36 @@ TEST_F(CompareCommand, JointFitGivesTheAdoptedOffsetDriftWithItsSigma) {
   const auto& z2 = j["axes"]["Z2"]["offset_drift"];
   const double z = (z2["new_per_c"].get<double>() - -0.0339) / z2["new_sigma_per_c"].get<double>();
   EXPECT_LT(std::abs(z), 2.0) << z2.dump();
-  EXPECT_EQ(j["rotation"]["source"], "joint_fit");
+  // The rotation: the joint fit's when it is certain to rotation_warn_sigma_deg (0.5°), else the /1
+  // estimator's with the reason; the joint fit's per sensor is there either way.
   EXPECT_EQ(j["rotation"]["matrix"].size(), 3u);
   EXPECT_GT(j["rotation"]["uncertainty_deg"]["total"].get<double>(), 0);
   EXPECT_TRUE(j["rotation"]["uncertainty_deg"]["down"].is_number());
-  EXPECT_EQ(j["rotation"]["scale_skew"].size(), 3u);
-  EXPECT_EQ(j["clock_offset"]["source"], "joint_fit");
-  EXPECT_GT(j["clock_offset"]["sigma_s"].get<double>(), 0);
-  EXPECT_LT(std::abs(j["clock_offset_s"].get<double>()), 1.0 + 2 * j["clock_offset"]["sigma_s"].get<double>());
+  if (j["rotation"]["source"] == "joint_fit") {
+    EXPECT_LE(j["rotation"]["uncertainty_deg"]["total"].get<double>(), 0.5);
+    EXPECT_EQ(j["rotation"]["scale_skew"].size(), 3u);
+  } else {
+    EXPECT_EQ(j["rotation"]["source"], "vector_fit");
+    EXPECT_FALSE(j["rotation"]["joint_fit_not_adopted"].get<std::string>().empty());
+  }
+  EXPECT_EQ(j["joint_fit"]["sensors"]["sensor1"]["rotation"]["scale_skew"].size(), 3u);
+  // The clock: none was injected; the joint fit's when its σ is at most 1 s.
+  if (j["clock_offset"]["source"] == "joint_fit") {
+    EXPECT_GT(j["clock_offset"]["sigma_s"].get<double>(), 0);
+    EXPECT_LE(j["clock_offset"]["sigma_s"].get<double>(), 1.0);
+    EXPECT_LT(std::abs(j["clock_offset_s"].get<double>()), 1.0);
+  }
+  EXPECT_GT(j["joint_fit"]["clock_s"]["sigma"].get<double>(), 0);
   for (const char* s : {"sensor1", "sensor2"}) {
     const auto& js = j["joint_fit"]["sensors"][s];
     ASSERT_TRUE(js["valid"].get<bool>()) << s;
     EXPECT_GT(js["thermal_lag_s"]["sigma"].get<double>(), 0) << s;
     EXPECT_TRUE(js["scalar_check"]["valid"].get<bool>()) << s;
   }
-  std::printf("Z2: new %.6f (truth -0.0339), σ %.6f (stat %.6f, sys %.6f), z %.2f; rotation %s; τ %s / %s\n",
+  std::printf("Z2: new %.6f (truth -0.0339), σ %.6f (stat %.6f, sys %.6f), z %.2f; rotation %s; clock %s; τ %s / %s\n",
               z2["new_per_c"].get<double>(), z2["new_sigma_per_c"].get<double>(),
               z2["new_sigma_statistical_per_c"].get<double>(), z2["new_sigma_systematic_per_c"].get<double>(), z,
-              j["rotation"]["uncertainty_deg"].dump().c_str(),
+              j["rotation"]["uncertainty_deg"].dump().c_str(), j["joint_fit"]["clock_s"].dump().c_str(),
               j["joint_fit"]["sensors"]["sensor1"]["thermal_lag_s"].dump().c_str(),
               j["joint_fit"]["sensors"]["sensor2"]["thermal_lag_s"].dump().c_str());
 }
