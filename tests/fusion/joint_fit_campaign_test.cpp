@@ -176,8 +176,11 @@ void run_table(bool lag, int campaigns, bool assert_coverage) {
     ASSERT_TRUE(o.valid) << "campaign " << seed;
     std::printf("campaign %llu%s: z(ΔOFFSET) X1..Z2 =", static_cast<unsigned long long>(seed),
                 lag ? " (thermal lag)" : "");
-    for (std::size_t i = 0; i < 6; ++i) {
+    for (std::size_t i = 0; i < 6; ++i)
       std::printf(" %+.2f", o.z[i]);
+    std::printf("\n");
+    std::fflush(stdout);
+    for (std::size_t i = 0; i < 6; ++i) {
       EXPECT_TRUE(std::isfinite(o.z[i])) << "campaign " << seed << " axis " << i;
       if (assert_coverage) {
         EXPECT_LT(std::abs(o.z[i]), 3.0) << "campaign " << seed << " axis " << i;
@@ -186,7 +189,7 @@ void run_table(bool lag, int campaigns, bool assert_coverage) {
       within3 += std::abs(o.z[i]) < 3 ? 1 : 0;
       ++total;
     }
-    std::printf("\n  rotation error %.3f° / %.3f° (σ %.3f° / %.3f°), clock error %+.2f s (σ %.2f s), "
+    std::printf("  rotation error %.3f° / %.3f° (σ %.3f° / %.3f°), clock error %+.2f s (σ %.2f s), "
                 "τ error %+.0f s / %+.0f s (σ %.1f / %.1f s)\n",
                 o.rotation_error_deg[0], o.rotation_error_deg[1], o.rotation_sigma_deg[0], o.rotation_sigma_deg[1],
                 o.clock_error_s, o.clock_sigma_s, o.tau_error_s[0], o.tau_error_s[1], o.tau_sigma_s[0],
