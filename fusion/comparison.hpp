@@ -41,6 +41,7 @@
 
 #include <Eigen/Dense>
 
+#include "core/time.hpp"
 #include "fusion/aligner.hpp"
 #include "fusion/calibrated_sample.hpp"
 #include "fusion/calibrator.hpp"
@@ -55,7 +56,6 @@
 #include "fusion/state_archive.hpp"
 #include "fusion/storm_detector.hpp"
 #include "fusion/tilt_smoother.hpp"
-#include "core/time.hpp"
 
 namespace moura {
 
@@ -306,7 +306,7 @@ class Comparison {
   std::optional<JointFit> joint_;
   std::deque<JointFitMinute> joint_pending_;
   std::deque<std::pair<TimeNs, std::array<double, kAxisCount>>> coil_;  // commanded coil per minute
-  std::deque<std::int64_t> disturbed_hours_;                             // hours with |ΔH_ref| over the threshold
+  std::deque<std::int64_t> disturbed_hours_;  // hours with |ΔH_ref| over the threshold
   std::size_t joint_storm_minutes_ = 0, joint_disturbed_minutes_ = 0;
 
   friend class cereal::access;

@@ -273,7 +273,8 @@ void read_sensor(Section& root, int index, SensorConfig& out) {
     ax.offset_drift_per_c = a.number("offset_drift_per_c", 0.0);
     ax.coil_constant = a.positive("coil_constant", 1.0);
     ax.coil_constant_per_c = a.number("coil_constant_per_c", 0.0);
-    ax.gain_drift_sigma_per_c = a.positive("gain_drift_sigma_per_c", AxisCalibration{}.gain_drift_sigma_per_c);
+    ax.gain_drift_sigma_per_c =
+        a.positive("gain_drift_sigma_per_c", AxisCalibration{}.gain_drift_sigma_per_c);
     ax.coil_constant_sigma_per_c =
         a.positive("coil_constant_sigma_per_c", AxisCalibration{}.coil_constant_sigma_per_c);
     a.finish();
@@ -507,7 +508,8 @@ void read_comparison(Section& root, ComparisonConfig& out) {
   out.joint_fit_storm_margin_h = s.number("joint_fit_storm_margin_h", d.joint_fit_storm_margin_h);
   if (out.joint_fit_storm_margin_h < 0)
     s.fail(s.node("joint_fit_storm_margin_h"), "joint_fit_storm_margin_h", "must not be negative");
-  out.joint_fit_disturbed_delta_h_nt = s.positive("joint_fit_disturbed_delta_h_nt", d.joint_fit_disturbed_delta_h_nt);
+  out.joint_fit_disturbed_delta_h_nt =
+      s.positive("joint_fit_disturbed_delta_h_nt", d.joint_fit_disturbed_delta_h_nt);
   out.accelerometer_drift_sigma_g_per_c =
       s.positive("accelerometer_drift_sigma_g_per_c", d.accelerometer_drift_sigma_g_per_c);
   out.accelerometer_reference_c = s.number("accelerometer_reference_c", d.accelerometer_reference_c);

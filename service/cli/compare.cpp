@@ -228,7 +228,8 @@ AdoptedRotation adopted_rotation(const JointFitResult& jf) {
   for (int k = 0; k < 3; ++k) {
     const auto uk = static_cast<std::size_t>(k);
     double wsum = 0;
-    for (const JointFitSensorResult* s : ok) wsum += 1 / std::max(1e-30, s->angle_deg[uk].sigma * s->angle_deg[uk].sigma);
+    for (const JointFitSensorResult* s : ok)
+      wsum += 1 / std::max(1e-30, s->angle_deg[uk].sigma * s->angle_deg[uk].sigma);
     Uncertain& u = out.angle_deg[uk];
     for (const JointFitSensorResult* s : ok) {
       const Uncertain& a = s->angle_deg[uk];
@@ -245,7 +246,8 @@ AdoptedRotation adopted_rotation(const JointFitResult& jf) {
     out.scale_skew_sigma += s->scale_skew_sigma / static_cast<double>(ok.size());
   }
   const double a = omega.norm();
-  const Eigen::Matrix3d r = a > 0 ? Eigen::AngleAxisd(a, omega / a).toRotationMatrix() : Eigen::Matrix3d::Identity();
+  const Eigen::Matrix3d r =
+      a > 0 ? Eigen::AngleAxisd(a, omega / a).toRotationMatrix() : Eigen::Matrix3d::Identity();
   out.matrix = r * out.configured;
   return out;
 }
@@ -350,23 +352,24 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
              {"n", c.n},
              {"reason", c.reason}};
   }
-  j["clock_offset"] = Json{{"valid", co.valid},
-                           {"reason", co.reason},
-                           {"peak_lag", best ? best->peak_lag : 0},
-                           {"peak_correlation", best ? num(best->peak_correlation, 4) : Json(nullptr)},
-                           {"n", best ? best->n : 0},
-                           {"applied", co.applied_s != 0},
-                           {"applied_s", num(co.applied_s, 3)},
-                           {"remaining_s", co.valid ? num(co.offset_s, 3) : Json(nullptr)},
-                           {"two_pass", two_pass},
-                           {"first_pass_s", two_pass ? num(first_pass_offset_s, 3) : Json(nullptr)},
-                           {"component", co.component},
-                           {"per_component", per},
-                           {"source", jf_clock ? "joint_fit" : (co.valid ? "correlation" : "none")},
-                           {"correlation_offset_s", co.valid ? num(co.applied_s + co.offset_s, 3) : Json(nullptr)},
-                           {"sigma_s", jf_clock ? num(jf->clock_s.sigma, 3) : Json(nullptr)},
-                           {"sigma_statistical_s", jf_clock ? num(jf->clock_s.statistical, 3) : Json(nullptr)},
-                           {"sigma_systematic_s", jf_clock ? num(jf->clock_s.systematic, 3) : Json(nullptr)}};
+  j["clock_offset"] =
+      Json{{"valid", co.valid},
+           {"reason", co.reason},
+           {"peak_lag", best ? best->peak_lag : 0},
+           {"peak_correlation", best ? num(best->peak_correlation, 4) : Json(nullptr)},
+           {"n", best ? best->n : 0},
+           {"applied", co.applied_s != 0},
+           {"applied_s", num(co.applied_s, 3)},
+           {"remaining_s", co.valid ? num(co.offset_s, 3) : Json(nullptr)},
+           {"two_pass", two_pass},
+           {"first_pass_s", two_pass ? num(first_pass_offset_s, 3) : Json(nullptr)},
+           {"component", co.component},
+           {"per_component", per},
+           {"source", jf_clock ? "joint_fit" : (co.valid ? "correlation" : "none")},
+           {"correlation_offset_s", co.valid ? num(co.applied_s + co.offset_s, 3) : Json(nullptr)},
+           {"sigma_s", jf_clock ? num(jf->clock_s.sigma, 3) : Json(nullptr)},
+           {"sigma_statistical_s", jf_clock ? num(jf->clock_s.statistical, 3) : Json(nullptr)},
+           {"sigma_systematic_s", jf_clock ? num(jf->clock_s.systematic, 3) : Json(nullptr)}};
 
   const RotationResult& rot = r.rotation.estimate;
   const Json vector_fit{
@@ -385,19 +388,19 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
       {"n", rot.n},
       {"difference_from_configured_deg", rot.valid ? num(r.rotation.difference_deg, 4) : Json(nullptr)}};
   const AdoptedRotation adopted = jf ? adopted_rotation(*jf) : AdoptedRotation{};
-  const Json apply_rotation{{"configured", config_apply_rotation},
-                            {"applied", false},
-                            {"note", config_apply_rotation
-                                         ? "comparison.apply_rotation = true: reported only; moura compare's "
-                                           "residuals use the configured matrix, applying the adopted one to the "
-                                           "published samples is the live service's (issue 16, phase 3)"
-                                         : "reported only (comparison.apply_rotation = false)"}};
+  const Json apply_rotation{
+      {"configured", config_apply_rotation},
+      {"applied", false},
+      {"note", config_apply_rotation ? "comparison.apply_rotation = true: reported only; moura compare's "
+                                       "residuals use the configured matrix, applying the adopted one to the "
+                                       "published samples is the live service's (issue 16, phase 3)"
+                                     : "reported only (comparison.apply_rotation = false)"}};
   // The joint fit's rotation is adopted only when it is certain to rotation_warn_sigma_deg (total 1σ):
   // where the variations do not span three directions (a synthetic Sq of one daily shape) the full 3×3 G
   // is not determined, and its polar factor can be tens of degrees off with a linearised σ of ~1°.
-  const double adopted_total =
-      std::sqrt(adopted.angle_deg[0].sigma * adopted.angle_deg[0].sigma +
-                adopted.angle_deg[1].sigma * adopted.angle_deg[1].sigma + adopted.angle_deg[2].sigma * adopted.angle_deg[2].sigma);
+  const double adopted_total = std::sqrt(adopted.angle_deg[0].sigma * adopted.angle_deg[0].sigma +
+                                         adopted.angle_deg[1].sigma * adopted.angle_deg[1].sigma +
+                                         adopted.angle_deg[2].sigma * adopted.angle_deg[2].sigma);
   const bool adopt_rotation = adopted.valid && adopted_total <= rotation_warn_sigma_deg;
   if (adopt_rotation) {
     const Eigen::Vector3d e = euler_zyx(adopted.matrix) / kDegree;
@@ -414,12 +417,14 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
         {"matrix", matrix_json(adopted.matrix)},
         {"angles_deg", Json{{"roll", num(e(0), 4)}, {"pitch", num(e(1), 4)}, {"yaw", num(e(2), 4)}}},
         {"uncertainty_deg",
-         Json{{"north", num(a[0].sigma, 4)},
-              {"east", num(a[1].sigma, 4)},
-              {"down", num(a[2].sigma, 4)},
-              {"total", num(std::sqrt(a[0].sigma * a[0].sigma + a[1].sigma * a[1].sigma + a[2].sigma * a[2].sigma), 4)},
-              {"statistical", part([](const Uncertain& u) { return u.statistical; })},
-              {"systematic", part([](const Uncertain& u) { return u.systematic; })}}},
+         Json{
+             {"north", num(a[0].sigma, 4)},
+             {"east", num(a[1].sigma, 4)},
+             {"down", num(a[2].sigma, 4)},
+             {"total",
+              num(std::sqrt(a[0].sigma * a[0].sigma + a[1].sigma * a[1].sigma + a[2].sigma * a[2].sigma), 4)},
+             {"statistical", part([](const Uncertain& u) { return u.statistical; })},
+             {"systematic", part([](const Uncertain& u) { return u.systematic; })}}},
         {"angles_from_configured_deg", part([](const Uncertain& u) { return u.value; })},
         {"scale_skew", matrix_json(adopted.scale_skew)},
         {"scale_skew_sigma", matrix_json(adopted.scale_skew_sigma)},
@@ -437,12 +442,12 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
     Json v = vector_fit;
     v["source"] = "vector_fit";
     v["joint_fit_not_adopted"] =
-        adopted.valid ? fmt::format("the joint fit's rotation is uncertain to {:.3f}° (total 1σ), more than "
-                                    "rotation_warn_sigma_deg = {:g}°: see joint_fit.sensors.*.rotation",
-                                    adopted_total, rotation_warn_sigma_deg)
+        adopted.valid ? fmt::format(
+                            "the joint fit's rotation is uncertain to {:.3f}° (total 1σ), more than "
+                            "rotation_warn_sigma_deg = {:g}°: see joint_fit.sensors.*.rotation",
+                            adopted_total, rotation_warn_sigma_deg)
                       : std::string(jf ? "the joint fit is not valid" : "no joint fit");
-    v["uncertainty_deg"]["total"] =
-        num(std::sqrt(rot.sigma_deg.squaredNorm()), 4);
+    v["uncertainty_deg"]["total"] = num(std::sqrt(rot.sigma_deg.squaredNorm()), 4);
     v["configured_matrix"] = matrix_json(r.rotation.configured);
     v["apply_rotation"] = apply_rotation;
     v["vector_fit"] = vector_fit;
@@ -518,8 +523,7 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
 
   Json storms = Json::array();
   for (const StreamStorms& s : r.storms)
-    for (const StormEvent& e : s.events)
-    {
+    for (const StormEvent& e : s.events) {
       // delta_h_nt is the OBSERVED ΔH (station nT); the detector's Dst-equivalent (latitude-scaled) one
       // is delta_h_scaled_nt (the scale is fixed once the detector has warmed up).
       Json ej = storm_json(e, s.latitude_scale);
@@ -620,8 +624,11 @@ int run_compare(const CompareOptions& o) {
   if (result->alignment.matched == 0)
     fmt::print(stderr, "note: no MOURA minute found its reference minute ({} MOURA, {} reference minutes)\n",
                result->moura_minutes, result->reference_minutes);
-  return write_output(o.out, result_json(*result, stats, o.reference, first_pass_s, two_pass, config.comparison.apply_rotation,
-                                              config.comparison.rotation_warn_sigma_deg).dump(2) + "\n");
+  return write_output(o.out,
+                      result_json(*result, stats, o.reference, first_pass_s, two_pass,
+                                  config.comparison.apply_rotation, config.comparison.rotation_warn_sigma_deg)
+                              .dump(2) +
+                          "\n");
 }
 
 }  // namespace

@@ -76,7 +76,7 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
     AxisCalibration& t = truth.sensor[i / 3].axis[i % 3];
     const AxisCalibration& l = lab.sensor[i / 3].axis[i % 3];
     const double off = (0.05 + 0.25 * std::abs(uni(rng))) * (uni(rng) < 0 ? -1 : 1);
-    t.offset_drift_per_c = l.offset_drift_per_c * (1 + off);                    // lab off by 5–30 %
+    t.offset_drift_per_c = l.offset_drift_per_c * (1 + off);                           // lab off by 5–30 %
     t.gain_drift_per_c = l.gain_drift_per_c + l.gain_drift_sigma_per_c * normal(rng);  // within the lab's σ
   }
   SimulatorConfig sim;
@@ -112,7 +112,8 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
       const std::array<double, 3> v{s.x, s.y, s.z};
       reference.push(s.time, v);
       while (auto m = reference.pop())
-        cmp.push_reference(m->time, m->value[0], m->value[1], m->value[2], std::numeric_limits<double>::quiet_NaN());
+        cmp.push_reference(m->time, m->value[0], m->value[1], m->value[2],
+                           std::numeric_limits<double>::quiet_NaN());
       SimulatedFrame f = simulator.next(s.time, {s.x, s.y, s.z});
       if (f.lost) continue;
       if (f.crc_damaged) {
@@ -125,7 +126,8 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
   }
   reference.finish();
   while (auto m = reference.pop())
-    cmp.push_reference(m->time, m->value[0], m->value[1], m->value[2], std::numeric_limits<double>::quiet_NaN());
+    cmp.push_reference(m->time, m->value[0], m->value[1], m->value[2],
+                       std::numeric_limits<double>::quiet_NaN());
   cmp.finish();
   const ComparisonResult r = cmp.result();
 
@@ -138,10 +140,12 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
     const double t = truth.sensor[i / 3].axis[i % 3].offset_drift_per_c;
     out.z[i] = (a.new_per_c - t) / a.new_sigma_per_c;
     const JointFitAxisResult& ja = jf.sensor[i / 3].axes[i % 3];
-    std::printf("  %s: truth %.6f lab %.6f new %.6f σ %.6f (stat %.6f sys %.6f) ΔGAIN truth %.7f fit %.7f±%.7f ρ %.3f\n",
-                a.axis.c_str(), t, a.applied_per_c, a.new_per_c, a.new_sigma_per_c, a.new_sigma_statistical_per_c,
-                a.new_sigma_systematic_per_c, truth.sensor[i / 3].axis[i % 3].gain_drift_per_c,
-                ja.gain_drift_per_c.value, ja.gain_drift_per_c.sigma, ja.offset_gain_correlation);
+    std::printf(
+        "  %s: truth %.6f lab %.6f new %.6f σ %.6f (stat %.6f sys %.6f) ΔGAIN truth %.7f fit %.7f±%.7f ρ "
+        "%.3f\n",
+        a.axis.c_str(), t, a.applied_per_c, a.new_per_c, a.new_sigma_per_c, a.new_sigma_statistical_per_c,
+        a.new_sigma_systematic_per_c, truth.sensor[i / 3].axis[i % 3].gain_drift_per_c,
+        ja.gain_drift_per_c.value, ja.gain_drift_per_c.sigma, ja.offset_gain_correlation);
     EXPECT_EQ(a.new_source, "joint_fit") << seed << " " << a.axis;
   }
   for (std::size_t s = 0; s < 2; ++s) {
@@ -189,16 +193,18 @@ void run_table(bool lag, int campaigns, bool assert_coverage) {
       within3 += std::abs(o.z[i]) < 3 ? 1 : 0;
       ++total;
     }
-    std::printf("  rotation error %.3f° / %.3f° (σ %.3f° / %.3f°), clock error %+.2f s (σ %.2f s), "
-                "τ error %+.0f s / %+.0f s (σ %.1f / %.1f s)\n",
-                o.rotation_error_deg[0], o.rotation_error_deg[1], o.rotation_sigma_deg[0], o.rotation_sigma_deg[1],
-                o.clock_error_s, o.clock_sigma_s, o.tau_error_s[0], o.tau_error_s[1], o.tau_sigma_s[0],
-                o.tau_sigma_s[1]);
+    std::printf(
+        "  rotation error %.3f° / %.3f° (σ %.3f° / %.3f°), clock error %+.2f s (σ %.2f s), "
+        "τ error %+.0f s / %+.0f s (σ %.1f / %.1f s)\n",
+        o.rotation_error_deg[0], o.rotation_error_deg[1], o.rotation_sigma_deg[0], o.rotation_sigma_deg[1],
+        o.clock_error_s, o.clock_sigma_s, o.tau_error_s[0], o.tau_error_s[1], o.tau_sigma_s[0],
+        o.tau_sigma_s[1]);
     max_rotation = std::max({max_rotation, o.rotation_error_deg[0], o.rotation_error_deg[1]});
     max_clock = std::max(max_clock, std::abs(o.clock_error_s));
   }
-  std::printf("%d of %d ΔOFFSET within 2σ, %d of %d within 3σ; max rotation error %.3f°, max clock error %.2f s\n",
-              within2, total, within3, total, max_rotation, max_clock);
+  std::printf(
+      "%d of %d ΔOFFSET within 2σ, %d of %d within 3σ; max rotation error %.3f°, max clock error %.2f s\n",
+      within2, total, within3, total, max_rotation, max_clock);
   // What holds today: the rotation within the 0.1°, the clock within 1.5 s.
   EXPECT_LT(max_rotation, 0.1);
   EXPECT_LT(max_clock, assert_coverage ? 1.0 : 1.5);

@@ -70,7 +70,8 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   // One day: too few daily clusters for the joint fit, which says why; the /1 estimators stand.
   ASSERT_TRUE(j["joint_fit"].is_object()) << j["joint_fit"].dump();
   EXPECT_FALSE(j["joint_fit"]["valid"].get<bool>());
-  EXPECT_NE(j["joint_fit"]["sensors"]["sensor1"]["reason"].get<std::string>().find("needed"), std::string::npos)
+  EXPECT_NE(j["joint_fit"]["sensors"]["sensor1"]["reason"].get<std::string>().find("needed"),
+            std::string::npos)
       << j["joint_fit"].dump();
   EXPECT_EQ(j["rotation"]["source"], "vector_fit");
   EXPECT_EQ(j["clock_offset"]["source"], "correlation");
@@ -114,11 +115,12 @@ TEST_F(CompareCommand, SimulateThenCompareGivesTheDocumentedJson) {
   // The Halloween storm's first day: each stream has its storm list; the ESK one is flagged.
   bool esk = false, sensor = false;
   for (const auto& e : j["storms"]) {
-    for (const char* k : {"source", "onset", "minimum_time", "delta_h_nt", "delta_h_scaled_nt", "class", "end",
-                          "sudden_commencement"})
+    for (const char* k : {"source", "onset", "minimum_time", "delta_h_nt", "delta_h_scaled_nt", "class",
+                          "end", "sudden_commencement"})
       EXPECT_TRUE(e.contains(k)) << k;
     // delta_h_nt is the observed ΔH; the Dst-equivalent one is latitude_scale times it.
-    EXPECT_NEAR(e["delta_h_scaled_nt"].get<double>(), e["delta_h_nt"].get<double>() * e["latitude_scale"].get<double>(),
+    EXPECT_NEAR(e["delta_h_scaled_nt"].get<double>(),
+                e["delta_h_nt"].get<double>() * e["latitude_scale"].get<double>(),
                 0.1 + 1e-3 * std::abs(e["delta_h_scaled_nt"].get<double>()))
         << e.dump();
     EXPECT_LE(e["delta_h_min_1min_nt"].get<double>(), e["delta_h_nt"].get<double>() + 0.05) << e.dump();
@@ -199,7 +201,8 @@ TEST_F(CompareCommand, EstimatesListEveryOffsetDriftEstimateInOrderWithFullPreci
 
 // A synthetic observatory (Sq that changes from day to day, irregular activity of a few nT) as IAGA-2002
 // minutes, X Y Z F.
-void write_synthetic_reference(const std::filesystem::path& path, TimeNs start, int days, std::uint64_t seed) {
+void write_synthetic_reference(const std::filesystem::path& path, TimeNs start, int days,
+                               std::uint64_t seed) {
   SyntheticFieldOptions fo;
   fo.x0 = 25900, fo.y0 = -450, fo.z0 = 36300;
   fo.noise_nt = 0.05;
@@ -228,8 +231,8 @@ void write_synthetic_reference(const std::filesystem::path& path, TimeNs start, 
     const double f = std::sqrt(b.x * b.x + b.y * b.y + b.z * b.z);
     const std::string iso = format_iso8601(b.time);
     const CivilDate d = civil_from_days(floor_div(b.time, kNsPerDay));
-    os += fmt::format("{} {}.000 {:03d}   {:10.2f}{:10.2f}{:10.2f}{:10.2f}\n", iso.substr(0, 10), iso.substr(11, 8),
-                      day_of_year(d), b.x, b.y, b.z, f);
+    os += fmt::format("{} {}.000 {:03d}   {:10.2f}{:10.2f}{:10.2f}{:10.2f}\n", iso.substr(0, 10),
+                      iso.substr(11, 8), day_of_year(d), b.x, b.y, b.z, f);
   }
   test::write_all(path, os);
 }
@@ -247,9 +250,9 @@ TEST_F(CompareCommand, JointFitGivesTheAdoptedOffsetDriftWithItsSigma) {
   const auto truth4 = dir_ / "truth4.toml";
   test::write_all(truth4, truth);
   const auto raw = dir_ / "raw4.csv";
-  auto r = test::run_moura("simulate --config " + q(truth4) + " --reference " + q(reference) + " --out " + q(raw) +
-                               " --seed 9",
-                           dir_);
+  auto r = test::run_moura(
+      "simulate --config " + q(truth4) + " --reference " + q(reference) + " --out " + q(raw) + " --seed 9",
+      dir_);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   const auto out = dir_ / "result4.json";
   r = test::run_moura("compare --config " + q(shipped_config()) + " --raw " + q(raw) + " --reference " +
@@ -267,7 +270,8 @@ TEST_F(CompareCommand, JointFitGivesTheAdoptedOffsetDriftWithItsSigma) {
       EXPECT_GT(a[k].get<double>(), 0) << axis << " " << k;
       EXPECT_TRUE(std::isfinite(a[k].get<double>())) << axis << " " << k;
     }
-    const double total = a["new_sigma_per_c"].get<double>(), stat = a["new_sigma_statistical_per_c"].get<double>(),
+    const double total = a["new_sigma_per_c"].get<double>(),
+                 stat = a["new_sigma_statistical_per_c"].get<double>(),
                  sys = a["new_sigma_systematic_per_c"].get<double>();
     EXPECT_NEAR(total * total, stat * stat + sys * sys, 4e-9 * total + 1e-16) << axis;  // 9 decimals each
     const auto& jf = a["joint_fit"];
@@ -306,12 +310,14 @@ TEST_F(CompareCommand, JointFitGivesTheAdoptedOffsetDriftWithItsSigma) {
     EXPECT_GT(js["thermal_lag_s"]["sigma"].get<double>(), 0) << s;
     EXPECT_TRUE(js["scalar_check"]["valid"].get<bool>()) << s;
   }
-  std::printf("Z2: new %.6f (truth -0.0339), σ %.6f (stat %.6f, sys %.6f), z %.2f; rotation %s; clock %s; τ %s / %s\n",
-              z2["new_per_c"].get<double>(), z2["new_sigma_per_c"].get<double>(),
-              z2["new_sigma_statistical_per_c"].get<double>(), z2["new_sigma_systematic_per_c"].get<double>(), z,
-              j["rotation"]["uncertainty_deg"].dump().c_str(), j["joint_fit"]["clock_s"].dump().c_str(),
-              j["joint_fit"]["sensors"]["sensor1"]["thermal_lag_s"].dump().c_str(),
-              j["joint_fit"]["sensors"]["sensor2"]["thermal_lag_s"].dump().c_str());
+  std::printf(
+      "Z2: new %.6f (truth -0.0339), σ %.6f (stat %.6f, sys %.6f), z %.2f; rotation %s; clock %s; τ %s / "
+      "%s\n",
+      z2["new_per_c"].get<double>(), z2["new_sigma_per_c"].get<double>(),
+      z2["new_sigma_statistical_per_c"].get<double>(), z2["new_sigma_systematic_per_c"].get<double>(), z,
+      j["rotation"]["uncertainty_deg"].dump().c_str(), j["joint_fit"]["clock_s"].dump().c_str(),
+      j["joint_fit"]["sensors"]["sensor1"]["thermal_lag_s"].dump().c_str(),
+      j["joint_fit"]["sensors"]["sensor2"]["thermal_lag_s"].dump().c_str());
 }
 
 TEST_F(CompareCommand, ReplayGivesByteIdenticalJson) {
