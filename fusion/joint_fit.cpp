@@ -225,723 +225,911 @@ std::vector<bool> hampel(const std::vector<double>& x, std::size_t half, double 
   return spike;
 }
 
-}  // namespace
+// One minute of one sensor used by the fit.
+struct Row {
+  std::size_t k;
+  std::int64_t day;
+  Eigen::Matrix3d v;         // rows: v_c = M0·u_c (station frame)
+  Eigen::Vector3d db, bdot;  // B_ref − B̄, Ḃ_ref
+  std::array<double, 3> p, r, w, coil;
+  bool gravity;
+};
 
-JointFitResult JointFit::result() const {
-  JointFitResult res;
-  const std::size_t n_all = minutes_.size() - head_;
-  const JointFitMinute* mins = minutes_.data() + head_;
-  res.minutes = n_all;
+// One sensor's fit in progress: its inputs, and everything one step hands to the next.
+struct SensorWork {
+  SensorWork(int sensor, const JointFitMinute* minutes, std::size_t n, const JointFitModel& model,
+             const LabUncertainty& lab_unc, const JointFitOptions& opt,
+             const Eigen::Matrix<double, 3, 9>& omega, const std::vector<bool>& gate,
+             const std::vector<bool>& gravity, const std::vector<Eigen::Vector3d>& rate, SensorFit& f)
+      : s(sensor),
+        mins(minutes),
+        n_all(n),
+        u(model.axes[static_cast<std::size_t>(sensor)]),
+        ax(&model.axis[static_cast<std::size_t>(3 * sensor)]),
+        lab(lab_unc),
+        o(opt),
+        lmap(omega),
+        gated(gate),
+        gravity_ok(gravity),
+        bdot(rate),
+        fit(f),
+        out(f.out) {}
 
-  // The gate: the caller's flag, and hours in which a reference component moves fast.
-  std::vector<bool> gated(n_all, false);
-  std::vector<Eigen::Vector3d> bdot(n_all, Eigen::Vector3d::Zero());
-  {
-    std::vector<std::int64_t> bad_hours;
-    for (std::size_t k = 0; k < n_all; ++k) {
-      gated[k] = mins[k].disturbed;
-      if (k + 1 < n_all && seconds_between(mins[k].time, mins[k + 1].time) <= 1.5 * kMinute) {
-        const Eigen::Vector3d d = mins[k + 1].reference - mins[k].reference;
-        if (d.allFinite() && d.cwiseAbs().maxCoeff() > o_.disturbed_rate_nt_per_min)
-          bad_hours.push_back(floor_div(mins[k].time, 3600 * kNsPerSecond));
-      }
-      // Ḃ_ref by central differences (one-sided at a gap), nT/s.
-      const bool prev = k > 0 && seconds_between(mins[k - 1].time, mins[k].time) <= 1.5 * kMinute;
-      const bool next = k + 1 < n_all && seconds_between(mins[k].time, mins[k + 1].time) <= 1.5 * kMinute;
-      const TimeNs ta = prev ? mins[k - 1].time : mins[k].time, tb = next ? mins[k + 1].time : mins[k].time;
-      const Eigen::Vector3d& a = prev ? mins[k - 1].reference : mins[k].reference;
-      const Eigen::Vector3d& b = next ? mins[k + 1].reference : mins[k].reference;
-      if (tb > ta && (b - a).allFinite()) bdot[k] = (b - a) / seconds_between(ta, tb);
+  // Inputs.
+  int s;
+  const JointFitMinute* mins;
+  std::size_t n_all;
+  const Eigen::Matrix3d& u;
+  const JointFitAxisModel* ax;
+  const LabUncertainty& lab;
+  const JointFitOptions& o;
+  const Eigen::Matrix<double, 3, 9>& lmap;
+  const std::vector<bool>& gated;
+  const std::vector<bool>& gravity_ok;
+  const std::vector<Eigen::Vector3d>& bdot;
+  SensorFit& fit;
+  JointFitSensorResult& out;
+
+  // The temperature series and the rows.
+  Series ser;
+  std::vector<bool> tspike;
+  std::vector<Row> rows;
+  Eigen::Vector3d bsum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d msum = Eigen::Matrix3d::Zero();
+  // Means for the centring.
+  double tbar = 0;
+  std::array<double, 3> qbar{}, coilbar{}, cnt{};
+  std::array<bool, 3> coil_used{};
+  std::array<double, 3> co{}, cg{}, cc{};
+  // Active parameters and the priors.
+  std::array<bool, kK> active{};
+  Eigen::MatrixXd lambda;
+  Eigen::MatrixXd agrav;
+  Eigen::Vector3d ygrav = Eigen::Vector3d::Zero();
+  double sigma_g = kInf;
+  // Gauss–Newton IRLS.
+  Eigen::VectorXd theta;
+  std::vector<double> ts, tsp, tsm;
+  std::array<std::vector<double>, 3> resid;
+  std::array<double, 3> scale{1, 1, 1};
+  // The long-run variance factor of each axis's residuals (1 + 2·Σ Bartlett-weighted autocorrelations):
+  // minute residuals are correlated for hours, so the data carry fewer independent samples than rows,
+  // and the priors must compete with that effective information, not with the row count.
+  std::array<double, 3> inflation{1, 1, 1};
+  Eigen::MatrixXd h;
+  Eigen::VectorXd grad;
+  std::vector<std::pair<std::int64_t, Eigen::VectorXd>> scores;
+  std::vector<Eigen::MatrixXd> day_h;  // each day's share of H (upper triangle as accumulated)
+  double hstep = 30;                   // s, for dT_s/dτ
+  bool span_ok = true;
+  // Covariance.
+  Eigen::MatrixXd hfull;
+  Eigen::MatrixXd lam;
+  Eigen::MatrixXd hinv;
+  Eigen::MatrixXd vstat, vsys, v;
+};
+
+// The gate: the caller's flag, and hours in which a reference component moves fast; Ḃ_ref per minute.
+void gate_minutes(const JointFitMinute* mins, std::size_t n_all, double rate_nt_per_min,
+                  std::vector<bool>& gated, std::vector<Eigen::Vector3d>& bdot,
+                  std::size_t& disturbed_minutes) {
+  std::vector<std::int64_t> bad_hours;
+  for (std::size_t k = 0; k < n_all; ++k) {
+    gated[k] = mins[k].disturbed;
+    if (k + 1 < n_all && seconds_between(mins[k].time, mins[k + 1].time) <= 1.5 * kMinute) {
+      const Eigen::Vector3d d = mins[k + 1].reference - mins[k].reference;
+      if (d.allFinite() && d.cwiseAbs().maxCoeff() > rate_nt_per_min)
+        bad_hours.push_back(floor_div(mins[k].time, 3600 * kNsPerSecond));
     }
-    std::size_t h = 0;
-    for (std::size_t k = 0; k < n_all; ++k) {
-      const std::int64_t hour = floor_div(mins[k].time, 3600 * kNsPerSecond);
-      while (h < bad_hours.size() && bad_hours[h] < hour)
-        ++h;
-      if (h < bad_hours.size() && bad_hours[h] == hour) gated[k] = true;
-      if (gated[k]) ++res.disturbed_minutes;
-    }
+    // Ḃ_ref by central differences (one-sided at a gap), nT/s.
+    const bool prev = k > 0 && seconds_between(mins[k - 1].time, mins[k].time) <= 1.5 * kMinute;
+    const bool next = k + 1 < n_all && seconds_between(mins[k].time, mins[k + 1].time) <= 1.5 * kMinute;
+    const TimeNs ta = prev ? mins[k - 1].time : mins[k].time, tb = next ? mins[k + 1].time : mins[k].time;
+    const Eigen::Vector3d& a = prev ? mins[k - 1].reference : mins[k].reference;
+    const Eigen::Vector3d& b = next ? mins[k + 1].reference : mins[k].reference;
+    if (tb > ta && (b - a).allFinite()) bdot[k] = (b - a) / seconds_between(ta, tb);
   }
-
-  // Gravity screening (shared by both sensors).
-  std::vector<bool> gravity_ok(n_all, false);
-  std::size_t gravity_spikes = 0;
-  {
-    std::array<std::vector<double>, 3> g;
-    for (auto& v : g)
-      v.assign(n_all, kNaN);
-    for (std::size_t k = 0; k < n_all; ++k) {
-      const Eigen::Vector3d& d = mins[k].down_box;
-      if (d.allFinite() && d.norm() > 0)
-        for (int c = 0; c < 3; ++c)
-          g[static_cast<std::size_t>(c)][k] = d(c) / d.norm();
-    }
-    std::array<std::vector<bool>, 3> sp;
-    for (std::size_t c = 0; c < 3; ++c)
-      sp[c] = hampel(g[c], 7, 6, 0.002);
-    for (std::size_t k = 0; k < n_all; ++k) {
-      const bool finite = std::isfinite(g[0][k]);
-      const bool spike = sp[0][k] || sp[1][k] || sp[2][k];
-      gravity_ok[k] = finite && !spike;
-      if (finite && spike) ++gravity_spikes;
-    }
+  std::size_t h = 0;
+  for (std::size_t k = 0; k < n_all; ++k) {
+    const std::int64_t hour = floor_div(mins[k].time, 3600 * kNsPerSecond);
+    while (h < bad_hours.size() && bad_hours[h] < hour)
+      ++h;
+    if (h < bad_hours.size() && bad_hours[h] == hour) gated[k] = true;
+    if (gated[k]) ++disturbed_minutes;
   }
+}
 
-  const Eigen::Matrix<double, 3, 9> lmap = omega_map();
-  std::array<SensorFit, 2> fits;
+// Gravity screening (shared by both sensors): gravity_ok where the down direction is finite and no spike.
+void screen_gravity(const JointFitMinute* mins, std::size_t n_all, std::vector<bool>& gravity_ok,
+                    std::size_t& gravity_spikes) {
+  std::array<std::vector<double>, 3> g;
+  for (auto& v : g)
+    v.assign(n_all, kNaN);
+  for (std::size_t k = 0; k < n_all; ++k) {
+    const Eigen::Vector3d& d = mins[k].down_box;
+    if (d.allFinite() && d.norm() > 0)
+      for (int c = 0; c < 3; ++c)
+        g[static_cast<std::size_t>(c)][k] = d(c) / d.norm();
+  }
+  std::array<std::vector<bool>, 3> sp;
+  for (std::size_t c = 0; c < 3; ++c)
+    sp[c] = hampel(g[c], 7, 6, 0.002);
+  for (std::size_t k = 0; k < n_all; ++k) {
+    const bool finite = std::isfinite(g[0][k]);
+    const bool spike = sp[0][k] || sp[1][k] || sp[2][k];
+    gravity_ok[k] = finite && !spike;
+    if (finite && spike) ++gravity_spikes;
+  }
+}
 
-  for (int s = 0; s < 2; ++s) {
-    SensorFit& fit = fits[static_cast<std::size_t>(s)];
-    JointFitSensorResult& out = fit.out;
-    out.gravity_spikes = gravity_spikes;
-    for (int k = 0; k < kK; ++k)
-      out.parameter_names.push_back(param_name(k, s));
-    const Eigen::Matrix3d& u = model_.axes[static_cast<std::size_t>(s)];
-    const JointFitAxisModel* ax = &model_.axis[static_cast<std::size_t>(3 * s)];
-    for (int c = 0; c < 3; ++c)
-      out.axes[static_cast<std::size_t>(c)].axis = ax[c].name;
-
-    // The temperature series, screened.
-    Series ser;
-    ser.t.resize(n_all);
-    ser.temp.resize(n_all);
-    for (std::size_t k = 0; k < n_all; ++k) {
-      ser.t[k] = mins[k].time;
-      ser.temp[k] = s == 0 ? mins[k].tmp1 : mins[k].tmp2;
-    }
-    const std::vector<bool> tspike = hampel(ser.temp, 7, 6, 0.1);
-    for (std::size_t k = 0; k < n_all; ++k)
-      if (tspike[k]) {
-        ++ser.spikes;
-        // Replace by the mean of the nearest good neighbours, for the lag filter.
-        double a = kNaN, b = kNaN;
-        for (std::size_t j = k; j-- > 0;)
-          if (!tspike[j] && std::isfinite(ser.temp[j])) {
-            a = ser.temp[j];
-            break;
-          }
-        for (std::size_t j = k + 1; j < n_all; ++j)
-          if (!tspike[j] && std::isfinite(ser.temp[j])) {
-            b = ser.temp[j];
-            break;
-          }
-        ser.temp[k] = std::isfinite(a) && std::isfinite(b) ? 0.5 * (a + b) : (std::isfinite(a) ? a : b);
-      }
-    out.tmp_spikes = ser.spikes;
-    ser.slope.assign(n_all, 0.0);
-    for (std::size_t k = 0; k < n_all; ++k) {
-      // dT/dt over ±2 minutes where contiguous.
-      std::size_t lo = k, hi = k;
-      for (int j = 0; j < 2 && lo > 0 && seconds_between(ser.t[lo - 1], ser.t[lo]) <= 1.5 * kMinute; ++j)
-        --lo;
-      for (int j = 0; j < 2 && hi + 1 < n_all && seconds_between(ser.t[hi], ser.t[hi + 1]) <= 1.5 * kMinute; ++j)
-        ++hi;
-      if (hi > lo && std::isfinite(ser.temp[hi]) && std::isfinite(ser.temp[lo]))
-        ser.slope[k] = (ser.temp[hi] - ser.temp[lo]) / seconds_between(ser.t[lo], ser.t[hi]);
-    }
-
-    // The rows.
-    struct Row {
-      std::size_t k;
-      std::int64_t day;
-      Eigen::Matrix3d v;          // rows: v_c = M0·u_c (station frame)
-      Eigen::Vector3d db, bdot;   // B_ref − B̄, Ḃ_ref
-      std::array<double, 3> p, r, w, coil;
-      bool gravity;
-    };
-    std::vector<Row> rows;
-    Eigen::Vector3d bsum = Eigen::Vector3d::Zero();
-    Eigen::Matrix3d msum = Eigen::Matrix3d::Zero();
-    for (std::size_t k = 0; k < n_all; ++k) {
-      const JointFitMinute& m = mins[k];
-      if (gated[k]) {
-        ++out.gated_minutes;
-        continue;
-      }
-      if (tspike[k] || !std::isfinite(ser.temp[k]) || !m.reference.allFinite() || !m.box_to_station.allFinite())
-        continue;
-      Row row;
-      row.k = k;
-      row.day = floor_div(m.time, kNsPerDay);
-      bool any = false;
-      const Eigen::Vector3d ref_box = m.box_to_station.transpose() * m.reference;
-      for (int c = 0; c < 3; ++c) {
-        const auto uc = static_cast<std::size_t>(c);
-        const auto i = static_cast<std::size_t>(3 * s + c);
-        row.v.row(c) = (m.box_to_station * u.row(c).transpose()).transpose();
-        row.p[uc] = m.projection[i];
-        row.r[uc] = m.projection[i] - u.row(c).dot(ref_box);
-        row.w[uc] = 1 - ax[c].gain_drift_per_c * (ser.temp[k] - ax[c].gain_reference_c);
-        row.coil[uc] = std::isfinite(m.coil[i]) ? m.coil[i] : 0.0;
-        any = any || std::isfinite(row.r[uc]);
-      }
-      if (!any) continue;
-      row.db = m.reference;
-      row.bdot = bdot[k];
-      row.gravity = gravity_ok[k];
-      bsum += m.reference;
-      msum += m.box_to_station;
-      rows.push_back(row);
-    }
-    out.n = rows.size();
-    if (rows.size() < o_.min_minutes) {
-      out.reason = fmt::format("{} usable minutes, {} needed", rows.size(), o_.min_minutes);
-      continue;
-    }
-    const Eigen::Vector3d bbar = bsum / static_cast<double>(rows.size());
-    for (Row& row : rows)
-      row.db -= bbar;
-    {
-      Eigen::Matrix3d rr, ss;
-      polar_decomposition(msum / static_cast<double>(rows.size()), rr, ss);
-      out.configured = rr;
-    }
-    std::vector<std::int64_t> days;
-    for (const Row& row : rows)
-      if (days.empty() || days.back() != row.day) days.push_back(row.day);
-    out.days = days.size();
-    if (days.size() < o_.min_days) {
-      out.reason = fmt::format("{} days of minutes, {} needed for daily clusters", days.size(), o_.min_days);
-      continue;
-    }
-
-    // Means for the centring, and the mean projections.
-    double tbar = 0;
-    for (const Row& row : rows)
-      tbar += ser.temp[row.k];
-    tbar /= static_cast<double>(rows.size());
-    out.temperature_mean_c = tbar;
-    std::array<double, 3> qbar{}, coilbar{}, cnt{};
-    for (const Row& row : rows)
-      for (std::size_t c = 0; c < 3; ++c)
-        if (std::isfinite(row.r[c])) qbar[c] += row.p[c], coilbar[c] += row.coil[c], cnt[c] += 1;
-    std::array<bool, 3> coil_used{};
-    for (std::size_t c = 0; c < 3; ++c) {
-      qbar[c] /= std::max(cnt[c], 1.0);
-      coilbar[c] /= std::max(cnt[c], 1.0);
-      for (const Row& row : rows)
-        coil_used[c] = coil_used[c] || row.coil[c] != 0;
-    }
-
-    // Uncentred thermal regressors at T_s; their means (at τ = 0) centre them.
-    const auto regressors = [&](const Row& row, int c, double ts, double& xo, double& xg, double& xc) {
-      const JointFitAxisModel& a = ax[c];
-      const auto uc = static_cast<std::size_t>(c);
-      xo = a.offset_nt * (ts - a.offset_reference_c) / (a.gain * row.w[uc]);
-      xg = -(ts - a.gain_reference_c) * row.p[uc] / row.w[uc];
-      xc = row.coil[uc] * (ts - a.coil_reference_c) / (a.gain * row.w[uc]);
-    };
-    std::array<double, 3> co{}, cg{}, cc{};
-    for (const Row& row : rows)
-      for (int c = 0; c < 3; ++c) {
-        const auto uc = static_cast<std::size_t>(c);
-        if (!std::isfinite(row.r[uc])) continue;
-        double xo, xg, xc;
-        regressors(row, c, ser.temp[row.k], xo, xg, xc);
-        co[uc] += xo, cg[uc] += xg, cc[uc] += xc;
-      }
-    for (std::size_t c = 0; c < 3; ++c)
-      co[c] /= std::max(cnt[c], 1.0), cg[c] /= std::max(cnt[c], 1.0), cc[c] /= std::max(cnt[c], 1.0);
-
-    // Active parameters.
-    std::array<bool, kK> active{};
-    active.fill(true);
-    for (int c = 0; c < 3; ++c) {
-      const auto uc = static_cast<std::size_t>(c);
-      if (cnt[uc] == 0) active[kB + c] = active[kO + c] = active[kG + c] = false;
-      if (!coil_used[uc]) active[kC + c] = false;
-    }
-
-    // Priors Λ (systematic): ΔGAIN, coil slope, τ, clock, the symmetric part of G; gravity below.
-    Eigen::MatrixXd lambda = Eigen::MatrixXd::Zero(kK, kK);
-    for (int c = 0; c < 3; ++c) {
-      const auto i = static_cast<std::size_t>(3 * s + c);
-      lambda(kG + c, kG + c) = 1 / std::pow(lab_.gain_drift_per_c[i], 2);
-      lambda(kC + c, kC + c) = 1 / std::pow(lab_.coil_constant_per_c[i], 2);
-    }
-    lambda(kTau, kTau) = 1 / std::pow(o_.tau_prior_s, 2);
-    lambda(kClock, kClock) = 1 / std::pow(o_.clock_prior_s, 2);
-    for (int j = 0; j < 3; ++j)
-      for (int k = j; k < 3; ++k) {
-        Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
-        if (j == k) {
-          a(kM + 3 * j + k) = 1;
-        } else {
-          a(kM + 3 * j + k) = 0.5;
-          a(kM + 3 * k + j) = 0.5;
-        }
-        lambda += a * a.transpose() / std::pow(o_.scale_skew_prior, 2);
-      }
-    // Gravity: mean down in the station frame by M0, its σ.
-    Eigen::Vector3d d0 = Eigen::Vector3d::Zero();
-    double tacc = 0, ng = 0;
-    std::vector<std::pair<std::int64_t, Eigen::Vector3d>> gdays;
-    for (const Row& row : rows) {
-      if (!row.gravity) continue;
-      const JointFitMinute& m = mins[row.k];
-      const Eigen::Vector3d d = m.box_to_station * m.down_box.normalized();
-      d0 += d;
-      tacc += m.tmp1;
-      ng += 1;
-      if (gdays.empty() || gdays.back().first != row.day) gdays.emplace_back(row.day, Eigen::Vector3d::Zero());
-      gdays.back().second += d;
-    }
-    Eigen::MatrixXd agrav = Eigen::MatrixXd::Zero(3, kK);
-    Eigen::Vector3d ygrav = Eigen::Vector3d::Zero();
-    double sigma_g = kInf;
-    if (ng > 0) {
-      d0.normalize();
-      tacc /= ng;
-      const double align = lab_.gravity_alignment_deg / kDeg;
-      const double drift = lab_.accelerometer_zero_drift_g_per_c * std::abs(tacc - lab_.accelerometer_reference_c);
-      double scatter = 0;
-      if (gdays.size() > 1) {
-        for (const auto& [day, v] : gdays)
-          scatter += (v.normalized() - d0).squaredNorm();
-        scatter /= static_cast<double>(gdays.size() * (gdays.size() - 1));
-      }
-      sigma_g = std::sqrt(align * align + drift * drift + scatter);
-      const Eigen::Matrix<double, 3, 9> a = -cross_matrix(d0) * lmap;
-      agrav.block(0, kM, 3, 9) = a;
-      ygrav = (Eigen::Matrix3d::Identity() - d0 * d0.transpose()) * (Eigen::Vector3d::UnitZ() - d0);
-      lambda += agrav.transpose() * agrav / (sigma_g * sigma_g);
-      out.used_gravity = true;
-    }
-    out.gravity_sigma_deg = sigma_g * kDeg;
-
-    // Gauss–Newton IRLS.
-    Eigen::VectorXd theta = Eigen::VectorXd::Zero(kK);
-    std::vector<double> ts, tsp, tsm;
-    std::array<std::vector<double>, 3> resid;
-    std::array<double, 3> scale{1, 1, 1};
-    // The long-run variance factor of each axis's residuals (1 + 2·Σ Bartlett-weighted autocorrelations):
-    // minute residuals are correlated for hours, so the data carry fewer independent samples than rows,
-    // and the priors must compete with that effective information, not with the row count.
-    std::array<double, 3> inflation{1, 1, 1};
-    Eigen::MatrixXd h(kK, kK);
-    Eigen::VectorXd grad(kK);
-    std::vector<std::pair<std::int64_t, Eigen::VectorXd>> scores;
-    std::vector<Eigen::MatrixXd> day_h;  // each day's share of H (upper triangle as accumulated)
-    const double hstep = 30;  // s, for dT_s/dτ
-    bool span_ok = true;
-
-    // One pass at θ: residuals (into resid), and with weights (scale known) H, gradient, day scores.
-    const auto evaluate = [&](bool accumulate) {
-      lag_series(ser.temp, ser.t, theta(kTau), ser.slope, ts);
-      if (accumulate) {
-        lag_series(ser.temp, ser.t, theta(kTau) + hstep, ser.slope, tsp);
-        lag_series(ser.temp, ser.t, theta(kTau) - hstep, ser.slope, tsm);
-        h.setZero();
-        grad.setZero();
-        scores.clear();
-        day_h.clear();
-      }
-      for (auto& v : resid)
-        v.clear();
-      std::array<int, 16> idx{};
-      std::array<double, 16> x{};
-      for (const Row& row : rows) {
-        if (accumulate && (scores.empty() || scores.back().first != row.day)) {
-          scores.emplace_back(row.day, Eigen::VectorXd::Zero(kK));
-          day_h.push_back(Eigen::MatrixXd::Zero(kK, kK));
-        }
-        const double tk = ts[row.k], temp = ser.temp[row.k];
-        for (int c = 0; c < 3; ++c) {
-          const auto uc = static_cast<std::size_t>(c);
-          if (!std::isfinite(row.r[uc])) continue;
-          const JointFitAxisModel& a = ax[c];
-          double xo, xg, xc;
-          regressors(row, c, tk, xo, xg, xc);
-          xo -= co[uc], xg -= cg[uc], xc -= cc[uc];
-          const double gw = a.gain * row.w[uc];
-          const double lab_sens =
-              (a.offset_nt * a.offset_drift_per_c - a.gain * a.gain_drift_per_c * row.p[uc] +
-               a.coil_constant_per_c * row.coil[uc]) / gw;
-          const Eigen::Vector3d vc = row.v.row(c).transpose();
-          double f = theta(kB + c) + theta(kO + c) * xo + theta(kG + c) * xg + theta(kC + c) * xc +
-                     lab_sens * (tk - temp) - theta(kClock) * vc.dot(row.bdot);
-          int n = 0;
-          idx[static_cast<std::size_t>(n)] = kB + c, x[static_cast<std::size_t>(n++)] = 1;
-          if (active[kO + c]) idx[static_cast<std::size_t>(n)] = kO + c, x[static_cast<std::size_t>(n++)] = xo;
-          idx[static_cast<std::size_t>(n)] = kG + c, x[static_cast<std::size_t>(n++)] = xg;
-          if (active[kC + c]) idx[static_cast<std::size_t>(n)] = kC + c, x[static_cast<std::size_t>(n++)] = xc;
-          for (int j = 0; j < 3; ++j)
-            for (int k = 0; k < 3; ++k) {
-              const double xv = vc(j) * row.db(k);
-              f += theta(kM + 3 * j + k) * xv;
-              idx[static_cast<std::size_t>(n)] = kM + 3 * j + k, x[static_cast<std::size_t>(n++)] = xv;
-            }
-          idx[static_cast<std::size_t>(n)] = kClock, x[static_cast<std::size_t>(n++)] = -vc.dot(row.bdot);
-          const double e = row.r[uc] - f;
-          resid[uc].push_back(e);
-          if (!accumulate) continue;
-          const double dts = (tsp[row.k] - tsm[row.k]) / (2 * hstep);
-          const double sens = theta(kO + c) * a.offset_nt / gw - theta(kG + c) * row.p[uc] / row.w[uc] +
-                              theta(kC + c) * row.coil[uc] / gw + lab_sens;
-          idx[static_cast<std::size_t>(n)] = kTau, x[static_cast<std::size_t>(n++)] = dts * sens;
-          const double sc = scale[uc];
-          const double wt = huber(e / sc, o_.huber_k) / (sc * sc * inflation[uc]);
-          Eigen::VectorXd& g = scores.back().second;
-          Eigen::MatrixXd& hd = day_h.back();
-          for (int p = 0; p < n; ++p) {
-            const auto up = static_cast<std::size_t>(p);
-            const double wx = wt * x[up];
-            grad(idx[up]) += wx * e;
-            g(idx[up]) += wx * e;
-            for (int q = p; q < n; ++q)
-              hd(idx[up], idx[static_cast<std::size_t>(q)]) += wx * x[static_cast<std::size_t>(q)];
-          }
-        }
-      }
-      if (accumulate) {
-        // Symmetric (the accumulation fills, for each pair, the entry in the order of the row's list).
-        for (Eigen::MatrixXd& hd : day_h) {
-          for (int p = 0; p < kK; ++p)
-            for (int q = p + 1; q < kK; ++q) {
-              const double v = hd(p, q) + hd(q, p);
-              hd(p, q) = hd(q, p) = v;
-            }
-          h += hd;
-        }
-      }
-    };
-
-    // Robust span (at τ = 0 first; redone at the end).
-    {
-      lag_series(ser.temp, ser.t, 0, ser.slope, ts);
-      std::vector<double> tv;
-      for (const Row& row : rows)
-        tv.push_back(ts[row.k]);
-      const double span = percentile(tv, 0.98) - percentile(tv, 0.02);
-      if (span < o_.min_span_c) {
-        span_ok = false;
-        for (int c = 0; c < 3; ++c)
-          active[kO + c] = false;
-        active[kTau] = false;
-      }
-    }
-    // Diagonal of h in the accumulation above counts each entry once; off-diagonals are symmetrised.
-    int it = 0;
-    bool converged = false;
-    evaluate(false);
-    for (std::size_t c = 0; c < 3; ++c) {
-      scale[c] = resid[c].empty() ? 1 : std::max(mad_scale(resid[c]), 1e-6);
-    }
-    Eigen::MatrixXd hfull(kK, kK);
-    int total_it = 0;
-    for (int pass = 0; pass < 2; ++pass) {
-      converged = false;
-      for (it = 1; it <= o_.max_iterations; ++it) {
-        ++total_it;
-        evaluate(true);
-        hfull = h + lambda;
-        Eigen::VectorXd rhs = grad - lambda * theta;
-        if (out.used_gravity)
-          rhs += agrav.transpose() * (ygrav - agrav * theta) / (sigma_g * sigma_g) +
-                 agrav.transpose() * agrav * theta / (sigma_g * sigma_g);
-        for (int k = 0; k < kK; ++k)
-          if (!active[static_cast<std::size_t>(k)]) {
-            hfull.row(k).setZero();
-            hfull.col(k).setZero();
-            hfull(k, k) = 1;
-            rhs(k) = 0;
-          }
-        // Jacobi-scaled solve.
-        const Eigen::VectorXd d = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
-        const Eigen::MatrixXd hs = d.asDiagonal() * hfull * d.asDiagonal();
-        const Eigen::LDLT<Eigen::MatrixXd> ldlt(hs);
-        Eigen::VectorXd step = d.asDiagonal() * ldlt.solve(d.asDiagonal() * rhs);
-        step(kTau) = std::clamp(step(kTau), -1800.0, 1800.0);
-        theta += step;
-        // New scales from the new residuals.
-        evaluate(false);
-        double scale_change = 0;
-        for (std::size_t c = 0; c < 3; ++c) {
-          if (resid[c].empty()) continue;
-          const double ns = std::max(mad_scale(resid[c]), 1e-6);
-          scale_change = std::max(scale_change, std::abs(ns / scale[c] - 1));
-          scale[c] = ns;
-        }
-        const Eigen::VectorXd sd =
-            (d.asDiagonal() * ldlt.solve(Eigen::MatrixXd::Identity(kK, kK)) * d.asDiagonal()).diagonal().cwiseMax(0).cwiseSqrt();
-        double rel = 0;
-        for (int k = 0; k < kK; ++k)
-          if (active[static_cast<std::size_t>(k)] && sd(k) > 0) rel = std::max(rel, std::abs(step(k)) / sd(k));
-        if (it >= 3 && rel < 1e-3 && scale_change < 1e-3) {
-          converged = true;
+// The sensor's temperature series, screened for spikes (replaced for the lag filter), and its dT/dt.
+void temperature_series(SensorWork& w) {
+  const std::size_t n_all = w.n_all;
+  const JointFitMinute* mins = w.mins;
+  Series& ser = w.ser;
+  ser.t.resize(n_all);
+  ser.temp.resize(n_all);
+  for (std::size_t k = 0; k < n_all; ++k) {
+    ser.t[k] = mins[k].time;
+    ser.temp[k] = w.s == 0 ? mins[k].tmp1 : mins[k].tmp2;
+  }
+  w.tspike = hampel(ser.temp, 7, 6, 0.1);
+  const std::vector<bool>& tspike = w.tspike;
+  for (std::size_t k = 0; k < n_all; ++k)
+    if (tspike[k]) {
+      ++ser.spikes;
+      // Replace by the mean of the nearest good neighbours, for the lag filter.
+      double a = kNaN, b = kNaN;
+      for (std::size_t j = k; j-- > 0;)
+        if (!tspike[j] && std::isfinite(ser.temp[j])) {
+          a = ser.temp[j];
           break;
         }
-      }
-      if (pass == 1) break;
-      // Long-run variance of the standardised, Huber-limited residuals of each axis (Bartlett, 6 h).
-      for (std::size_t c = 0; c < 3; ++c) {
-        const std::vector<double>& e = resid[c];
-        if (e.size() < 10) continue;
-        std::vector<double> z(e.size());
-        for (std::size_t j = 0; j < e.size(); ++j)
-          z[j] = std::clamp(e[j] / scale[c], -o_.huber_k, o_.huber_k);
-        double mz = 0;
-        for (double v : z)
-          mz += v;
-        mz /= static_cast<double>(z.size());
-        for (double& v : z)
-          v -= mz;
-        double c0 = 0;
-        for (double v : z)
-          c0 += v * v;
-        const std::size_t lags = std::min<std::size_t>(o_.long_run_lags, z.size() / 4);
-        double sum = 0;
-        for (std::size_t l = 1; l <= lags; ++l) {
-          double cl = 0;
-          for (std::size_t j = l; j < z.size(); ++j)
-            cl += z[j] * z[j - l];
-          sum += (1 - static_cast<double>(l) / static_cast<double>(lags + 1)) * cl / c0;
+      for (std::size_t j = k + 1; j < n_all; ++j)
+        if (!tspike[j] && std::isfinite(ser.temp[j])) {
+          b = ser.temp[j];
+          break;
         }
-        inflation[c] = std::max(1.0, 1 + 2 * sum);
-      }
+      ser.temp[k] = std::isfinite(a) && std::isfinite(b) ? 0.5 * (a + b) : (std::isfinite(a) ? a : b);
     }
-    it = total_it;
-    out.iterations = it;
-    out.converged = converged;
-    // The final pass at θ̂ for H and the day scores.
-    evaluate(true);
-    hfull = h + lambda;
-    Eigen::MatrixXd lam = lambda;
-    for (int k = 0; k < kK; ++k)
-      if (!active[static_cast<std::size_t>(k)]) {
-        hfull.row(k).setZero();
-        hfull.col(k).setZero();
-        hfull(k, k) = 1;
-        lam.row(k).setZero();
-        lam.col(k).setZero();
-      }
-    const Eigen::VectorXd dsc = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
-    Eigen::MatrixXd hinv =
-        dsc.asDiagonal() * (dsc.asDiagonal() * hfull * dsc.asDiagonal()).ldlt().solve(Eigen::MatrixXd::Identity(kK, kK)) *
-        dsc.asDiagonal();
-    for (int k = 0; k < kK; ++k)
-      if (!active[static_cast<std::size_t>(k)]) {
-        hinv.row(k).setZero();
-        hinv.col(k).setZero();
-      }
-    // Statistical covariance: the delete-one-day jackknife in its one-step form (CR3), u_d = (H − H_d)⁻¹·g_d,
-    // V = (G−1)/G·Σ u_d·u_dᵀ: with a handful of days the plain sandwich (CR1) is biased low.
-    Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(kK, kK);
-    for (std::size_t d = 0; d < scores.size(); ++d) {
-      Eigen::MatrixXd hd = hfull - day_h[d];
-      for (int k = 0; k < kK; ++k)
-        if (!active[static_cast<std::size_t>(k)]) {
-          hd.row(k).setZero();
-          hd.col(k).setZero();
-          hd(k, k) = 1;
-        }
-      Eigen::VectorXd g = scores[d].second;
-      for (int k = 0; k < kK; ++k)
-        if (!active[static_cast<std::size_t>(k)]) g(k) = 0;
-      const Eigen::VectorXd dh = hd.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
-      const Eigen::VectorXd ud = dh.asDiagonal() * (dh.asDiagonal() * hd * dh.asDiagonal()).ldlt().solve(dh.asDiagonal() * g);
-      const Eigen::VectorXd hg = hfull * ud;  // meat such that H⁻¹·meat·H⁻¹ = Σ u_d u_dᵀ
-      meat += hg * hg.transpose();
+  w.out.tmp_spikes = ser.spikes;
+  ser.slope.assign(n_all, 0.0);
+  for (std::size_t k = 0; k < n_all; ++k) {
+    // dT/dt over ±2 minutes where contiguous.
+    std::size_t lo = k, hi = k;
+    for (int j = 0; j < 2 && lo > 0 && seconds_between(ser.t[lo - 1], ser.t[lo]) <= 1.5 * kMinute; ++j)
+      --lo;
+    for (int j = 0; j < 2 && hi + 1 < n_all && seconds_between(ser.t[hi], ser.t[hi + 1]) <= 1.5 * kMinute;
+         ++j)
+      ++hi;
+    if (hi > lo && std::isfinite(ser.temp[hi]) && std::isfinite(ser.temp[lo]))
+      ser.slope[k] = (ser.temp[hi] - ser.temp[lo]) / seconds_between(ser.t[lo], ser.t[hi]);
+  }
+}
+
+// The rows: ungated minutes with a temperature, a reference and an M0; false (with the reason) if too few.
+bool collect_rows(SensorWork& w) {
+  JointFitSensorResult& out = w.out;
+  const Series& ser = w.ser;
+  const Eigen::Matrix3d& u = w.u;
+  const JointFitAxisModel* ax = w.ax;
+  std::vector<Row>& rows = w.rows;
+  for (std::size_t k = 0; k < w.n_all; ++k) {
+    const JointFitMinute& m = w.mins[k];
+    if (w.gated[k]) {
+      ++out.gated_minutes;
+      continue;
     }
-    const double ncl = static_cast<double>(scores.size());
-    double cr = (ncl - 1) / ncl;
-    if (o_.t_quantile) cr *= std::pow(t_quantile_975(ncl - 1) / 1.959964, 2);
-    const Eigen::MatrixXd vstat = cr * hinv * meat * hinv;
-    const Eigen::MatrixXd vsys = hinv * lam * hinv;
-    const Eigen::MatrixXd v = vstat + vsys;
-    out.covariance = v;
-    out.covariance_statistical = vstat;
-    out.covariance_systematic = vsys;
-    fit.scores = scores;
-    fit.hinv = hinv;
-    fit.cr = cr;
-
-    // Robust span at τ̂.
-    {
-      std::vector<double> tv;
-      for (const Row& row : rows)
-        tv.push_back(ts[row.k]);
-      out.temperature_p02_c = percentile(tv, 0.02);
-      out.temperature_p98_c = percentile(tv, 0.98);
-      out.temperature_span_c = out.temperature_p98_c - out.temperature_p02_c;
-    }
-    const auto unc = [&](int k, double value) { return make(value, vstat(k, k), vsys(k, k)); };
-    const auto unc_lin = [&](const Eigen::VectorXd& a, double value) {
-      return make(value, a.dot(vstat * a), a.dot(vsys * a));
-    };
-
-    // Data-only correlation of δO and δG: H without the ΔGAIN prior.
-    Eigen::MatrixXd hdata = hfull;
-    for (int c = 0; c < 3; ++c)
-      if (active[static_cast<std::size_t>(kG + c)]) hdata(kG + c, kG + c) -= lambda(kG + c, kG + c);
-    const Eigen::VectorXd dd = hdata.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
-    const Eigen::MatrixXd hdata_s = dd.asDiagonal() * hdata * dd.asDiagonal();
-    const Eigen::MatrixXd cdata_s = hdata_s.completeOrthogonalDecomposition().pseudoInverse();
-
+    if (w.tspike[k] || !std::isfinite(ser.temp[k]) || !m.reference.allFinite() ||
+        !m.box_to_station.allFinite())
+      continue;
+    Row row;
+    row.k = k;
+    row.day = floor_div(m.time, kNsPerDay);
+    bool any = false;
+    const Eigen::Vector3d ref_box = m.box_to_station.transpose() * m.reference;
     for (int c = 0; c < 3; ++c) {
       const auto uc = static_cast<std::size_t>(c);
-      JointFitAxisResult& a = out.axes[uc];
-      const JointFitAxisModel& m = ax[c];
-      const auto i = static_cast<std::size_t>(3 * s + c);
-      a.n = resid[uc].size();
-      if (a.n == 0) continue;
-      a.mean_projection_nt = qbar[uc];
-      a.bias_nt = unc(kB + c, theta(kB + c));
-      a.offset_drift_per_c = unc(kO + c, m.offset_drift_per_c + theta(kO + c));
-      a.gain_drift_per_c = unc(kG + c, m.gain_drift_per_c + theta(kG + c));
-      a.coil_constant_per_c = unc(kC + c, m.coil_constant_per_c + theta(kC + c));
-      Eigen::VectorXd lin = Eigen::VectorXd::Zero(kK);
-      lin(kO + c) = m.offset_nt / m.gain;
-      lin(kG + c) = -qbar[uc];
-      lin(kC + c) = coilbar[uc] / m.gain;
-      a.thermal_nt_per_c = unc_lin(lin, lin.dot(theta));
-      const double so = cdata_s(kO + c, kO + c), sg = cdata_s(kG + c, kG + c);
-      a.offset_gain_correlation =
-          active[static_cast<std::size_t>(kO + c)] && so > 0 && sg > 0 ? cdata_s(kO + c, kG + c) / std::sqrt(so * sg) : 0;
-      const double sigma_g_data = sg > 0 ? std::sqrt(sg) * dd(kG + c) : kInf;
-      a.gain_separable = std::abs(a.offset_gain_correlation) < o_.separability_correlation &&
-                         sigma_g_data < lab_.gain_drift_per_c[i];
-      if (!span_ok) {
-        a.verdict = fmt::format(
-            "the temperature span ({:.2f} °C, 2–98 %) is below the {:.2f} °C needed: ΔOFFSET of {} stays the "
-            "lab's",
-            out.temperature_span_c, o_.min_span_c, m.name);
-      } else if (a.gain_separable) {
-        a.verdict = fmt::format(
-            "ΔOFFSET and ΔGAIN of {} are told apart (correlation {:.3f}; ΔGAIN from the data ± {:.1e} /°C, "
-            "the lab's ± {:.1e})",
-            m.name, a.offset_gain_correlation, sigma_g_data, lab_.gain_drift_per_c[i]);
-      } else {
-        a.verdict = fmt::format(
-            "ΔOFFSET and ΔGAIN of {} are {:.3f} correlated over this span: read the value as the axis's total "
-            "thermal coefficient ({:+.3f} ± {:.3f} nT/°C); ΔOFFSET carries the lab's ΔGAIN σ ({:.1e} /°C) × "
-            "|q̄|·GAIN/OFFSET ({:.1f}) as its systematic part",
-            m.name, std::abs(a.offset_gain_correlation), a.thermal_nt_per_c.value, a.thermal_nt_per_c.sigma,
-            lab_.gain_drift_per_c[i], std::abs(qbar[uc] * m.gain / m.offset_nt));
-      }
-      // Residual RMS (about the mean) before and after.
-      double s1 = 0, s2 = 0, e1 = 0, e2 = 0, nn = 0;
-      for (const Row& row : rows)
-        if (std::isfinite(row.r[uc])) s1 += row.r[uc], s2 += row.r[uc] * row.r[uc], nn += 1;
-      for (double e : resid[uc])
-        e1 += e, e2 += e * e;
-      a.rms_before_nt = std::sqrt(std::max(0.0, s2 / nn - (s1 / nn) * (s1 / nn)));
-      a.rms_after_nt = std::sqrt(std::max(0.0, e2 / nn - (e1 / nn) * (e1 / nn)));
-      a.scale_nt = scale[uc];
-      // Eq. 22 (erratum 5) on the same minutes: output units r·g_lab(T).
-      std::vector<std::pair<std::int64_t, std::pair<double, double>>> daily;
-      double sum = 0, tsum = 0;
-      for (const Row& row : rows) {
-        if (!std::isfinite(row.r[uc])) continue;
-        const double o = row.r[uc] * m.gain * row.w[uc];
-        sum += o, tsum += ser.temp[row.k];
-        if (daily.empty() || daily.back().first != row.day) daily.push_back({row.day, {0.0, 0.0}});
-        daily.back().second.first += o;
-        daily.back().second.second += 1;
-      }
-      const double mean_out = sum / nn, tmean = tsum / nn, dist = m.offset_reference_c - tmean;
-      if (std::abs(dist) > 0.5 && m.offset_nt != 0) {
-        const double per = m.offset_drift_per_c + ((m.offset_nt - mean_out) / m.offset_nt - 1) / dist;
-        double var = 0;
-        for (const auto& [day, q] : daily)
-          var += std::pow(q.first / q.second - mean_out, 2);
-        const double g = static_cast<double>(daily.size());
-        var = g > 1 ? var / (g - 1) / g : 0;
-        if (o_.t_quantile) var *= std::pow(t_quantile_975(g - 1) / 1.959964, 2);
-        const double w_bar = 1 - m.gain_drift_per_c * (tmean - m.gain_reference_c);
-        const double thermal_at_mean = theta(kO + c) * m.offset_nt * (tmean - m.offset_reference_c) / (m.gain * w_bar);
-        const double site = theta(kB + c) - thermal_at_mean;  // what Eq. 22 takes for drift
-        const double k = 1 / (std::abs(m.offset_nt) * std::abs(dist));
-        a.eq22_per_c = make(per, var * k * k, std::pow(site * m.gain * w_bar * k, 2));
-      }
+      const auto i = static_cast<std::size_t>(3 * w.s + c);
+      row.v.row(c) = (m.box_to_station * u.row(c).transpose()).transpose();
+      row.p[uc] = m.projection[i];
+      row.r[uc] = m.projection[i] - u.row(c).dot(ref_box);
+      row.w[uc] = 1 - ax[c].gain_drift_per_c * (ser.temp[k] - ax[c].gain_reference_c);
+      row.coil[uc] = std::isfinite(m.coil[i]) ? m.coil[i] : 0.0;
+      any = any || std::isfinite(row.r[uc]);
     }
-
-    // Rotation and scale.
-    Eigen::Matrix3d gm;
-    for (int j = 0; j < 3; ++j)
-      for (int k = 0; k < 3; ++k)
-        gm(j, k) = theta(kM + 3 * j + k);
-    out.response = (Eigen::Matrix3d::Identity() + gm).inverse() * out.configured;
-    polar_decomposition(out.response, out.rotation, out.symmetric);
-    out.scale_skew = 0.5 * (gm + gm.transpose());
-    for (int j = 0; j < 3; ++j)
-      for (int k = 0; k < 3; ++k) {
-        Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
-        a(kM + 3 * j + k) += 0.5;
-        a(kM + 3 * k + j) += 0.5;
-        out.scale_skew_sigma(j, k) = std::sqrt(std::max(0.0, a.dot(v * a)));
-      }
-    const Eigen::Vector3d omega = rotation_log(out.rotation * out.configured.transpose());
-    Eigen::MatrixXd lfull = Eigen::MatrixXd::Zero(3, kK);
-    lfull.block(0, kM, 3, 9) = lmap;
-    const Eigen::Matrix3d cst = lfull * vstat * lfull.transpose(), csy = lfull * vsys * lfull.transpose();
-    out.angle_covariance_rad2 = cst + csy;
-    for (int k = 0; k < 3; ++k)
-      out.angle_deg[static_cast<std::size_t>(k)] =
-          make(omega(k) * kDeg, cst(k, k) * kDeg * kDeg, csy(k, k) * kDeg * kDeg);
-    out.rotation_difference_deg = omega.norm() * kDeg;
-    out.tau_s = active[kTau] ? unc(kTau, theta(kTau)) : make(0, 0, o_.tau_prior_s * o_.tau_prior_s);
-    out.clock_s = unc(kClock, theta(kClock));
-
-    // Scalar check: |U⁻¹·p| − F, before and after the thermal terms.
-    {
-      const Eigen::Matrix3d uinv = u.inverse();
-      double n = 0, sb = 0, sbb = 0, sa = 0, saa = 0, st = 0, stt = 0, stb = 0, sta = 0;
-      for (const Row& row : rows) {
-        const JointFitMinute& m = mins[row.k];
-        Eigen::Vector3d p(row.p[0], row.p[1], row.p[2]);
-        if (!p.allFinite()) continue;
-        const double f = std::isfinite(m.reference_f) ? m.reference_f : m.reference.norm();
-        Eigen::Vector3d pc = p;
-        for (int c = 0; c < 3; ++c) {
-          const JointFitAxisModel& am = ax[c];
-          const auto uc = static_cast<std::size_t>(c);
-          double xo, xg, xc;
-          regressors(row, c, ts[row.k], xo, xg, xc);
-          const double gw = am.gain * row.w[uc];
-          const double lab_sens = (am.offset_nt * am.offset_drift_per_c - am.gain * am.gain_drift_per_c * row.p[uc] +
-                                   am.coil_constant_per_c * row.coil[uc]) / gw;
-          pc(c) -= theta(kO + c) * (xo - co[uc]) + theta(kG + c) * (xg - cg[uc]) + theta(kC + c) * (xc - cc[uc]) +
-                   lab_sens * (ts[row.k] - ser.temp[row.k]);
-        }
-        const double before = (uinv * p).norm() - f, after = (uinv * pc).norm() - f;
-        const double tt = ts[row.k] - tbar;
-        n += 1, sb += before, sbb += before * before, sa += after, saa += after * after;
-        st += tt, stt += tt * tt, stb += tt * before, sta += tt * after;
-      }
-      ScalarCheck& sc = out.scalar;
-      if (n > 2) {
-        sc.valid = true;
-        sc.n = static_cast<std::size_t>(n);
-        sc.mean_before_nt = sb / n;
-        sc.rms_before_nt = std::sqrt(std::max(0.0, sbb / n - sc.mean_before_nt * sc.mean_before_nt));
-        sc.mean_after_nt = sa / n;
-        sc.rms_after_nt = std::sqrt(std::max(0.0, saa / n - sc.mean_after_nt * sc.mean_after_nt));
-        const double vt = stt - st * st / n;
-        if (vt > 0) {
-          sc.slope_before_nt_per_c = (stb - st * sb / n) / vt;
-          sc.slope_after_nt_per_c = (sta - st * sa / n) / vt;
-        }
-      }
-    }
-
-    // Notes: strongly correlated pairs (total covariance).
-    for (int p = 0; p < kK; ++p)
-      for (int q = p + 1; q < kK; ++q) {
-        if (!active[static_cast<std::size_t>(p)] || !active[static_cast<std::size_t>(q)] || p < kO) continue;
-        const double rho = v(p, q) / std::sqrt(v(p, p) * v(q, q));
-        if (std::abs(rho) > o_.separability_correlation && !(p >= kO && p < kO + 3 && q == p + 3))
-          out.notes.push_back(fmt::format("{} and {} are {:.3f} correlated over this span: only their combination "
-                                          "is determined",
-                                          out.parameter_names[static_cast<std::size_t>(p)],
-                                          out.parameter_names[static_cast<std::size_t>(q)], rho));
-      }
-    for (const JointFitAxisResult& a : out.axes)
-      if (!a.gain_separable && !a.verdict.empty()) out.notes.push_back(a.verdict);
-    out.valid = true;
+    if (!any) continue;
+    row.db = m.reference;
+    row.bdot = w.bdot[k];
+    row.gravity = w.gravity_ok[k];
+    w.bsum += m.reference;
+    w.msum += m.box_to_station;
+    rows.push_back(row);
   }
+  out.n = rows.size();
+  if (rows.size() < w.o.min_minutes) {
+    out.reason = fmt::format("{} usable minutes, {} needed", rows.size(), w.o.min_minutes);
+    return false;
+  }
+  return true;
+}
 
-  // The clock, combined over the sensors (GLS with their cross-covariance from the shared days).
+// Centres the field on B̄, sets the configured M0 (mean, as a rotation), counts the days; false if too few.
+bool centre_rows(SensorWork& w) {
+  JointFitSensorResult& out = w.out;
+  std::vector<Row>& rows = w.rows;
+  const Eigen::Vector3d bbar = w.bsum / static_cast<double>(rows.size());
+  for (Row& row : rows)
+    row.db -= bbar;
+  {
+    Eigen::Matrix3d rr, ss;
+    polar_decomposition(w.msum / static_cast<double>(rows.size()), rr, ss);
+    out.configured = rr;
+  }
+  std::vector<std::int64_t> days;
+  for (const Row& row : rows)
+    if (days.empty() || days.back() != row.day) days.push_back(row.day);
+  out.days = days.size();
+  if (days.size() < w.o.min_days) {
+    out.reason = fmt::format("{} days of minutes, {} needed for daily clusters", days.size(), w.o.min_days);
+    return false;
+  }
+  return true;
+}
+
+// Uncentred thermal regressors of axis c at T_s = ts.
+void regressors(const JointFitAxisModel* ax, const Row& row, int c, double ts, double& xo, double& xg,
+                double& xc) {
+  const JointFitAxisModel& a = ax[c];
+  const auto uc = static_cast<std::size_t>(c);
+  xo = a.offset_nt * (ts - a.offset_reference_c) / (a.gain * row.w[uc]);
+  xg = -(ts - a.gain_reference_c) * row.p[uc] / row.w[uc];
+  xc = row.coil[uc] * (ts - a.coil_reference_c) / (a.gain * row.w[uc]);
+}
+
+// Means for the centring: T̄, the mean projections and coil fields, the regressors' means at τ = 0.
+void centring_means(SensorWork& w) {
+  const std::vector<Row>& rows = w.rows;
+  const Series& ser = w.ser;
+  double& tbar = w.tbar;
+  auto &qbar = w.qbar, &coilbar = w.coilbar, &cnt = w.cnt;
+  auto &co = w.co, &cg = w.cg, &cc = w.cc;
+  for (const Row& row : rows)
+    tbar += ser.temp[row.k];
+  tbar /= static_cast<double>(rows.size());
+  w.out.temperature_mean_c = tbar;
+  for (const Row& row : rows)
+    for (std::size_t c = 0; c < 3; ++c)
+      if (std::isfinite(row.r[c])) qbar[c] += row.p[c], coilbar[c] += row.coil[c], cnt[c] += 1;
+  for (std::size_t c = 0; c < 3; ++c) {
+    qbar[c] /= std::max(cnt[c], 1.0);
+    coilbar[c] /= std::max(cnt[c], 1.0);
+    for (const Row& row : rows)
+      w.coil_used[c] = w.coil_used[c] || row.coil[c] != 0;
+  }
+  // Uncentred thermal regressors at T_s; their means (at τ = 0) centre them.
+  for (const Row& row : rows)
+    for (int c = 0; c < 3; ++c) {
+      const auto uc = static_cast<std::size_t>(c);
+      if (!std::isfinite(row.r[uc])) continue;
+      double xo, xg, xc;
+      regressors(w.ax, row, c, ser.temp[row.k], xo, xg, xc);
+      co[uc] += xo, cg[uc] += xg, cc[uc] += xc;
+    }
+  for (std::size_t c = 0; c < 3; ++c)
+    co[c] /= std::max(cnt[c], 1.0), cg[c] /= std::max(cnt[c], 1.0), cc[c] /= std::max(cnt[c], 1.0);
+}
+
+// Active parameters, and the priors Λ (systematic): ΔGAIN, coil slope, τ, clock, the symmetric part of G.
+void active_and_priors(SensorWork& w) {
+  std::array<bool, kK>& active = w.active;
+  active.fill(true);
+  for (int c = 0; c < 3; ++c) {
+    const auto uc = static_cast<std::size_t>(c);
+    if (w.cnt[uc] == 0) active[kB + c] = active[kO + c] = active[kG + c] = false;
+    if (!w.coil_used[uc]) active[kC + c] = false;
+  }
+  w.lambda = Eigen::MatrixXd::Zero(kK, kK);
+  Eigen::MatrixXd& lambda = w.lambda;
+  for (int c = 0; c < 3; ++c) {
+    const auto i = static_cast<std::size_t>(3 * w.s + c);
+    lambda(kG + c, kG + c) = 1 / std::pow(w.lab.gain_drift_per_c[i], 2);
+    lambda(kC + c, kC + c) = 1 / std::pow(w.lab.coil_constant_per_c[i], 2);
+  }
+  lambda(kTau, kTau) = 1 / std::pow(w.o.tau_prior_s, 2);
+  lambda(kClock, kClock) = 1 / std::pow(w.o.clock_prior_s, 2);
+  for (int j = 0; j < 3; ++j)
+    for (int k = j; k < 3; ++k) {
+      Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
+      if (j == k) {
+        a(kM + 3 * j + k) = 1;
+      } else {
+        a(kM + 3 * j + k) = 0.5;
+        a(kM + 3 * k + j) = 0.5;
+      }
+      lambda += a * a.transpose() / std::pow(w.o.scale_skew_prior, 2);
+    }
+}
+
+// Gravity: mean down in the station frame by M0, its σ, and its pseudo-observations added to Λ.
+void gravity_constraint(SensorWork& w) {
+  const LabUncertainty& lab_ = w.lab;
+  Eigen::Vector3d d0 = Eigen::Vector3d::Zero();
+  double tacc = 0, ng = 0;
+  std::vector<std::pair<std::int64_t, Eigen::Vector3d>> gdays;
+  for (const Row& row : w.rows) {
+    if (!row.gravity) continue;
+    const JointFitMinute& m = w.mins[row.k];
+    const Eigen::Vector3d d = m.box_to_station * m.down_box.normalized();
+    d0 += d;
+    tacc += m.tmp1;
+    ng += 1;
+    if (gdays.empty() || gdays.back().first != row.day) gdays.emplace_back(row.day, Eigen::Vector3d::Zero());
+    gdays.back().second += d;
+  }
+  w.agrav = Eigen::MatrixXd::Zero(3, kK);
+  double& sigma_g = w.sigma_g;
+  if (ng > 0) {
+    d0.normalize();
+    tacc /= ng;
+    const double align = lab_.gravity_alignment_deg / kDeg;
+    const double drift =
+        lab_.accelerometer_zero_drift_g_per_c * std::abs(tacc - lab_.accelerometer_reference_c);
+    double scatter = 0;
+    if (gdays.size() > 1) {
+      for (const auto& [day, v] : gdays)
+        scatter += (v.normalized() - d0).squaredNorm();
+      scatter /= static_cast<double>(gdays.size() * (gdays.size() - 1));
+    }
+    sigma_g = std::sqrt(align * align + drift * drift + scatter);
+    const Eigen::Matrix<double, 3, 9> a = -cross_matrix(d0) * w.lmap;
+    w.agrav.block(0, kM, 3, 9) = a;
+    w.ygrav = (Eigen::Matrix3d::Identity() - d0 * d0.transpose()) * (Eigen::Vector3d::UnitZ() - d0);
+    w.lambda += w.agrav.transpose() * w.agrav / (sigma_g * sigma_g);
+    w.out.used_gravity = true;
+  }
+  w.out.gravity_sigma_deg = sigma_g * kDeg;
+}
+
+// One axis of one row at θ: its residual (into resid), and with weights its share of H, gradient, day score.
+void evaluate_axis(SensorWork& w, const Row& row, int c, double tk, double temp, bool accumulate) {
+  const Eigen::VectorXd& theta = w.theta;
+  const std::array<bool, kK>& active = w.active;
+  const auto uc = static_cast<std::size_t>(c);
+  if (!std::isfinite(row.r[uc])) return;
+  std::array<int, 16> idx{};
+  std::array<double, 16> x{};
+  const JointFitAxisModel& a = w.ax[c];
+  double xo, xg, xc;
+  regressors(w.ax, row, c, tk, xo, xg, xc);
+  xo -= w.co[uc], xg -= w.cg[uc], xc -= w.cc[uc];
+  const double gw = a.gain * row.w[uc];
+  const double lab_sens = (a.offset_nt * a.offset_drift_per_c - a.gain * a.gain_drift_per_c * row.p[uc] +
+                           a.coil_constant_per_c * row.coil[uc]) /
+                          gw;
+  const Eigen::Vector3d vc = row.v.row(c).transpose();
+  double f = theta(kB + c) + theta(kO + c) * xo + theta(kG + c) * xg + theta(kC + c) * xc +
+             lab_sens * (tk - temp) - theta(kClock) * vc.dot(row.bdot);
+  int n = 0;
+  idx[static_cast<std::size_t>(n)] = kB + c, x[static_cast<std::size_t>(n++)] = 1;
+  if (active[kO + c]) idx[static_cast<std::size_t>(n)] = kO + c, x[static_cast<std::size_t>(n++)] = xo;
+  idx[static_cast<std::size_t>(n)] = kG + c, x[static_cast<std::size_t>(n++)] = xg;
+  if (active[kC + c]) idx[static_cast<std::size_t>(n)] = kC + c, x[static_cast<std::size_t>(n++)] = xc;
+  for (int j = 0; j < 3; ++j)
+    for (int k = 0; k < 3; ++k) {
+      const double xv = vc(j) * row.db(k);
+      f += theta(kM + 3 * j + k) * xv;
+      idx[static_cast<std::size_t>(n)] = kM + 3 * j + k, x[static_cast<std::size_t>(n++)] = xv;
+    }
+  idx[static_cast<std::size_t>(n)] = kClock, x[static_cast<std::size_t>(n++)] = -vc.dot(row.bdot);
+  const double e = row.r[uc] - f;
+  w.resid[uc].push_back(e);
+  if (!accumulate) return;
+  const double dts = (w.tsp[row.k] - w.tsm[row.k]) / (2 * w.hstep);
+  const double sens = theta(kO + c) * a.offset_nt / gw - theta(kG + c) * row.p[uc] / row.w[uc] +
+                      theta(kC + c) * row.coil[uc] / gw + lab_sens;
+  idx[static_cast<std::size_t>(n)] = kTau, x[static_cast<std::size_t>(n++)] = dts * sens;
+  const double sc = w.scale[uc];
+  const double wt = huber(e / sc, w.o.huber_k) / (sc * sc * w.inflation[uc]);
+  Eigen::VectorXd& g = w.scores.back().second;
+  Eigen::MatrixXd& hd = w.day_h.back();
+  for (int p = 0; p < n; ++p) {
+    const auto up = static_cast<std::size_t>(p);
+    const double wx = wt * x[up];
+    w.grad(idx[up]) += wx * e;
+    g(idx[up]) += wx * e;
+    for (int q = p; q < n; ++q)
+      hd(idx[up], idx[static_cast<std::size_t>(q)]) += wx * x[static_cast<std::size_t>(q)];
+  }
+}
+
+// One pass at θ: residuals (into resid), and with weights (scale known) H, gradient, day scores.
+void evaluate(SensorWork& w, bool accumulate) {
+  const Series& ser = w.ser;
+  lag_series(ser.temp, ser.t, w.theta(kTau), ser.slope, w.ts);
+  if (accumulate) {
+    lag_series(ser.temp, ser.t, w.theta(kTau) + w.hstep, ser.slope, w.tsp);
+    lag_series(ser.temp, ser.t, w.theta(kTau) - w.hstep, ser.slope, w.tsm);
+    w.h.setZero();
+    w.grad.setZero();
+    w.scores.clear();
+    w.day_h.clear();
+  }
+  for (auto& v : w.resid)
+    v.clear();
+  for (const Row& row : w.rows) {
+    if (accumulate && (w.scores.empty() || w.scores.back().first != row.day)) {
+      w.scores.emplace_back(row.day, Eigen::VectorXd::Zero(kK));
+      w.day_h.push_back(Eigen::MatrixXd::Zero(kK, kK));
+    }
+    const double tk = w.ts[row.k], temp = ser.temp[row.k];
+    for (int c = 0; c < 3; ++c)
+      evaluate_axis(w, row, c, tk, temp, accumulate);
+  }
+  if (accumulate) {
+    // Symmetric (the accumulation fills, for each pair, the entry in the order of the row's list).
+    for (Eigen::MatrixXd& hd : w.day_h) {
+      for (int p = 0; p < kK; ++p)
+        for (int q = p + 1; q < kK; ++q) {
+          const double v = hd(p, q) + hd(q, p);
+          hd(p, q) = hd(q, p) = v;
+        }
+      w.h += hd;
+    }
+  }
+}
+
+// Robust span at τ = 0: below min_span_c, ΔOFFSET and τ are left at the lab's (redone at the end).
+void initial_span(SensorWork& w) {
+  lag_series(w.ser.temp, w.ser.t, 0, w.ser.slope, w.ts);
+  std::vector<double> tv;
+  for (const Row& row : w.rows)
+    tv.push_back(w.ts[row.k]);
+  const double span = percentile(tv, 0.98) - percentile(tv, 0.02);
+  if (span < w.o.min_span_c) {
+    w.span_ok = false;
+    for (int c = 0; c < 3; ++c)
+      w.active[kO + c] = false;
+    w.active[kTau] = false;
+  }
+}
+
+// Pins the inactive parameters: zero rows and columns of hfull (diagonal 1), and of rhs and lam when given.
+void pin_inactive(SensorWork& w, Eigen::VectorXd* rhs, Eigen::MatrixXd* lam) {
+  for (int k = 0; k < kK; ++k)
+    if (!w.active[static_cast<std::size_t>(k)]) {
+      w.hfull.row(k).setZero();
+      w.hfull.col(k).setZero();
+      w.hfull(k, k) = 1;
+      if (rhs) (*rhs)(k) = 0;
+      if (lam) {
+        lam->row(k).setZero();
+        lam->col(k).setZero();
+      }
+    }
+}
+
+// One Gauss–Newton step with new scales; true when converged (it ≥ 3, small step and scale change).
+bool gauss_newton_step(SensorWork& w, int it) {
+  Eigen::VectorXd& theta = w.theta;
+  const Eigen::MatrixXd& agrav = w.agrav;
+  const double sigma_g = w.sigma_g;
+  std::array<double, 3>& scale = w.scale;
+  evaluate(w, true);
+  w.hfull = w.h + w.lambda;
+  Eigen::VectorXd rhs = w.grad - w.lambda * theta;
+  if (w.out.used_gravity)
+    rhs += agrav.transpose() * (w.ygrav - agrav * theta) / (sigma_g * sigma_g) +
+           agrav.transpose() * agrav * theta / (sigma_g * sigma_g);
+  pin_inactive(w, &rhs, nullptr);
+  // Jacobi-scaled solve.
+  const Eigen::MatrixXd& hfull = w.hfull;
+  const Eigen::VectorXd d = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  const Eigen::MatrixXd hs = d.asDiagonal() * hfull * d.asDiagonal();
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(hs);
+  Eigen::VectorXd step = d.asDiagonal() * ldlt.solve(d.asDiagonal() * rhs);
+  step(kTau) = std::clamp(step(kTau), -1800.0, 1800.0);
+  theta += step;
+  // New scales from the new residuals.
+  evaluate(w, false);
+  double scale_change = 0;
+  for (std::size_t c = 0; c < 3; ++c) {
+    if (w.resid[c].empty()) continue;
+    const double ns = std::max(mad_scale(w.resid[c]), 1e-6);
+    scale_change = std::max(scale_change, std::abs(ns / scale[c] - 1));
+    scale[c] = ns;
+  }
+  const Eigen::VectorXd sd = (d.asDiagonal() * ldlt.solve(Eigen::MatrixXd::Identity(kK, kK)) * d.asDiagonal())
+                                 .diagonal()
+                                 .cwiseMax(0)
+                                 .cwiseSqrt();
+  double rel = 0;
+  for (int k = 0; k < kK; ++k)
+    if (w.active[static_cast<std::size_t>(k)] && sd(k) > 0) rel = std::max(rel, std::abs(step(k)) / sd(k));
+  return it >= 3 && rel < 1e-3 && scale_change < 1e-3;
+}
+
+// Long-run variance of the standardised, Huber-limited residuals of each axis (Bartlett, 6 h) into inflation.
+void long_run_inflation(SensorWork& w) {
+  for (std::size_t c = 0; c < 3; ++c) {
+    const std::vector<double>& e = w.resid[c];
+    if (e.size() < 10) continue;
+    std::vector<double> z(e.size());
+    for (std::size_t j = 0; j < e.size(); ++j)
+      z[j] = std::clamp(e[j] / w.scale[c], -w.o.huber_k, w.o.huber_k);
+    double mz = 0;
+    for (double v : z)
+      mz += v;
+    mz /= static_cast<double>(z.size());
+    for (double& v : z)
+      v -= mz;
+    double c0 = 0;
+    for (double v : z)
+      c0 += v * v;
+    const std::size_t lags = std::min<std::size_t>(w.o.long_run_lags, z.size() / 4);
+    double sum = 0;
+    for (std::size_t l = 1; l <= lags; ++l) {
+      double cl = 0;
+      for (std::size_t j = l; j < z.size(); ++j)
+        cl += z[j] * z[j - l];
+      sum += (1 - static_cast<double>(l) / static_cast<double>(lags + 1)) * cl / c0;
+    }
+    w.inflation[c] = std::max(1.0, 1 + 2 * sum);
+  }
+}
+
+// Gauss–Newton IRLS: initial scales, a pass to convergence, the long-run inflation, a second pass.
+void gauss_newton(SensorWork& w) {
+  w.theta = Eigen::VectorXd::Zero(kK);
+  w.h.resize(kK, kK);
+  w.grad.resize(kK);
+  initial_span(w);
+  // Diagonal of h in the accumulation (evaluate) counts each entry once; off-diagonals are symmetrised.
+  int it = 0;
+  bool converged = false;
+  evaluate(w, false);
+  for (std::size_t c = 0; c < 3; ++c) {
+    w.scale[c] = w.resid[c].empty() ? 1 : std::max(mad_scale(w.resid[c]), 1e-6);
+  }
+  w.hfull.resize(kK, kK);
+  int total_it = 0;
+  for (int pass = 0; pass < 2; ++pass) {
+    converged = false;
+    for (it = 1; it <= w.o.max_iterations; ++it) {
+      ++total_it;
+      if (gauss_newton_step(w, it)) {
+        converged = true;
+        break;
+      }
+    }
+    if (pass == 1) break;
+    long_run_inflation(w);
+  }
+  it = total_it;
+  w.out.iterations = it;
+  w.out.converged = converged;
+}
+
+// The statistical meat: the delete-one-day jackknife in its one-step form (CR3), such that H⁻¹·meat·H⁻¹ = Σ
+// u_d u_dᵀ.
+Eigen::MatrixXd jackknife_meat(const SensorWork& w) {
+  const std::array<bool, kK>& active = w.active;
+  Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(kK, kK);
+  for (std::size_t d = 0; d < w.scores.size(); ++d) {
+    Eigen::MatrixXd hd = w.hfull - w.day_h[d];
+    for (int k = 0; k < kK; ++k)
+      if (!active[static_cast<std::size_t>(k)]) {
+        hd.row(k).setZero();
+        hd.col(k).setZero();
+        hd(k, k) = 1;
+      }
+    Eigen::VectorXd g = w.scores[d].second;
+    for (int k = 0; k < kK; ++k)
+      if (!active[static_cast<std::size_t>(k)]) g(k) = 0;
+    const Eigen::VectorXd dh = hd.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+    const Eigen::VectorXd ud =
+        dh.asDiagonal() * (dh.asDiagonal() * hd * dh.asDiagonal()).ldlt().solve(dh.asDiagonal() * g);
+    const Eigen::VectorXd hg = w.hfull * ud;  // meat such that H⁻¹·meat·H⁻¹ = Σ u_d u_dᵀ
+    meat += hg * hg.transpose();
+  }
+  return meat;
+}
+
+// The final pass at θ̂ for H and the day scores; H⁻¹ and the statistical, systematic and total covariances.
+void covariance(SensorWork& w) {
+  evaluate(w, true);
+  w.hfull = w.h + w.lambda;
+  w.lam = w.lambda;
+  pin_inactive(w, nullptr, &w.lam);
+  const Eigen::MatrixXd& hfull = w.hfull;
+  const Eigen::VectorXd dsc = hfull.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  Eigen::MatrixXd hinv =
+      dsc.asDiagonal() *
+      (dsc.asDiagonal() * hfull * dsc.asDiagonal()).ldlt().solve(Eigen::MatrixXd::Identity(kK, kK)) *
+      dsc.asDiagonal();
+  for (int k = 0; k < kK; ++k)
+    if (!w.active[static_cast<std::size_t>(k)]) {
+      hinv.row(k).setZero();
+      hinv.col(k).setZero();
+    }
+  // Statistical covariance: the delete-one-day jackknife in its one-step form (CR3), u_d = (H − H_d)⁻¹·g_d,
+  // V = (G−1)/G·Σ u_d·u_dᵀ: with a handful of days the plain sandwich (CR1) is biased low.
+  const Eigen::MatrixXd meat = jackknife_meat(w);
+  const double ncl = static_cast<double>(w.scores.size());
+  double cr = (ncl - 1) / ncl;
+  if (w.o.t_quantile) cr *= std::pow(t_quantile_975(ncl - 1) / 1.959964, 2);
+  const Eigen::MatrixXd vstat = cr * hinv * meat * hinv;
+  const Eigen::MatrixXd vsys = hinv * w.lam * hinv;
+  const Eigen::MatrixXd v = vstat + vsys;
+  w.out.covariance = v;
+  w.out.covariance_statistical = vstat;
+  w.out.covariance_systematic = vsys;
+  w.fit.scores = w.scores;
+  w.fit.hinv = hinv;
+  w.fit.cr = cr;
+  w.hinv = hinv;
+  w.vstat = vstat;
+  w.vsys = vsys;
+  w.v = v;
+}
+
+// Robust span of T_s at τ̂ (2–98 %).
+void final_span(SensorWork& w) {
+  std::vector<double> tv;
+  for (const Row& row : w.rows)
+    tv.push_back(w.ts[row.k]);
+  w.out.temperature_p02_c = percentile(tv, 0.02);
+  w.out.temperature_p98_c = percentile(tv, 0.98);
+  w.out.temperature_span_c = w.out.temperature_p98_c - w.out.temperature_p02_c;
+}
+
+// Parameter k's estimate `value` with its statistical and systematic σ.
+Uncertain unc(const SensorWork& w, int k, double value) {
+  return make(value, w.vstat(k, k), w.vsys(k, k));
+}
+
+// The linear combination a·θ's estimate `value` with its statistical and systematic σ.
+Uncertain unc_lin(const SensorWork& w, const Eigen::VectorXd& a, double value) {
+  return make(value, a.dot(w.vstat * a), a.dot(w.vsys * a));
+}
+
+// The verdict of axis c on ΔOFFSET and ΔGAIN, in words and numbers.
+void axis_verdict(const SensorWork& w, int c, double sigma_g_data, JointFitAxisResult& a) {
+  const JointFitAxisModel& m = w.ax[c];
+  const auto i = static_cast<std::size_t>(3 * w.s + c);
+  if (!w.span_ok) {
+    a.verdict = fmt::format(
+        "the temperature span ({:.2f} °C, 2–98 %) is below the {:.2f} °C needed: ΔOFFSET of {} stays the "
+        "lab's",
+        w.out.temperature_span_c, w.o.min_span_c, m.name);
+  } else if (a.gain_separable) {
+    a.verdict = fmt::format(
+        "ΔOFFSET and ΔGAIN of {} are told apart (correlation {:.3f}; ΔGAIN from the data ± {:.1e} /°C, "
+        "the lab's ± {:.1e})",
+        m.name, a.offset_gain_correlation, sigma_g_data, w.lab.gain_drift_per_c[i]);
+  } else {
+    a.verdict = fmt::format(
+        "ΔOFFSET and ΔGAIN of {} are {:.3f} correlated over this span: read the value as the axis's total "
+        "thermal coefficient ({:+.3f} ± {:.3f} nT/°C); ΔOFFSET carries the lab's ΔGAIN σ ({:.1e} /°C) × "
+        "|q̄|·GAIN/OFFSET ({:.1f}) as its systematic part",
+        m.name, std::abs(a.offset_gain_correlation), a.thermal_nt_per_c.value, a.thermal_nt_per_c.sigma,
+        w.lab.gain_drift_per_c[i], std::abs(w.qbar[static_cast<std::size_t>(c)] * m.gain / m.offset_nt));
+  }
+}
+
+// Residual RMS (about the mean) of axis c before and after; returns the count of its rows.
+double axis_rms(const SensorWork& w, int c, JointFitAxisResult& a) {
+  const auto uc = static_cast<std::size_t>(c);
+  double s1 = 0, s2 = 0, e1 = 0, e2 = 0, nn = 0;
+  for (const Row& row : w.rows)
+    if (std::isfinite(row.r[uc])) s1 += row.r[uc], s2 += row.r[uc] * row.r[uc], nn += 1;
+  for (double e : w.resid[uc])
+    e1 += e, e2 += e * e;
+  a.rms_before_nt = std::sqrt(std::max(0.0, s2 / nn - (s1 / nn) * (s1 / nn)));
+  a.rms_after_nt = std::sqrt(std::max(0.0, e2 / nn - (e1 / nn) * (e1 / nn)));
+  a.scale_nt = w.scale[uc];
+  return nn;
+}
+
+// Eq. 22 (erratum 5) of axis c on the same minutes (nn of them): output units r·g_lab(T).
+void axis_eq22(const SensorWork& w, int c, double nn, JointFitAxisResult& a) {
+  const auto uc = static_cast<std::size_t>(c);
+  const JointFitAxisModel& m = w.ax[c];
+  std::vector<std::pair<std::int64_t, std::pair<double, double>>> daily;
+  double sum = 0, tsum = 0;
+  for (const Row& row : w.rows) {
+    if (!std::isfinite(row.r[uc])) continue;
+    const double o = row.r[uc] * m.gain * row.w[uc];
+    sum += o, tsum += w.ser.temp[row.k];
+    if (daily.empty() || daily.back().first != row.day) daily.push_back({row.day, {0.0, 0.0}});
+    daily.back().second.first += o;
+    daily.back().second.second += 1;
+  }
+  const double mean_out = sum / nn, tmean = tsum / nn, dist = m.offset_reference_c - tmean;
+  if (std::abs(dist) > 0.5 && m.offset_nt != 0) {
+    const double per = m.offset_drift_per_c + ((m.offset_nt - mean_out) / m.offset_nt - 1) / dist;
+    double var = 0;
+    for (const auto& [day, q] : daily)
+      var += std::pow(q.first / q.second - mean_out, 2);
+    const double g = static_cast<double>(daily.size());
+    var = g > 1 ? var / (g - 1) / g : 0;
+    if (w.o.t_quantile) var *= std::pow(t_quantile_975(g - 1) / 1.959964, 2);
+    const double w_bar = 1 - m.gain_drift_per_c * (tmean - m.gain_reference_c);
+    const double thermal_at_mean =
+        w.theta(kO + c) * m.offset_nt * (tmean - m.offset_reference_c) / (m.gain * w_bar);
+    const double site = w.theta(kB + c) - thermal_at_mean;  // what Eq. 22 takes for drift
+    const double k = 1 / (std::abs(m.offset_nt) * std::abs(dist));
+    a.eq22_per_c = make(per, var * k * k, std::pow(site * m.gain * w_bar * k, 2));
+  }
+}
+
+// Axis c's estimates: bias, ΔOFFSET, ΔGAIN, coil slope, κ, the data-only correlation, verdict, RMS, Eq. 22.
+void axis_result(SensorWork& w, int c, const Eigen::VectorXd& dd, const Eigen::MatrixXd& cdata_s) {
+  const Eigen::VectorXd& theta = w.theta;
+  const auto uc = static_cast<std::size_t>(c);
+  JointFitAxisResult& a = w.out.axes[uc];
+  const JointFitAxisModel& m = w.ax[c];
+  const auto i = static_cast<std::size_t>(3 * w.s + c);
+  a.n = w.resid[uc].size();
+  if (a.n == 0) return;
+  a.mean_projection_nt = w.qbar[uc];
+  a.bias_nt = unc(w, kB + c, theta(kB + c));
+  a.offset_drift_per_c = unc(w, kO + c, m.offset_drift_per_c + theta(kO + c));
+  a.gain_drift_per_c = unc(w, kG + c, m.gain_drift_per_c + theta(kG + c));
+  a.coil_constant_per_c = unc(w, kC + c, m.coil_constant_per_c + theta(kC + c));
+  Eigen::VectorXd lin = Eigen::VectorXd::Zero(kK);
+  lin(kO + c) = m.offset_nt / m.gain;
+  lin(kG + c) = -w.qbar[uc];
+  lin(kC + c) = w.coilbar[uc] / m.gain;
+  a.thermal_nt_per_c = unc_lin(w, lin, lin.dot(theta));
+  const double so = cdata_s(kO + c, kO + c), sg = cdata_s(kG + c, kG + c);
+  a.offset_gain_correlation = w.active[static_cast<std::size_t>(kO + c)] && so > 0 && sg > 0
+                                  ? cdata_s(kO + c, kG + c) / std::sqrt(so * sg)
+                                  : 0;
+  const double sigma_g_data = sg > 0 ? std::sqrt(sg) * dd(kG + c) : kInf;
+  a.gain_separable = std::abs(a.offset_gain_correlation) < w.o.separability_correlation &&
+                     sigma_g_data < w.lab.gain_drift_per_c[i];
+  axis_verdict(w, c, sigma_g_data, a);
+  const double nn = axis_rms(w, c, a);
+  axis_eq22(w, c, nn, a);
+}
+
+// The per-axis results, with the data-only correlation of δO and δG (H without the ΔGAIN prior).
+void axis_results(SensorWork& w) {
+  Eigen::MatrixXd hdata = w.hfull;
+  for (int c = 0; c < 3; ++c)
+    if (w.active[static_cast<std::size_t>(kG + c)]) hdata(kG + c, kG + c) -= w.lambda(kG + c, kG + c);
+  const Eigen::VectorXd dd = hdata.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+  const Eigen::MatrixXd hdata_s = dd.asDiagonal() * hdata * dd.asDiagonal();
+  const Eigen::MatrixXd cdata_s = hdata_s.completeOrthogonalDecomposition().pseudoInverse();
+  for (int c = 0; c < 3; ++c)
+    axis_result(w, c, dd, cdata_s);
+}
+
+// Rotation and scale: F, its polar factors, E with its σ, the angles ω with their covariance; τ and clock.
+void rotation_results(SensorWork& w) {
+  JointFitSensorResult& out = w.out;
+  const Eigen::VectorXd& theta = w.theta;
+  Eigen::Matrix3d gm;
+  for (int j = 0; j < 3; ++j)
+    for (int k = 0; k < 3; ++k)
+      gm(j, k) = theta(kM + 3 * j + k);
+  out.response = (Eigen::Matrix3d::Identity() + gm).inverse() * out.configured;
+  polar_decomposition(out.response, out.rotation, out.symmetric);
+  out.scale_skew = 0.5 * (gm + gm.transpose());
+  for (int j = 0; j < 3; ++j)
+    for (int k = 0; k < 3; ++k) {
+      Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
+      a(kM + 3 * j + k) += 0.5;
+      a(kM + 3 * k + j) += 0.5;
+      out.scale_skew_sigma(j, k) = std::sqrt(std::max(0.0, a.dot(w.v * a)));
+    }
+  const Eigen::Vector3d omega = rotation_log(out.rotation * out.configured.transpose());
+  Eigen::MatrixXd lfull = Eigen::MatrixXd::Zero(3, kK);
+  lfull.block(0, kM, 3, 9) = w.lmap;
+  const Eigen::Matrix3d cst = lfull * w.vstat * lfull.transpose(), csy = lfull * w.vsys * lfull.transpose();
+  out.angle_covariance_rad2 = cst + csy;
+  for (int k = 0; k < 3; ++k)
+    out.angle_deg[static_cast<std::size_t>(k)] =
+        make(omega(k) * kDeg, cst(k, k) * kDeg * kDeg, csy(k, k) * kDeg * kDeg);
+  out.rotation_difference_deg = omega.norm() * kDeg;
+  out.tau_s = w.active[kTau] ? unc(w, kTau, theta(kTau)) : make(0, 0, w.o.tau_prior_s * w.o.tau_prior_s);
+  out.clock_s = unc(w, kClock, theta(kClock));
+}
+
+// Scalar check: |U⁻¹·p| − F, before and after the thermal terms.
+void scalar_check(SensorWork& w) {
+  const Eigen::VectorXd& theta = w.theta;
+  const std::vector<double>& ts = w.ts;
+  const JointFitAxisModel* ax = w.ax;
+  const Eigen::Matrix3d uinv = w.u.inverse();
+  double n = 0, sb = 0, sbb = 0, sa = 0, saa = 0, st = 0, stt = 0, stb = 0, sta = 0;
+  for (const Row& row : w.rows) {
+    const JointFitMinute& m = w.mins[row.k];
+    Eigen::Vector3d p(row.p[0], row.p[1], row.p[2]);
+    if (!p.allFinite()) continue;
+    const double f = std::isfinite(m.reference_f) ? m.reference_f : m.reference.norm();
+    Eigen::Vector3d pc = p;
+    for (int c = 0; c < 3; ++c) {
+      const JointFitAxisModel& am = ax[c];
+      const auto uc = static_cast<std::size_t>(c);
+      double xo, xg, xc;
+      regressors(ax, row, c, ts[row.k], xo, xg, xc);
+      const double gw = am.gain * row.w[uc];
+      const double lab_sens =
+          (am.offset_nt * am.offset_drift_per_c - am.gain * am.gain_drift_per_c * row.p[uc] +
+           am.coil_constant_per_c * row.coil[uc]) /
+          gw;
+      pc(c) -= theta(kO + c) * (xo - w.co[uc]) + theta(kG + c) * (xg - w.cg[uc]) +
+               theta(kC + c) * (xc - w.cc[uc]) + lab_sens * (ts[row.k] - w.ser.temp[row.k]);
+    }
+    const double before = (uinv * p).norm() - f, after = (uinv * pc).norm() - f;
+    const double tt = ts[row.k] - w.tbar;
+    n += 1, sb += before, sbb += before * before, sa += after, saa += after * after;
+    st += tt, stt += tt * tt, stb += tt * before, sta += tt * after;
+  }
+  ScalarCheck& sc = w.out.scalar;
+  if (n > 2) {
+    sc.valid = true;
+    sc.n = static_cast<std::size_t>(n);
+    sc.mean_before_nt = sb / n;
+    sc.rms_before_nt = std::sqrt(std::max(0.0, sbb / n - sc.mean_before_nt * sc.mean_before_nt));
+    sc.mean_after_nt = sa / n;
+    sc.rms_after_nt = std::sqrt(std::max(0.0, saa / n - sc.mean_after_nt * sc.mean_after_nt));
+    const double vt = stt - st * st / n;
+    if (vt > 0) {
+      sc.slope_before_nt_per_c = (stb - st * sb / n) / vt;
+      sc.slope_after_nt_per_c = (sta - st * sa / n) / vt;
+    }
+  }
+}
+
+// Notes: strongly correlated pairs (total covariance), then the verdicts of the non-separable axes.
+void correlation_notes(SensorWork& w) {
+  JointFitSensorResult& out = w.out;
+  const Eigen::MatrixXd& v = w.v;
+  const std::array<bool, kK>& active = w.active;
+  for (int p = 0; p < kK; ++p)
+    for (int q = p + 1; q < kK; ++q) {
+      if (!active[static_cast<std::size_t>(p)] || !active[static_cast<std::size_t>(q)] || p < kO) continue;
+      const double rho = v(p, q) / std::sqrt(v(p, p) * v(q, q));
+      if (std::abs(rho) > w.o.separability_correlation && !(p >= kO && p < kO + 3 && q == p + 3))
+        out.notes.push_back(
+            fmt::format("{} and {} are {:.3f} correlated over this span: only their combination "
+                        "is determined",
+                        out.parameter_names[static_cast<std::size_t>(p)],
+                        out.parameter_names[static_cast<std::size_t>(q)], rho));
+    }
+  for (const JointFitAxisResult& a : out.axes)
+    if (!a.gain_separable && !a.verdict.empty()) out.notes.push_back(a.verdict);
+}
+
+// One sensor's whole fit, step by step; out.valid only when every step ran (else out.reason says why).
+void fit_sensor(SensorWork& w, std::size_t gravity_spikes) {
+  JointFitSensorResult& out = w.out;
+  out.gravity_spikes = gravity_spikes;
+  for (int k = 0; k < kK; ++k)
+    out.parameter_names.push_back(param_name(k, w.s));
+  for (int c = 0; c < 3; ++c)
+    out.axes[static_cast<std::size_t>(c)].axis = w.ax[c].name;
+  temperature_series(w);
+  if (!collect_rows(w)) return;
+  if (!centre_rows(w)) return;
+  centring_means(w);
+  active_and_priors(w);
+  gravity_constraint(w);
+  gauss_newton(w);
+  covariance(w);
+  final_span(w);
+  axis_results(w);
+  rotation_results(w);
+  scalar_check(w);
+  correlation_notes(w);
+  out.valid = true;
+}
+
+// The clock, combined over the sensors (GLS with their cross-covariance from the shared days).
+void combine_clock(const std::array<SensorFit, 2>& fits, JointFitResult& res) {
   std::vector<int> ok;
   for (int s = 0; s < 2; ++s)
     if (fits[static_cast<std::size_t>(s)].out.valid) ok.push_back(s);
@@ -955,7 +1143,8 @@ JointFitResult JointFit::result() const {
         if (day == dayb) cross += a.hinv.row(kClock).dot(ga) * b.hinv.row(kClock).dot(gb);
     cross *= std::sqrt(a.cr * b.cr);
     Eigen::Matrix2d vs, vy;
-    vs << a.out.covariance_statistical(kClock, kClock), cross, cross, b.out.covariance_statistical(kClock, kClock);
+    vs << a.out.covariance_statistical(kClock, kClock), cross, cross,
+        b.out.covariance_statistical(kClock, kClock);
     vy << a.out.covariance_systematic(kClock, kClock), 0, 0, b.out.covariance_systematic(kClock, kClock);
     const Eigen::Matrix2d vt = vs + vy;
     const Eigen::Vector2d one(1, 1);
@@ -963,6 +1152,29 @@ JointFitResult JointFit::result() const {
     const Eigen::Vector2d vals(a.out.clock_s.value, b.out.clock_s.value);
     res.clock_s = make(wts.dot(vals), wts.dot(vs * wts), wts.dot(vy * wts));
   }
+}
+
+}  // namespace
+
+JointFitResult JointFit::result() const {
+  JointFitResult res;
+  const std::size_t n_all = minutes_.size() - head_;
+  const JointFitMinute* mins = minutes_.data() + head_;
+  res.minutes = n_all;
+  std::vector<bool> gated(n_all, false);
+  std::vector<Eigen::Vector3d> bdot(n_all, Eigen::Vector3d::Zero());
+  gate_minutes(mins, n_all, o_.disturbed_rate_nt_per_min, gated, bdot, res.disturbed_minutes);
+  std::vector<bool> gravity_ok(n_all, false);
+  std::size_t gravity_spikes = 0;
+  screen_gravity(mins, n_all, gravity_ok, gravity_spikes);
+  const Eigen::Matrix<double, 3, 9> lmap = omega_map();
+  std::array<SensorFit, 2> fits;
+  for (int s = 0; s < 2; ++s) {
+    SensorWork w(s, mins, n_all, model_, lab_, o_, lmap, gated, gravity_ok, bdot,
+                 fits[static_cast<std::size_t>(s)]);
+    fit_sensor(w, gravity_spikes);
+  }
+  combine_clock(fits, res);
   res.sensor[0] = std::move(fits[0].out);
   res.sensor[1] = std::move(fits[1].out);
   return res;
