@@ -19,8 +19,8 @@
 #include <optional>
 #include <utility>
 
-#include "fusion/state_archive.hpp"
 #include "core/time.hpp"
+#include "fusion/state_archive.hpp"
 
 namespace moura {
 

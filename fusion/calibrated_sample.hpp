@@ -8,8 +8,8 @@
 #include <string>
 #include <string_view>
 
-#include "fusion/instrument_config.hpp"
 #include "core/time.hpp"
+#include "fusion/instrument_config.hpp"
 
 namespace moura {
 

@@ -15,8 +15,8 @@
 #include <string>
 #include <vector>
 
-#include "fusion/state_archive.hpp"
 #include "core/time.hpp"
+#include "fusion/state_archive.hpp"
 
 namespace moura {
 

@@ -1,5 +1,5 @@
-// The MOURA instrument's parameters (paper Sections 2–3, docs/architecture.md §4), the simulator's settings and
-// the comparison's, as plain value types: the science configuration, all that fusion/ takes. One loader
+// The MOURA instrument's parameters (paper Sections 2–3, docs/architecture.md §4), the simulator's settings
+// and the comparison's, as plain value types: the science configuration, all that fusion/ takes. One loader
 // (service/config.hpp) fills them from TOML and validates them; fusion/ only reads them. The station's
 // settings (DDS, store, reference, input, report) are the service's: service/station_config.hpp.
 // Axis order everywhere: X1 Y1 Z1 X2 Y2 Z2 (index = 3 * sensor + component).

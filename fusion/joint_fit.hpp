@@ -82,8 +82,9 @@ struct JointFitAxisModel {
 };
 
 struct JointFitModel {
-  std::array<JointFitAxisModel, 6> axis{};     // X1 Y1 Z1 X2 Y2 Z2
-  std::array<Eigen::Matrix3d, 2> axes{Eigen::Matrix3d::Identity(), Eigen::Matrix3d::Identity()};  // U_s, row = u
+  std::array<JointFitAxisModel, 6> axis{};  // X1 Y1 Z1 X2 Y2 Z2
+  std::array<Eigen::Matrix3d, 2> axes{Eigen::Matrix3d::Identity(),
+                                      Eigen::Matrix3d::Identity()};  // U_s, row = u
 };
 
 // The 1σ uncertainties of the lab values (new configuration keys in phase 2).
@@ -98,9 +99,9 @@ struct LabUncertainty {
 
 struct JointFitOptions {
   double window_days = 14;
-  std::size_t min_days = 3;           // daily clusters needed for a standard error
-  std::size_t min_minutes = 1440;     // per sensor
-  double min_span_c = 2;              // robust (2–98 %) span of T_s for ΔOFFSET
+  std::size_t min_days = 3;        // daily clusters needed for a standard error
+  std::size_t min_minutes = 1440;  // per sensor
+  double min_span_c = 2;           // robust (2–98 %) span of T_s for ΔOFFSET
   double huber_k = 1.345;
   int max_iterations = 60;
   double disturbed_rate_nt_per_min = 5;  // an hour with a faster reference minute is left out
@@ -120,9 +121,9 @@ struct JointFitMinute {
   double tmp1 = 0, tmp2 = 0;           // TMP readings (°C)
   Eigen::Vector3d down_box{0, 0, 0};   // gravity direction in the box (any length; NaN/0: none)
   Eigen::Matrix3d box_to_station = Eigen::Matrix3d::Identity();  // configured M0
-  Eigen::Vector3d reference{0, 0, 0};  // X Y Z (nT)
-  double reference_f = 0;              // F (nT); NaN: |X Y Z| is used
-  bool disturbed = false;              // the caller's gate (open storm event, disturbed hour)
+  Eigen::Vector3d reference{0, 0, 0};                            // X Y Z (nT)
+  double reference_f = 0;                                        // F (nT); NaN: |X Y Z| is used
+  bool disturbed = false;  // the caller's gate (open storm event, disturbed hour)
 };
 
 // An estimate with its 1σ: total = √(statistical² + systematic²).
@@ -132,17 +133,17 @@ struct Uncertain {
 
 struct JointFitAxisResult {
   std::string axis;
-  Uncertain bias_nt;             // r at T̄ and the mean field (site difference + thermal at T̄)
-  Uncertain offset_drift_per_c;  // the adopted ΔOFFSET (lab + δO)
-  Uncertain gain_drift_per_c;    // ΔGAIN (lab + δG): the lab's unless the data separate it
-  Uncertain thermal_nt_per_c;    // κ = OFFSET·δO/GAIN − δG·q̄ (+ coil): what the data see
-  Uncertain coil_constant_per_c;  // lab + δC (only when the coil was engaged)
+  Uncertain bias_nt;                   // r at T̄ and the mean field (site difference + thermal at T̄)
+  Uncertain offset_drift_per_c;        // the adopted ΔOFFSET (lab + δO)
+  Uncertain gain_drift_per_c;          // ΔGAIN (lab + δG): the lab's unless the data separate it
+  Uncertain thermal_nt_per_c;          // κ = OFFSET·δO/GAIN − δG·q̄ (+ coil): what the data see
+  Uncertain coil_constant_per_c;       // lab + δC (only when the coil was engaged)
   double offset_gain_correlation = 0;  // of δO and δG from the data alone
   bool gain_separable = false;
   std::string verdict;
   Uncertain eq22_per_c;  // Eq. 22 on the same minutes; systematic: the site difference it takes for drift
-  double mean_projection_nt = 0;  // q̄
-  double scale_nt = 0;            // 1.4826·MAD of the final residuals
+  double mean_projection_nt = 0;               // q̄
+  double scale_nt = 0;                         // 1.4826·MAD of the final residuals
   double rms_before_nt = 0, rms_after_nt = 0;  // about the mean
   std::size_t n = 0;
 };
@@ -164,9 +165,9 @@ struct JointFitSensorResult {
   Eigen::Matrix3d symmetric = Eigen::Matrix3d::Identity();   // S (box frame), F = R·S
   Eigen::Matrix3d scale_skew = Eigen::Matrix3d::Zero();      // E = sym(G), station frame
   Eigen::Matrix3d scale_skew_sigma = Eigen::Matrix3d::Zero();
-  std::array<Uncertain, 3> angle_deg{};       // ω about north, east, down: R·M0ᵀ = exp([ω]×)
+  std::array<Uncertain, 3> angle_deg{};  // ω about north, east, down: R·M0ᵀ = exp([ω]×)
   Eigen::Matrix3d angle_covariance_rad2 = Eigen::Matrix3d::Zero();
-  double rotation_difference_deg = 0;         // |ω|
+  double rotation_difference_deg = 0;  // |ω|
   Uncertain tau_s, clock_s;
   double gravity_sigma_deg = 0;  // the gravity constraint's σ (∞ without an accelerometer)
   bool used_gravity = false;

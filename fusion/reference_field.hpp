@@ -6,8 +6,8 @@
 #include <optional>
 #include <vector>
 
-#include "fusion/instrument_config.hpp"
 #include "core/time.hpp"
+#include "fusion/instrument_config.hpp"
 
 namespace moura {
 

@@ -1,6 +1,6 @@
 // The rotation R from the MOURA box frame to the station frame (north, east, down), estimated from
-// the data (docs/architecture.md §1, aligner): weighted Kabsch/SVD on de-meaned field variations (box, station)
-// plus gravity as a second direction — "down" in the box from the accelerometer against (0, 0, 1) —
+// the data (docs/architecture.md §1, aligner): weighted Kabsch/SVD on de-meaned field variations (box,
+// station) plus gravity as a second direction — "down" in the box from the accelerometer against (0, 0, 1) —
 // because a rotation about B is nearly unobservable from the field alone (variations are mostly
 // along a few directions).
 //

@@ -91,7 +91,8 @@ SimulatedFrame Simulator::next(TimeNs t, const Vector3& field_in,
         lagged_[s] = env[s];
       } else {
         const double a = std::exp(-dt / std::abs(tau));  // exact for an input linear over the step
-        lagged_[s] = a * lagged_[s] + env[s] - a * lag_input_[s] - (env[s] - lag_input_[s]) * (std::abs(tau) / dt) * (1 - a);
+        lagged_[s] = a * lagged_[s] + env[s] - a * lag_input_[s] -
+                     (env[s] - lag_input_[s]) * (std::abs(tau) / dt) * (1 - a);
       }
       lag_input_[s] = env[s];
       const double reading = sim_.thermal_lag_s[s] < 0 ? lagged_[s] : env[s];
@@ -118,7 +119,8 @@ SimulatedFrame Simulator::next(TimeNs t, const Vector3& field_in,
   for (std::size_t k = 0; k < 3; ++k) {
     f.acc[k] = acc_level_[k] + sim_.accelerometer_noise_g * normal_(rng_);
     if (confounded_)  // the accelerometer's thermal zero drift, at the box's temperature
-      f.acc[k] += sim_.accelerometer_zero_drift_g_per_c[k] * (sensor_temp[0] - sim_.accelerometer_reference_c);
+      f.acc[k] +=
+          sim_.accelerometer_zero_drift_g_per_c[k] * (sensor_temp[0] - sim_.accelerometer_reference_c);
   }
 
   const Eigen::Vector3d box = station_to_box_ * Eigen::Vector3d(field[0], field[1], field[2]);

@@ -1,9 +1,9 @@
-// The instrument model run forwards (docs/architecture.md §4): a field in the station frame and the temperatures
-// become the raw frame the instrument would send, with the noise of Table 2 (0.85 nT/√Hz at 0.5 Hz,
-// single samples: σ = 0.85 · √(rate/2) nT in each m_i), ADC quantisation, the offset coils engaged
-// above the nominal range (Table 2: ±65 µT, extended to ±130 µT), and transmission errors at the
-// configured rates (default Table 13's). The "true" instrument is a config of its own. Seeded:
-// the same config, seed and field give the same frames.
+// The instrument model run forwards (docs/architecture.md §4): a field in the station frame and the
+// temperatures become the raw frame the instrument would send, with the noise of Table 2 (0.85 nT/√Hz at 0.5
+// Hz, single samples: σ = 0.85 · √(rate/2) nT in each m_i), ADC quantisation, the offset coils engaged above
+// the nominal range (Table 2: ±65 µT, extended to ±130 µT), and transmission errors at the configured rates
+// (default Table 13's). The "true" instrument is a config of its own. Seeded: the same config, seed and field
+// give the same frames.
 #pragma once
 
 #include <cstdint>
@@ -65,9 +65,9 @@ class Simulator {
   std::mt19937_64 confounder_rng_;
   Eigen::Matrix3d scale_skew_ = Eigen::Matrix3d::Identity();
   bool have_site_base_ = false;
-  Vector3 site_base_{};                   // the first field: the site factor scales the variation from it
-  std::array<double, 2> lagged_{};        // the lagged temperature of each sensor (sensor or TMP)
-  std::array<double, 2> lag_input_{};     // the lag's previous input
+  Vector3 site_base_{};                // the first field: the site factor scales the variation from it
+  std::array<double, 2> lagged_{};     // the lagged temperature of each sensor (sensor or TMP)
+  std::array<double, 2> lag_input_{};  // the lag's previous input
   TimeNs last_t_ = 0;
   bool have_last_ = false;
   std::int64_t cloud_day_ = INT64_MIN;

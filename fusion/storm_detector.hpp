@@ -30,8 +30,8 @@
 #include <string_view>
 #include <vector>
 
-#include "fusion/state_archive.hpp"
 #include "core/time.hpp"
+#include "fusion/state_archive.hpp"
 
 namespace moura {
 

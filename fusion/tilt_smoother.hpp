@@ -8,9 +8,9 @@
 #include <cmath>
 #include <cstdint>
 
+#include "core/time.hpp"
 #include "fusion/instrument_config.hpp"
 #include "fusion/state_archive.hpp"
-#include "core/time.hpp"
 
 namespace moura {
 

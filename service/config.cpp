@@ -609,11 +609,12 @@ void read_station(Section& root, StationConfig& out) {
   out.reference.observatory = ref.text("observatory", dr.observatory);
   if (out.reference.observatory.empty())
     ref.fail(ref.node("observatory"), "observatory", "must be an IAGA code");
-  out.reference.state = ref.choice("publication_state",
-                                   std::array{im::PublicationState::best_avail, im::PublicationState::definitive,
-                                              im::PublicationState::quasi_def, im::PublicationState::adjusted,
-                                              im::PublicationState::reported, im::PublicationState::adj_or_rep},
-                                   dr.state);
+  out.reference.state =
+      ref.choice("publication_state",
+                 std::array{im::PublicationState::best_avail, im::PublicationState::definitive,
+                            im::PublicationState::quasi_def, im::PublicationState::adjusted,
+                            im::PublicationState::reported, im::PublicationState::adj_or_rep},
+                 dr.state);
   out.reference.orientation = ref.choice("orientation", {"Native", "XYZF", "HDZF"}, dr.orientation);
   out.reference.poll_s = ref.positive("poll_s", dr.poll_s);
   out.reference.chunk_days = static_cast<int>(ref.integer("chunk_days", dr.chunk_days, 1, 366));

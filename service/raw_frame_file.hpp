@@ -1,5 +1,5 @@
-// Raw frame CSV v1 files (docs/architecture.md §3) at the edge: a streaming line reader in constant memory (one
-// 1 MiB buffer however long the file) that hands each line to fusion's pure parser, and a buffered
+// Raw frame CSV v1 files (docs/architecture.md §3) at the edge: a streaming line reader in constant memory
+// (one 1 MiB buffer however long the file) that hands each line to fusion's pure parser, and a buffered
 // writer. The header line is checked; a bad data line is reported with file:line:column and the
 // reading goes on (the frame is dropped and counted), because a real link corrupts lines.
 #pragma once

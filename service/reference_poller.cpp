@@ -11,8 +11,7 @@ namespace moura {
 namespace im = intermagnet;
 
 ReferencePoller::ReferencePoller(std::string store_path, std::string observatory, ReferenceSettings settings,
-                                 const ServiceClock& clock, StoreWriter& writer,
-                                 dds::Publisher& dds)
+                                 const ServiceClock& clock, StoreWriter& writer, dds::Publisher& dds)
     : store_path_(std::move(store_path)),
       observatory_(std::move(observatory)),
       clock_(clock),

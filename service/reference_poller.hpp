@@ -13,8 +13,8 @@
 
 #include "intermagnet/reference_client.hpp"
 #include "service/clock.hpp"
-#include "service/station_config.hpp"
 #include "service/dds/samples.hpp"
+#include "service/station_config.hpp"
 #include "service/store.hpp"
 
 namespace moura {
@@ -24,8 +24,7 @@ class ReferencePoller {
   // Reads the fetch cursors from its own connection to the store at `store_path`; writes through
   // `writer`. `writer`, `dds` and `clock` outlive it.
   ReferencePoller(std::string store_path, std::string observatory, ReferenceSettings settings,
-                  const ServiceClock& clock, StoreWriter& writer,
-                  dds::Publisher& dds);
+                  const ServiceClock& clock, StoreWriter& writer, dds::Publisher& dds);
   ~ReferencePoller();
   ReferencePoller(const ReferencePoller&) = delete;
   ReferencePoller& operator=(const ReferencePoller&) = delete;

@@ -10,8 +10,8 @@
 #include <thread>
 
 #include "service/clock.hpp"
-#include "service/station_config.hpp"
 #include "service/dds/samples.hpp"
+#include "service/station_config.hpp"
 #include "service/store.hpp"
 
 namespace moura {

@@ -244,9 +244,8 @@ struct Service::Impl {
 
   // The units that run threads of their own, on the store writer, DDS and the clock made above.
   void make_units(std::int64_t next_report_day) {
-    reference =
-        std::make_unique<ReferencePoller>(config.station.store.path, observatory, config.station.reference,
-                                          clock, *writer, *dds);
+    reference = std::make_unique<ReferencePoller>(config.station.store.path, observatory,
+                                                  config.station.reference, clock, *writer, *dds);
     report = std::make_unique<ReportScheduler>(config.station.store.path, station, observatory,
                                                next_report_day, clock, *writer, *dds);
   }

@@ -1,5 +1,6 @@
 // `moura filter`: the INTERMAGNET one-second to one-minute filter of fusion/ (MinuteFilter) driven
-// in batch over IAGA-2002 files (docs/architecture.md §2). The very object the live service runs, fed from files.
+// in batch over IAGA-2002 files (docs/architecture.md §2). The very object the live service runs, fed from
+// files.
 #include <algorithm>
 #include <cstdio>
 #include <memory>

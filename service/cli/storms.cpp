@@ -1,5 +1,6 @@
 // `moura storms`: the storm detector of fusion/ (StormDetector) driven in batch over IAGA-2002
-// files, one stream per observatory (docs/architecture.md §2). The very object the live service runs, fed from files.
+// files, one stream per observatory (docs/architecture.md §2). The very object the live service runs, fed
+// from files.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>

@@ -1,7 +1,7 @@
 // The joint fit (fusion/joint_fit.hpp): its pieces (polar decomposition, IRLS with outliers, the
 // separability verdict) and a calibration test of its uncertainties on seeded campaigns of a
-// minute-level forward model of the instrument (docs/architecture.md §4, the model fusion/simulator.cpp runs at
-// frame level: the true ΔOFFSET/ΔGAIN/τ/rotation/scale applied at the projection level, then the
+// minute-level forward model of the instrument (docs/architecture.md §4, the model fusion/simulator.cpp runs
+// at frame level: the true ΔOFFSET/ΔGAIN/τ/rotation/scale applied at the projection level, then the
 // calibrator's inversion with the lab values), across the confounders of issue 16, alone and together,
 // winter and summer, quiet and stormy, with AR(1) site noise that lasts hours.
 #include "fusion/joint_fit.hpp"
@@ -95,7 +95,13 @@ Eigen::Matrix3d sensor_axes(int s) {
 }
 
 enum Confounder : unsigned {
-  kGain = 1, kLag = 2, kClouds = 4, kSite = 8, kScale = 16, kAccDrift = 32, kSpikes = 64
+  kGain = 1,
+  kLag = 2,
+  kClouds = 4,
+  kSite = 8,
+  kScale = 16,
+  kAccDrift = 32,
+  kSpikes = 64
 };
 
 struct Campaign {
@@ -146,7 +152,8 @@ Truth run_campaign(const Campaign& cp, JointFit*& fit_out, std::vector<JointFitM
   for (std::size_t i = 0; i < 6; ++i) {
     truth.offset_drift[i] = kTable5[i].doffset;
     applied[i] = kTable5[i].doffset * (1 + 0.3 * uni(rng));
-    true_dgain[i] = kTable5[i].dgain + ((cp.confounders & kGain) ? lab.gain_drift_per_c[i] * normal(rng) : 0.0);
+    true_dgain[i] =
+        kTable5[i].dgain + ((cp.confounders & kGain) ? lab.gain_drift_per_c[i] * normal(rng) : 0.0);
   }
   // The configured orientation (azimuth 25°, tilt 2°, −1°) and the truth up to 1° off it.
   const Eigen::Matrix3d m0 = (Eigen::AngleAxisd(25 * kDeg, Eigen::Vector3d::UnitZ()) *
@@ -203,8 +210,8 @@ Truth run_campaign(const Campaign& cp, JointFit*& fit_out, std::vector<JointFitM
   if (cp.confounders & kClouds)
     for (int d = 0; d < cp.days; ++d)
       for (int c = 0; c < 3; ++c)
-        clouds.push_back({d * 86400.0 + (9 + 8 * (uni(rng) + 1) / 2) * 3600, (1 + std::abs(uni(rng))) * amp / 3,
-                          1800 + 3600 * std::abs(uni(rng))});
+        clouds.push_back({d * 86400.0 + (9 + 8 * (uni(rng) + 1) / 2) * 3600,
+                          (1 + std::abs(uni(rng))) * amp / 3, 1800 + 3600 * std::abs(uni(rng))});
   std::vector<double> day_offset(static_cast<std::size_t>(cp.days + 2));
   for (double& d : day_offset)
     d = 0.3 * amp * normal(rng);
@@ -213,8 +220,8 @@ Truth run_campaign(const Campaign& cp, JointFit*& fit_out, std::vector<JointFitM
     const double day = ts / 86400;
     const auto d0 = static_cast<std::size_t>(std::max(0.0, std::floor(day)));
     const double f = day - std::floor(day);
-    double t = mean + amp * std::cos(2 * std::numbers::pi * (h - 14) / 24) +
-               day_offset[d0] * (1 - f) + day_offset[d0 + 1] * f;
+    double t = mean + amp * std::cos(2 * std::numbers::pi * (h - 14) / 24) + day_offset[d0] * (1 - f) +
+               day_offset[d0 + 1] * f;
     for (const Cloud& c : clouds)
       if (ts >= c.t0) t -= c.depth * (1 - std::exp(-(ts - c.t0) / 600)) * std::exp(-(ts - c.t0) / c.decay);
     return t;
@@ -274,16 +281,21 @@ Truth run_campaign(const Campaign& cp, JointFit*& fit_out, std::vector<JointFitM
         const double ts = tsensor[s], tr = ttmp[s] + 0.002 * normal(rng);
         const double mm = a.gain * (1 - true_dgain[i] * (ts - a.tg)) * q(static_cast<Eigen::Index>(c)) -
                           a.offset * (1 - a.doffset * (ts - a.toff)) + 0.1 * normal(rng);
-        m.projection[i] = (mm + a.offset * (1 - applied[i] * (tr - a.toff))) / (a.gain * (1 - a.dgain * (tr - a.tg)));
-        if (s == 0) m.tmp1 = tr;
-        else m.tmp2 = tr;
+        m.projection[i] =
+            (mm + a.offset * (1 - applied[i] * (tr - a.toff))) / (a.gain * (1 - a.dgain * (tr - a.tg)));
+        if (s == 0)
+          m.tmp1 = tr;
+        else
+          m.tmp2 = tr;
       }
     }
     if ((cp.confounders & kSpikes) && k % 2000 == 777) m.tmp1 += 25;  // a bad TMP minute
     const double tacc = tsensor[0];
-    m.down_box = m_true.transpose() * Eigen::Vector3d::UnitZ() + acc_drift * (tacc - lab.accelerometer_reference_c) +
+    m.down_box = m_true.transpose() * Eigen::Vector3d::UnitZ() +
+                 acc_drift * (tacc - lab.accelerometer_reference_c) +
                  Eigen::Vector3d(normal(rng), normal(rng), normal(rng)) * 2e-5;
-    if (cp.stormy && t >= storm.onset - 3600 * kNsPerSecond && t < storm.onset + 2 * kNsPerDay) m.disturbed = true;
+    if (cp.stormy && t >= storm.onset - 3600 * kNsPerSecond && t < storm.onset + 2 * kNsPerDay)
+      m.disturbed = true;
     fit_out->push(m);
     if (keep) keep->push_back(m);
   }
@@ -296,7 +308,8 @@ struct Tally {
   void add(double zz) { z.push_back(zz); }
   double within(double k) const {
     if (z.empty()) return 1;
-    return static_cast<double>(std::count_if(z.begin(), z.end(), [&](double v) { return std::abs(v) <= k; })) /
+    return static_cast<double>(
+               std::count_if(z.begin(), z.end(), [&](double v) { return std::abs(v) <= k; })) /
            static_cast<double>(z.size());
   }
   double rms() const {
@@ -309,8 +322,13 @@ struct Tally {
 
 TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
   const std::vector<std::pair<std::string, unsigned>> groups{
-      {"ideal", 0},        {"gain", kGain},   {"lag", kLag},           {"clouds", kClouds},
-      {"site", kSite},     {"scale", kScale}, {"acc drift", kAccDrift},
+      {"ideal", 0},
+      {"gain", kGain},
+      {"lag", kLag},
+      {"clouds", kClouds},
+      {"site", kSite},
+      {"scale", kScale},
+      {"acc drift", kAccDrift},
       {"all", kGain | kLag | kClouds | kSite | kScale | kAccDrift | kSpikes}};
   std::map<std::string, Tally> offset, angle, tau, clock;
   Tally all_offset, all_angle;
@@ -353,15 +371,16 @@ TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
           }
           clock[name].add((r.clock_s.value - truth.clock_s) / r.clock_s.sigma);
         }
-  std::printf("%-10s | ΔOFFSET 2σ 3σ rms z | angles 2σ 3σ rms z max err° | τ 2σ rms z | clock 2σ rms z\n", "group");
+  std::printf("%-10s | ΔOFFSET 2σ 3σ rms z | angles 2σ 3σ rms z max err° | τ 2σ rms z | clock 2σ rms z\n",
+              "group");
   for (const auto& [name, conf] : groups)
-    std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f | %5.3f %5.2f | %5.3f %5.2f\n", name.c_str(),
-                offset[name].within(2), offset[name].within(3), offset[name].rms(), angle[name].within(2),
-                angle[name].within(3), angle[name].rms(), angle[name].max_rot_deg, tau[name].within(2),
-                tau[name].rms(), clock[name].within(2), clock[name].rms());
-  std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f   (%d campaigns)\n", "total", all_offset.within(2),
-              all_offset.within(3), all_offset.rms(), all_angle.within(2), all_angle.within(3), all_angle.rms(),
-              max_rot, campaigns);
+    std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f | %5.3f %5.2f | %5.3f %5.2f\n",
+                name.c_str(), offset[name].within(2), offset[name].within(3), offset[name].rms(),
+                angle[name].within(2), angle[name].within(3), angle[name].rms(), angle[name].max_rot_deg,
+                tau[name].within(2), tau[name].rms(), clock[name].within(2), clock[name].rms());
+  std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f   (%d campaigns)\n", "total",
+              all_offset.within(2), all_offset.within(3), all_offset.rms(), all_angle.within(2),
+              all_angle.within(3), all_angle.rms(), max_rot, campaigns);
   EXPECT_GE(campaigns, 50);
   EXPECT_GE(all_offset.within(2), 0.90);
   EXPECT_GE(all_offset.within(3), 0.99);
@@ -391,23 +410,27 @@ TEST(JointFitDebug, One) {
   delete fit;
   for (std::size_t s = 0; s < 2; ++s) {
     const JointFitSensorResult& sr = r.sensor[s];
-    std::printf("sensor %zu it %d conv %d n %zu days %zu grav σ %.3f° span %.2f\n", s, sr.iterations, sr.converged, sr.n,
-                sr.days, sr.gravity_sigma_deg, sr.temperature_span_c);
+    std::printf("sensor %zu it %d conv %d n %zu days %zu grav σ %.3f° span %.2f\n", s, sr.iterations,
+                sr.converged, sr.n, sr.days, sr.gravity_sigma_deg, sr.temperature_span_c);
     for (int c = 0; c < 3; ++c)
       std::printf("  angle %d: %.4f ± %.4f (stat %.4f sys %.4f) truth %.4f\n", c, sr.angle_deg[c].value,
-                  sr.angle_deg[c].sigma, sr.angle_deg[c].statistical, sr.angle_deg[c].systematic, truth.omega_deg(c));
+                  sr.angle_deg[c].sigma, sr.angle_deg[c].statistical, sr.angle_deg[c].systematic,
+                  truth.omega_deg(c));
     for (int c = 0; c < 3; ++c) {
       const auto& a = sr.axes[c];
-      std::printf("  %s dOFF %.6f ± %.6f (%.6f %.6f) truth %.6f | dG %.6f ± %.6f | κ %.3f ± %.3f | ρ %.4f scale %.3f rms %.2f→%.2f\n",
-                  a.axis.c_str(), a.offset_drift_per_c.value, a.offset_drift_per_c.sigma, a.offset_drift_per_c.statistical,
-                  a.offset_drift_per_c.systematic, truth.offset_drift[3 * s + c], a.gain_drift_per_c.value,
-                  a.gain_drift_per_c.sigma, a.thermal_nt_per_c.value, a.thermal_nt_per_c.sigma, a.offset_gain_correlation,
-                  a.scale_nt, a.rms_before_nt, a.rms_after_nt);
+      std::printf(
+          "  %s dOFF %.6f ± %.6f (%.6f %.6f) truth %.6f | dG %.6f ± %.6f | κ %.3f ± %.3f | ρ %.4f scale %.3f "
+          "rms %.2f→%.2f\n",
+          a.axis.c_str(), a.offset_drift_per_c.value, a.offset_drift_per_c.sigma,
+          a.offset_drift_per_c.statistical, a.offset_drift_per_c.systematic, truth.offset_drift[3 * s + c],
+          a.gain_drift_per_c.value, a.gain_drift_per_c.sigma, a.thermal_nt_per_c.value,
+          a.thermal_nt_per_c.sigma, a.offset_gain_correlation, a.scale_nt, a.rms_before_nt, a.rms_after_nt);
     }
     std::printf("  tau %.1f ± %.1f truth %.1f clock %.2f ± %.2f truth %.2f\n", sr.tau_s.value, sr.tau_s.sigma,
                 truth.tau[s], sr.clock_s.value, sr.clock_s.sigma, truth.clock_s);
     std::printf("  E diag %.5f %.5f %.5f\n", sr.scale_skew(0, 0), sr.scale_skew(1, 1), sr.scale_skew(2, 2));
-    for (const auto& n : sr.notes) std::printf("  note: %s\n", n.c_str());
+    for (const auto& n : sr.notes)
+      std::printf("  note: %s\n", n.c_str());
   }
 }
 }  // namespace

@@ -1,6 +1,6 @@
 // ΔOFFSET re-estimation (Eq. 22 and the regression) on simulated campaigns through the instrument
-// model of docs/architecture.md §4: a week at a field site whose mean temperature (5 °C) is far from the lab's
-// T_OFFSET (18 °C, as in the paper), with a daily swing, per axis X1 … Z2 with Table 5's values.
+// model of docs/architecture.md §4: a week at a field site whose mean temperature (5 °C) is far from the
+// lab's T_OFFSET (18 °C, as in the paper), with a daily swing, per axis X1 … Z2 with Table 5's values.
 #include "fusion/offset_drift.hpp"
 
 #include <gtest/gtest.h>

@@ -59,7 +59,8 @@ TEST(SimulatorConfounders, LagKeepsTheTmpReadingAndMovesTheSensor) {
   for (std::size_t k = 0; k < fa.size(); ++k) {
     EXPECT_NEAR(fa[k].frame.tmp1, fb[k].frame.tmp1, 1e-12);  // the TMP reads the environment
     max_diff = std::max(max_diff, std::abs(fa[k].frame.set[0] - fb[k].frame.set[0]));
-    EXPECT_NEAR(fa[k].frame.set[3], fb[k].frame.set[3], 0.5);  // sensor 2 has no lag (noise differs only by its TMP noise)
+    EXPECT_NEAR(fa[k].frame.set[3], fb[k].frame.set[3],
+                0.5);  // sensor 2 has no lag (noise differs only by its TMP noise)
   }
   EXPECT_GT(max_diff, 5);  // counts: sensor 1's axes follow a lagged temperature
 }
@@ -73,7 +74,8 @@ TEST(SimulatorConfounders, SiteFactorScaleSkewAndAccelerometerDrift) {
   const Vector3 base_field = fa[0].field;
   for (std::size_t k = 0; k < fa.size(); k += 97) {
     const Vector3& f = fa[k].field;
-    const double x = base_field[0] + 1.1 * (f[0] - base_field[0]), y = base_field[1] + 1.1 * (f[1] - base_field[1]);
+    const double x = base_field[0] + 1.1 * (f[0] - base_field[0]),
+                 y = base_field[1] + 1.1 * (f[1] - base_field[1]);
     EXPECT_NEAR(fb[k].field[0], 1.01 * x + 0.002 * y, 1e-9);
     EXPECT_NEAR(fb[k].field[1], 0.002 * x + 0.99 * y, 1e-9);
     EXPECT_NEAR(fb[k].frame.acc[0] - fa[k].frame.acc[0], 1e-3 * (fa[k].frame.tmp1 - 25), 1e-12);

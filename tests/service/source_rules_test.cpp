@@ -230,7 +230,8 @@ std::vector<std::string> layering_violations(const Source& s) {
       const std::size_t slash = inc.path.find('/');
       const std::string target = slash == std::string::npos ? "" : inc.path.substr(0, slash);
       if (std::find(allowed.begin(), allowed.end(), target) == allowed.end())
-        out.push_back(s.path + ":" + std::to_string(inc.line) + ": " + layer + "/ includes \"" + inc.path + "\"");
+        out.push_back(s.path + ":" + std::to_string(inc.line) + ": " + layer + "/ includes \"" + inc.path +
+                      "\"");
     }
   }
   return out;
@@ -262,8 +263,8 @@ TEST(SourceRules, TheLayeringRuleCatchesWhatItLooksFor) {
   const auto core = check("core/x.hpp", text);
   ASSERT_EQ(core.size(), 3u) << joined(core);
   EXPECT_EQ(core[0], "core/x.hpp:4: core/ includes \"service/store.hpp\"");
-  EXPECT_EQ(check("fusion/x.cpp", text).size(), 2u);        // service/, and moura.h
-  EXPECT_EQ(check("intermagnet/x.cpp", text).size(), 3u);   // service/, fusion/ and moura.h
+  EXPECT_EQ(check("fusion/x.cpp", text).size(), 2u);       // service/, and moura.h
+  EXPECT_EQ(check("intermagnet/x.cpp", text).size(), 3u);  // service/, fusion/ and moura.h
   EXPECT_TRUE(check("service/x.cpp", text).empty());
 }
 
@@ -289,7 +290,8 @@ TEST(SourceRules, TheCodeCitesOnlyTheProjectsOwnDocs) {
       if (!doc.ends_with(".md")) continue;
       ++cites;
       if (!fs::exists(root / doc))
-        found.push_back(s.path + ":" + std::to_string(line_of(text, at)) + ": cites " + doc + ", which is not there");
+        found.push_back(s.path + ":" + std::to_string(line_of(text, at)) + ": cites " + doc +
+                        ", which is not there");
     }
   }
   EXPECT_GT(cites, 20u);
