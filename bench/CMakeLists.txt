@@ -21,7 +21,7 @@ moura_add_bench(bench_instrument instrument_bench.cpp LIBS moura_config moura_co
 moura_add_bench(bench_comparison comparison_bench.cpp LIBS moura_fusion)
 # `moura compare` (issue 4) over generated 30- and 90-day campaigns: wall time and max RSS of the command,
 # and, in the same run, read+parse against the fusion stages after calibration.
-moura_add_bench(bench_compare compare_bench.cpp LIBS moura_config moura_common SPAWNS_MOURA)
+moura_add_bench(bench_compare compare_bench.cpp LIBS moura_config moura_common moura_test_support_lib SPAWNS_MOURA)
 # The live service: `moura serve` end to end (TCP input → CalibratedSample on DDS) at 10 Hz and 1 kHz beside
 # ddsperf in the same run, its CPU at 10 Hz, and its resident memory through a simulated week.
 moura_add_bench(bench_serve serve_bench.cpp LIBS moura_service moura_test_support_lib SPAWNS_MOURA)

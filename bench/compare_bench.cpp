@@ -26,6 +26,7 @@
 #include "fusion/reference_field.hpp"
 #include "service/config.hpp"
 #include "service/raw_frame_file.hpp"
+#include "support/iaga_minutes.hpp"
 
 extern char** environ;
 
@@ -67,31 +68,13 @@ Child run(const std::vector<std::string>& args) {
 void write_reference(const std::string& path, const moura::Config& cfg, moura::TimeNs start, int days) {
   using namespace moura;
   std::ofstream os(path, std::ios::binary | std::ios::trunc);
-  const auto line = [&](const std::string& label, const std::string& value) {
-    os << fmt::format(" {:<22} {:<44}|\n", label, value);
-  };
-  line("Format", "IAGA-2002");
-  line("Source of Data", "moura compare_bench (synthetic)");
-  line("Station Name", "San Pablo de los Montes");
-  line("IAGA CODE", "SPT");
-  line("Geodetic Latitude", "39.550");
-  line("Geodetic Longitude", "355.650");
-  line("Elevation", "922");
-  line("Reported", "XYZF");
-  line("Sensor Orientation", "XYZF");
-  line("Digital Sampling", "1.0 seconds");
-  line("Data Interval Type", "Filtered 1-minute (00:15-01:45)");
-  line("Data Type", "variation");
-  os << "DATE       TIME         DOY     SPTX      SPTY      SPTZ      SPTF   |\n";
+  std::string text = test::xyzf_minutes_header("moura compare_bench (synthetic)");
   for (std::int64_t k = 0; k < static_cast<std::int64_t>(days) * 1440; ++k) {
     const TimeNs t = start + k * kNsPerMinute;
     const Vector3 b = synthetic_field(cfg.simulator.field, t);
-    const double f = std::sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
-    const std::string iso = format_iso8601(t);  // YYYY-MM-DDTHH:MM:SSZ
-    const CivilDate d = civil_from_days(floor_div(t, kNsPerDay));
-    os << fmt::format("{} {}.000 {:03d}   {:10.2f}{:10.2f}{:10.2f}{:10.2f}\n", iso.substr(0, 10),
-                      iso.substr(11, 8), day_of_year(d), b[0], b[1], b[2], f);
+    test::append_xyzf_minute(text, t, b[0], b[1], b[2]);
   }
+  os << text;
 }
 
 }  // namespace

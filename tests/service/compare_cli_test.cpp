@@ -15,6 +15,7 @@
 
 #include "core/time.hpp"
 #include "fusion/synthetic_field.hpp"
+#include "support/iaga_minutes.hpp"
 #include "test_support.hpp"
 
 namespace moura {
@@ -209,31 +210,10 @@ void write_synthetic_reference(const std::filesystem::path& path, TimeNs start, 
   fo.walk_nt_per_sqrt_h = 3;
   fo.seed = seed;
   SyntheticField field(fo);
-  std::string os;
-  const auto line = [&](const std::string& label, const std::string& value) {
-    os += fmt::format(" {:<22} {:<44}|\n", label, value);
-  };
-  line("Format", "IAGA-2002");
-  line("Source of Data", "compare_cli_test (synthetic)");
-  line("Station Name", "San Pablo de los Montes");
-  line("IAGA CODE", "SPT");
-  line("Geodetic Latitude", "39.550");
-  line("Geodetic Longitude", "355.650");
-  line("Elevation", "922");
-  line("Reported", "XYZF");
-  line("Sensor Orientation", "XYZF");
-  line("Digital Sampling", "1.0 seconds");
-  line("Data Interval Type", "Filtered 1-minute (00:15-01:45)");
-  line("Data Type", "variation");
-  os += "DATE       TIME         DOY     SPTX      SPTY      SPTZ      SPTF   |\n";
+  std::string os = test::xyzf_minutes_header("compare_cli_test (synthetic)");
   const auto n = static_cast<std::size_t>(days) * 1440;
-  for (const FieldSample& b : field.generate(start, kNsPerMinute, n)) {
-    const double f = std::sqrt(b.x * b.x + b.y * b.y + b.z * b.z);
-    const std::string iso = format_iso8601(b.time);
-    const CivilDate d = civil_from_days(floor_div(b.time, kNsPerDay));
-    os += fmt::format("{} {}.000 {:03d}   {:10.2f}{:10.2f}{:10.2f}{:10.2f}\n", iso.substr(0, 10),
-                      iso.substr(11, 8), day_of_year(d), b.x, b.y, b.z, f);
-  }
+  for (const FieldSample& b : field.generate(start, kNsPerMinute, n))
+    test::append_xyzf_minute(os, b.time, b.x, b.y, b.z);
   test::write_all(path, os);
 }
 
