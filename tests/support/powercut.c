@@ -96,6 +96,19 @@ static void die(const char* what) {
   abort();
 }
 
+/* A path into a PATH_MAX buffer; a path that would not fit is a failure of the shim, never a
+   silently shortened name that points at another file. */
+__attribute__((format(printf, 2, 3))) static void path_printf(char* out, const char* format, ...) {
+  va_list args;
+  va_start(args, format);
+  const int n = vsnprintf(out, PATH_MAX, format, args);
+  va_end(args);
+  if (n < 0 || n >= PATH_MAX) {
+    errno = ENAMETOOLONG;
+    die(format);
+  }
+}
+
 static int under_root(const char* path) {
   return active && strncmp(path, root, root_len) == 0 && (path[root_len] == '/' || path[root_len] == 0);
 }
@@ -107,7 +120,7 @@ static int ends_with(const char* s, const char* suffix) {
 
 static void absolute(int dirfd, const char* path, char* out) {
   if (path[0] == '/') {
-    snprintf(out, PATH_MAX, "%s", path);
+    path_printf(out, "%s", path);
     return;
   }
   char base[PATH_MAX] = "";
@@ -119,15 +132,15 @@ static void absolute(int dirfd, const char* path, char* out) {
     const ssize_t n = readlink(link, base, sizeof base - 1);
     base[n > 0 ? n : 0] = 0;
   }
-  snprintf(out, PATH_MAX, "%s/%s", base, path);
+  path_printf(out, "%s/%s", base, path);
 }
 
 static void inode_path(dev_t dev, ino_t ino, char* out) {
-  snprintf(out, PATH_MAX, "%s/.inodes/%llx-%llx", shadow, (unsigned long long)dev, (unsigned long long)ino);
+  path_printf(out, "%s/.inodes/%llx-%llx", shadow, (unsigned long long)dev, (unsigned long long)ino);
 }
 
 static void shadow_of(const char* real, char* out) {
-  snprintf(out, PATH_MAX, "%s%s", shadow, real + root_len);
+  path_printf(out, "%s%s", shadow, real + root_len);
 }
 
 static struct dirty* dirty_of(dev_t dev, ino_t ino, int make) {
@@ -197,8 +210,8 @@ static void sync_folder(const char* real_dir) {
   for (struct dirent* e; (e = readdir(dir));) {
     if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..") || ends_with(e->d_name, "-shm")) continue;
     char rp[PATH_MAX], sp[PATH_MAX], ip[PATH_MAX];
-    snprintf(rp, sizeof rp, "%s/%s", real_dir, e->d_name);
-    snprintf(sp, sizeof sp, "%s/%s", sdir, e->d_name);
+    path_printf(rp, "%s/%s", real_dir, e->d_name);
+    path_printf(sp, "%s/%s", sdir, e->d_name);
     struct stat st;
     if (lstat(rp, &st) != 0) continue;
     if (S_ISDIR(st.st_mode)) {
@@ -225,8 +238,8 @@ static void sync_folder(const char* real_dir) {
   for (struct dirent* e; (e = readdir(dir));) {
     if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..")) continue;
     char rp[PATH_MAX], sp[PATH_MAX];
-    snprintf(rp, sizeof rp, "%s/%s", real_dir, e->d_name);
-    snprintf(sp, sizeof sp, "%s/%s", sdir, e->d_name);
+    path_printf(rp, "%s/%s", real_dir, e->d_name);
+    path_printf(sp, "%s/%s", sdir, e->d_name);
     struct stat st, sst;
     if (lstat(sp, &sst) == 0 && S_ISREG(sst.st_mode) && lstat(rp, &st) != 0) real_unlink(sp);
   }
@@ -494,7 +507,7 @@ static void copy_tree(const char* real_dir) {
   for (struct dirent* e; (e = readdir(dir));) {
     if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, "..") || ends_with(e->d_name, "-shm")) continue;
     char rp[PATH_MAX];
-    snprintf(rp, sizeof rp, "%s/%s", real_dir, e->d_name);
+    path_printf(rp, "%s/%s", real_dir, e->d_name);
     struct stat st;
     if (lstat(rp, &st) != 0) continue;
     if (S_ISDIR(st.st_mode)) {
@@ -516,8 +529,8 @@ __attribute__((constructor)) static void powercut_init(void) {
   const char* r = getenv("MOURA_POWERCUT_DIR");
   const char* s = getenv("MOURA_POWERCUT_SHADOW");
   if (!r || !s || !*r || !*s) return;
-  snprintf(root, sizeof root, "%s", r);
-  snprintf(shadow, sizeof shadow, "%s", s);
+  path_printf(root, "%s", r);
+  path_printf(shadow, "%s", s);
   root_len = strlen(root);
   while (root_len > 1 && root[root_len - 1] == '/')
     root[--root_len] = 0;
@@ -527,7 +540,7 @@ __attribute__((constructor)) static void powercut_init(void) {
   cut_at_exit = getenv("MOURA_POWERCUT_AT_EXIT") && atoi(getenv("MOURA_POWERCUT_AT_EXIT")) != 0;
   mkdir(shadow, 0755);
   char inodes[PATH_MAX];
-  snprintf(inodes, sizeof inodes, "%s/.inodes", shadow);
+  path_printf(inodes, "%s/.inodes", shadow);
   mkdir(inodes, 0755);
   active = 1;
   copy_tree(root);
