@@ -169,6 +169,16 @@ inline const char* parse_plain_decimal(const char* p, const char* last, double& 
   return p;
 }
 
+// std::from_chars for a double that also takes one leading '+', as CSV and IAGA writers sometimes
+// emit; from_chars itself refuses a '+'. A '+' followed by another sign ("+-5") is not a number.
+inline std::from_chars_result from_chars_signed(const char* first, const char* last, double& out) {
+  if (first < last && *first == '+') {
+    if (last - first < 2 || first[1] == '-' || first[1] == '+') return {first, std::errc::invalid_argument};
+    ++first;
+  }
+  return std::from_chars(first, last, out);
+}
+
 inline std::string hex8(std::uint32_t v) {
   static constexpr char kDigits[] = "0123456789abcdef";
   std::string s(8, '0');

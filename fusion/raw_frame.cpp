@@ -29,10 +29,8 @@ FrameError at(std::size_t column, int field, std::string reason) {
 
 bool parse_finite(std::string_view text, double& out) {
   if (text.empty()) return false;
-  const char* first = text.data();
-  if (*first == '+') ++first;  // from_chars refuses a leading '+'; CSV writers emit one sometimes
   const char* last = text.data() + text.size();
-  const auto r = std::from_chars(first, last, out);
+  const auto r = from_chars_signed(text.data(), last, out);
   return r.ec == std::errc() && r.ptr == last && std::isfinite(out);
 }
 
@@ -168,7 +166,8 @@ bool parse_plain_frame(std::string_view line, RawFrame& out, RawFrameDay& day) {
                                &out.acc[0],   &out.acc[1],   &out.acc[2],   &out.coil[0],  &out.coil[1],
                                &out.coil[2],  &out.coil[3],  &out.coil[4],  &out.coil[5]};
   for (double* target : targets) {
-    if (p < end && *p == '+') ++p;  // as parse_finite
+    if (p < end && *p == '+' && p + 1 < end && p[1] != '-')
+      ++p;  // as parse_finite ("+-5" to the full parser)
     const char* const q = parse_plain_decimal(p, end, *target);
     if (!q || q == end || *q != ',') return false;
     p = q + 1;

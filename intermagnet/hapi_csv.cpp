@@ -6,6 +6,8 @@
 
 #include <fmt/format.h>
 
+#include "core/number_text.hpp"
+
 namespace moura::intermagnet {
 
 std::optional<Error> parse_hapi_csv(std::string_view body, const std::string& name,
@@ -44,8 +46,7 @@ std::optional<Error> parse_hapi_csv(std::string_view body, const std::string& na
       while (!v.empty() && v.back() == ' ')
         v.remove_suffix(1);
       double x = 0;
-      const char* b = v.data() + (!v.empty() && v.front() == '+' ? 1 : 0);
-      const auto res = std::from_chars(b, v.data() + v.size(), x);
+      const auto res = from_chars_signed(v.data(), v.data() + v.size(), x);
       if (v.empty() || res.ec != std::errc() || res.ptr != v.data() + v.size() || !std::isfinite(x))
         return Error{name, lineno, col, fmt::format("field {}", k + 1),
                      fmt::format("'{}' is not a number", f[k])};

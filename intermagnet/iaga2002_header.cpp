@@ -5,6 +5,7 @@
 #include <string>
 
 #include "core/enum_names.hpp"
+#include "core/number_text.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "intermagnet/iaga2002_text.hpp"
 
@@ -30,8 +31,7 @@ std::optional<double> Header::number_field(std::string_view label) const {
   const std::string_view t = trim(v);
   if (t.empty()) return std::nullopt;
   double out = 0;
-  const char* b = t.data() + (t[0] == '+' ? 1 : 0);
-  auto r = std::from_chars(b, t.data() + t.size(), out);
+  auto r = from_chars_signed(t.data(), t.data() + t.size(), out);
   if (r.ec != std::errc() || !std::isfinite(out)) return std::nullopt;
   return out;
 }
@@ -64,8 +64,7 @@ std::optional<std::string_view> comment_value(const Header& h, std::string_view 
 std::optional<double> leading_number(std::string_view s) {
   s = trim(s);
   double v = 0;
-  const char* b = s.data() + (!s.empty() && s[0] == '+' ? 1 : 0);
-  auto r = std::from_chars(b, s.data() + s.size(), v);
+  auto r = from_chars_signed(s.data(), s.data() + s.size(), v);
   if (r.ec != std::errc() || !std::isfinite(v)) return std::nullopt;
   return v;
 }

@@ -114,6 +114,8 @@ TEST(RawFrame, MalformedFieldsAreLocatedByColumnAndName) {
       {"2013-02-21T12:00:00.500Z", "2013-02-21T12:00:00.5", "time_utc"},
       {",4294967295,", ",4294967296,", "seq"},
       {",-8124,", ",-81x4,", "x1_set"},
+      {",-8124,", ",+-8124,", "x1_set"},  // one sign only: "+-" is not a number
+      {",-8124,", ",++8124,", "x1_set"},
       {",-517,", ",,", "y1_reset"},
       {",5.000343,", ",0,", "vreg"},
       {",5.000343,", ",nan,", "vreg"},

@@ -4,7 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <fmt/format.h>
@@ -61,6 +63,22 @@ Parsed parse(const std::string& text, ReadOptions options = {}) {
 
 TimeNs at(const char* iso) {
   return *parse_iso8601(iso);
+}
+
+TEST(Iaga2002Reader, AHeaderNumberHasOneSignAtMost) {
+  for (const auto& [elevation, expected] : {std::pair<std::string, std::optional<double>>{"+922", 922.0},
+                                            {"-12.5", -12.5},
+                                            {"+-922", std::nullopt},
+                                            {"++922", std::nullopt},
+                                            {"+", std::nullopt}}) {
+    std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF") +
+                       rec("2013-02-21", "00:00:00.000", 52, 26123.4, -1089.5, 34981.2, 43672.1);
+    const std::string from = hline("Elevation", "922");
+    text.replace(text.find(from), from.size(), hline("Elevation", elevation));
+    const Parsed p = parse(text);
+    ASSERT_TRUE(p.result) << p.result.error->to_string();
+    EXPECT_EQ(p.file.header.number_field("Elevation"), expected) << elevation;
+  }
 }
 
 TEST(Iaga2002Reader, ReadsHeadersCommentsColumnsAndRecords) {

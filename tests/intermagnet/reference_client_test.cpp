@@ -234,6 +234,12 @@ TEST(ReferenceClient, HapiCsv) {
   const auto e = parse_hapi_csv("2013-06-28T00:00:00Z,1,2,x3\n", "h.csv", out);
   ASSERT_TRUE(e);
   EXPECT_EQ(e->to_string(), "h.csv:1:26: field 4: 'x3' is not a number");
+  out.clear();
+  const auto two_signs = parse_hapi_csv("2013-06-28T00:00:00Z,1,+-2,3\n", "h.csv", out);
+  ASSERT_TRUE(two_signs);
+  EXPECT_EQ(two_signs->to_string(), "h.csv:1:24: field 3: '+-2' is not a number");
+  out.clear();
+  EXPECT_FALSE(parse_hapi_csv("2013-06-28T00:00:00Z,+1,2,3\n", "h.csv", out));  // one '+' is a number
 }
 
 }  // namespace
