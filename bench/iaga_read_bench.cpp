@@ -5,6 +5,7 @@
 // dump` as a user runs them, on the one file and on the 365, each against `wc -l` on the same files.
 // Goal: ≤ 2.5× `wc -l` for `info` over the 365 files and over the one file alike; `dump` at least as fast.
 //   build/bench/bench_iaga_read [--repeat N] [--keep FILE] [--moura PATH]
+// --keep FILE keeps the year file and, beside it, the day files (moura-bench-days/).
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -193,7 +194,7 @@ int main(int argc, char** argv) {
       }
     fmt::print("goal: info <= 2.5x wc -l over the day files and the one file alike: {}\n",
                met ? "met" : "NOT met");
-    std::filesystem::remove_all(dir);
+    if (keep.empty()) std::filesystem::remove_all(dir);  // with --keep FILE, the day files stay beside it
   }
   if (keep.empty()) std::filesystem::remove(path);
   return 0;

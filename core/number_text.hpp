@@ -8,7 +8,10 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
+#include <iterator>
 #include <string>
+
+#include <fmt/format.h>
 
 namespace moura {
 
@@ -131,6 +134,31 @@ inline void append_number(std::string& out, double v, int decimals) {
 inline void append_fixed(std::string& out, double v, int decimals) {
   char buf[48];
   out.append(buf, write_fixed(buf, v, decimals, false));
+}
+
+// The text of fmt's "{:.Nf}" (decimals ≤ 9), with its "-0.00" and its exact rounding, made fast where that
+// is provable: when |v| is the double nearest to a decimal of `decimals` digits m / 10^D (every value the
+// IAGA-2002 reader parsed is: it divides the integer mantissa by 10^D) and |v| · 10^D < 2^50, the nearest
+// D-digit decimal to v is that one (half an ulp is < 10^-D / 8 there), so write_fixed's rounding and fmt's
+// agree, and the sign is v's. Anything else (a converted value, a longer number) is formatted by fmt.
+// `moura iaga dump` prints 2.1 M values a year: fmt's formatting was a third of its time
+// (docs/benchmarks.md). Proven equal to fmt over seeded values in tests/core/number_text_test.cpp.
+inline void append_fixed_as_fmt(std::string& out, double v, int decimals) {
+  if (decimals >= 0 && decimals <= 9) {
+    const double scale = detail::kPow10[decimals];
+    const double a = std::abs(v);
+    if (a * scale < 1125899906842624.0) {  // 2^50
+      const double m = std::nearbyint(a * scale);
+      if (m / scale == a) {
+        char buf[48];
+        char* p = buf;
+        if (std::signbit(v)) *p++ = '-';
+        out.append(buf, write_fixed(p, a, decimals, false));
+        return;
+      }
+    }
+  }
+  fmt::format_to(std::back_inserter(out), "{:.{}f}", v, decimals);
 }
 
 // Reads a decimal number of the plain form [-]digits[.digits] (at most 19 digits, mantissa ≤ 2^53,

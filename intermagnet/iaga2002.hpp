@@ -174,4 +174,14 @@ struct Joined {
 };
 std::optional<Error> join_in_time_order(const std::vector<File>& files, Joined& out);
 
+// The same series without a copy, for files whose records are in strictly increasing time (as the reader
+// gives them): the part of each file that is taken, a suffix of its records, in order. Joined's `records`
+// are these parts concatenated, and its notes and errors the same.
+struct JoinedParts {
+  const File* first = nullptr;
+  std::vector<std::span<const Record>> parts;
+  std::vector<std::string> notes;
+};
+std::optional<Error> join_in_time_order(const std::vector<File>& files, JoinedParts& out);
+
 }  // namespace moura::iaga

@@ -656,6 +656,11 @@ ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOpti
 ReadResult read_file(const std::string& path, File& out, const ReadOptions& options) {
   out.path = path;
   out.records.clear();
+  // Room for the records of the file (a conformant record line is 70 characters; size/40 leaves room for
+  // shorter ones, and more only grow the vector), so that they are written once and not copied as it
+  // grows: only the pages written are touched, and a year of day files was copied twice over before.
+  if (struct stat st{}; ::stat(path.c_str(), &st) == 0 && st.st_size > 0)
+    out.records.reserve(static_cast<std::size_t>(st.st_size) / 40 + 1);
   Sink sink;
   sink.on_header = [&out](const Header& h) { out.header = h; };
   sink.on_records = [&out](std::span<const Record> batch) {

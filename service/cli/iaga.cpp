@@ -1,17 +1,22 @@
 // `moura iaga info | dump | convert`: the IAGA-2002 tools.
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <fstream>
+#include <ranges>
 #include <span>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/number_text.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "service/atomic_file.hpp"
@@ -40,7 +45,7 @@ void put_value(std::string& out, double v, int decimals, bool json) {
     if (json) out += "null";
     return;  // CSV: an empty field
   }
-  fmt::format_to(std::back_inserter(out), "{:.{}f}", v, decimals);
+  append_fixed_as_fmt(out, v, decimals);  // fmt's "{:.Nf}" text, fast for the values a file held
 }
 
 int max_decimals(const iaga::Header& h) {
@@ -61,7 +66,7 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
              bool skip_bad) {
   Loaded l = load(paths, skip_bad);
   if (!l.ok) return kBadInput;
-  iaga::Joined joined;
+  iaga::JoinedParts joined;  // the files' records in place, not copied into one series
   if (auto e = iaga::join_in_time_order(l.files, joined)) {
     fmt::print(stderr, "{}\n", e->to_string());
     return kBadInput;
@@ -82,7 +87,7 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
     }
     const std::string s_name = conv.scalar() == iaga::Scalar::g ? "G" : "F";
     if (!json) buf += fmt::format("time,X,Y,Z,{}\n", s_name);
-    for (const iaga::Record& r : joined.records) {
+    for (const iaga::Record& r : joined.parts | std::views::join) {
       const iaga::XyzSample x = conv.convert(r);
       if (json) {
         buf += "{\"time\":\"";
@@ -114,7 +119,7 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
         buf += "," + h.elements[static_cast<std::size_t>(i)];
       buf += '\n';
     }
-    for (const iaga::Record& r : joined.records) {
+    for (const iaga::Record& r : joined.parts | std::views::join) {
       if (json) {
         buf += "{\"time\":\"";
         append_iso8601(buf, r.time);
@@ -169,59 +174,100 @@ struct RecordSummary {
   }
 };
 
+// What `info` says of one file: its JSON line, or its error; the lines it skipped (--skip-bad).
+struct InfoResult {
+  std::vector<std::string> skipped;
+  std::optional<std::string> error;
+  std::string line;           // the JSON object and its newline
+  std::exception_ptr thrown;  // from the JSON (text that is not UTF-8), given back in the file's turn
+};
+
+InfoResult info_of(const std::string& path, bool skip_bad) {
+  InfoResult out;
+  File f;  // the header and the path; the records are summarised, not kept
+  f.path = path;
+  RecordSummary sum;
+  iaga::Sink sink;
+  sink.on_header = [&f](const iaga::Header& h) { f.header = h; };
+  sink.on_records = [&sum](std::span<const iaga::Record> b) { sum.add(b); };
+  const iaga::ReadResult r = iaga::read_stream(path, sink, {.skip_bad = skip_bad});
+  for (const Error& e : r.skipped)
+    out.skipped.push_back(e.to_string());
+  if (!r) {
+    out.error = r.error->to_string();
+    return out;
+  }
+  f.header.final_newline = r.final_newline;
+  const iaga::Header& h = f.header;
+  nlohmann::json j;
+  j["file"] = path;
+  j["iaga_code"] = h.iaga_code();
+  j["station"] = h.field("Station Name");
+  j["source"] = h.field("Source of Data");
+  j["latitude"] = number_or_null(h.number_field("Geodetic Latitude"));
+  j["longitude"] = number_or_null(h.number_field("Geodetic Longitude"));
+  j["elevation"] = number_or_null(h.number_field("Elevation"));
+  j["reported"] = h.reported();
+  j["sensor_orientation"] = h.field("Sensor Orientation");
+  j["data_type"] = std::string(iaga::to_string(f.data_type()));
+  const double interval =
+      sum.smallest_step > 0 ? seconds_from_ns(sum.smallest_step) : h.interval_s().value_or(0.0);
+  j["interval_s"] = interval > 0 ? nlohmann::json(interval) : nlohmann::json(nullptr);
+  j["first"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.first));
+  j["last"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.last));
+  j["records"] = sum.records;
+  nlohmann::json missing = nlohmann::json::object(), not_recorded = nlohmann::json::object();
+  for (int i = 0; i < h.layout.columns; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    missing[h.elements[k]] = sum.missing[k];
+    not_recorded[h.elements[k]] = sum.not_recorded[k];
+  }
+  j["missing"] = missing;
+  j["not_recorded"] = not_recorded;
+  j["decbas_tenth_arcmin"] = number_or_null(h.decbas_tenth_arcmin());
+  j["publication_date"] = h.field("Publication Date");
+  j["line_ending"] = h.line_ending == iaga::LineEnding::crlf ? "crlf" : "lf";
+  if (auto st = h.start_time()) j["start_time"] = format_iso8601(*st);
+  if (auto d = h.duration_s()) j["duration_s"] = *d;
+  if (!r.skipped.empty()) j["skipped_lines"] = r.skipped.size();
+  out.line = j.dump();
+  out.line += '\n';
+  return out;
+}
+
+// The files are read on every core (a year of day files is 365 independent parses), and what each gives
+// is written in the files' order, as one reader would: the same stdout, stderr and exit status.
 int run_info(const std::vector<std::string>& paths, bool skip_bad) {
+  std::vector<InfoResult> results(paths.size());
+  std::atomic<std::size_t> next{0};
+  const auto work = [&] {
+    for (std::size_t i; (i = next.fetch_add(1)) < paths.size();) {
+      try {
+        results[i] = info_of(paths[i], skip_bad);
+      } catch (...) {
+        results[i].thrown = std::current_exception();
+      }
+    }
+  };
+  const std::size_t threads =
+      std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, paths.size()});
+  std::vector<std::jthread> pool;
+  for (std::size_t t = 1; t < threads; ++t)
+    pool.emplace_back(work);
+  work();
+  pool.clear();  // joined
   int rc = kOk;
   std::string out;
-  for (const std::string& path : paths) {
-    File f;  // the header and the path; the records are summarised, not kept
-    f.path = path;
-    RecordSummary sum;
-    iaga::Sink sink;
-    sink.on_header = [&f](const iaga::Header& h) { f.header = h; };
-    sink.on_records = [&sum](std::span<const iaga::Record> b) { sum.add(b); };
-    const iaga::ReadResult r = iaga::read_stream(path, sink, {.skip_bad = skip_bad});
-    for (const Error& e : r.skipped)
-      fmt::print(stderr, "skipped {}\n", e.to_string());
-    if (!r) {
-      fmt::print(stderr, "{}\n", r.error->to_string());
+  for (InfoResult& res : results) {
+    for (const std::string& e : res.skipped)
+      fmt::print(stderr, "skipped {}\n", e);
+    if (res.thrown) std::rethrow_exception(res.thrown);
+    if (res.error) {
+      fmt::print(stderr, "{}\n", *res.error);
       rc = kBadInput;
       continue;
     }
-    f.header.final_newline = r.final_newline;
-    const iaga::Header& h = f.header;
-    nlohmann::json j;
-    j["file"] = path;
-    j["iaga_code"] = h.iaga_code();
-    j["station"] = h.field("Station Name");
-    j["source"] = h.field("Source of Data");
-    j["latitude"] = number_or_null(h.number_field("Geodetic Latitude"));
-    j["longitude"] = number_or_null(h.number_field("Geodetic Longitude"));
-    j["elevation"] = number_or_null(h.number_field("Elevation"));
-    j["reported"] = h.reported();
-    j["sensor_orientation"] = h.field("Sensor Orientation");
-    j["data_type"] = std::string(iaga::to_string(f.data_type()));
-    const double interval =
-        sum.smallest_step > 0 ? seconds_from_ns(sum.smallest_step) : h.interval_s().value_or(0.0);
-    j["interval_s"] = interval > 0 ? nlohmann::json(interval) : nlohmann::json(nullptr);
-    j["first"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.first));
-    j["last"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.last));
-    j["records"] = sum.records;
-    nlohmann::json missing = nlohmann::json::object(), not_recorded = nlohmann::json::object();
-    for (int i = 0; i < h.layout.columns; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      missing[h.elements[k]] = sum.missing[k];
-      not_recorded[h.elements[k]] = sum.not_recorded[k];
-    }
-    j["missing"] = missing;
-    j["not_recorded"] = not_recorded;
-    j["decbas_tenth_arcmin"] = number_or_null(h.decbas_tenth_arcmin());
-    j["publication_date"] = h.field("Publication Date");
-    j["line_ending"] = h.line_ending == iaga::LineEnding::crlf ? "crlf" : "lf";
-    if (auto st = h.start_time()) j["start_time"] = format_iso8601(*st);
-    if (auto d = h.duration_s()) j["duration_s"] = *d;
-    if (!r.skipped.empty()) j["skipped_lines"] = r.skipped.size();
-    out += j.dump();
-    out += '\n';
+    out += res.line;
     if (!flush(out, false)) return kFailure;
   }
   return flush(out, true) && std::fflush(stdout) == 0 ? rc : kFailure;
