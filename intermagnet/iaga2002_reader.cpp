@@ -23,7 +23,7 @@ using namespace detail;
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-constexpr std::size_t kBatch = 4096;
+constexpr std::size_t kBatch = 1024;  // records a sink is given at a time (48 kB: in the cache with a chunk)
 
 constexpr std::array<double, 19> kPow10 = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8, 1e9,
                                            1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18};
@@ -117,12 +117,44 @@ std::vector<std::string> split_reported(std::string_view reported) {
   return out;
 }
 
+// The memory a read works in: the record batch and the read buffer. A year of day files is 365 reads,
+// and memory allocated afresh for each was faulted in (and given back) for each, page by page, which cost
+// more than the parse of a day: so each thread keeps one Scratch and lends it to its reads in turn. A
+// read that finds it lent (a sink that reads another file) has its own.
+constexpr std::size_t kChunk = 128 << 10;  // a read(2) of this size: the buffer stays in the core's cache
+
+struct Scratch {
+  std::vector<Record> batch;
+  std::unique_ptr<char[]> buf;
+  bool lent = false;
+};
+
+class ScratchLease {
+ public:
+  ScratchLease() : s_(thread_scratch().lent ? own_ : thread_scratch()) {
+    s_.lent = true;
+    s_.batch.clear();
+    s_.batch.reserve(kBatch);  // reserved, not filled
+    if (!s_.buf) s_.buf = std::make_unique_for_overwrite<char[]>(kChunk + 4096);
+  }
+  ~ScratchLease() { s_.lent = false; }
+  ScratchLease(const ScratchLease&) = delete;
+  ScratchLease& operator=(const ScratchLease&) = delete;
+  Scratch& operator*() { return s_; }
+
+ private:
+  static Scratch& thread_scratch() {
+    thread_local Scratch s;
+    return s;
+  }
+  Scratch own_;
+  Scratch& s_;
+};
+
 class Parser {
  public:
-  Parser(const std::string& name, const Sink& sink, const ReadOptions& options)
-      : name_(name), sink_(sink), options_(options) {
-    batch_.reserve(kBatch);  // reserved, not filled: a day file uses 1440 of the slots
-  }
+  Parser(const std::string& name, const Sink& sink, const ReadOptions& options, std::vector<Record>& batch)
+      : name_(name), sink_(sink), options_(options), batch_(batch) {}
 
   // Returns false to stop (a fatal error).
   bool line(std::string_view raw, std::size_t lineno) {
@@ -544,7 +576,7 @@ class Parser {
   bool in_header_ = true;
   int element_count_ = 4;
   std::size_t lines_ = 0;
-  std::vector<Record> batch_;  // up to kBatch records, handed over when full
+  std::vector<Record>& batch_;  // up to kBatch records, handed over when full (the lent Scratch's)
   bool have_last_ = false;
   bool standard_layout_ = false;  // the first record was laid out as IAGA-2002 says: use record_fixed
   TimeNs last_time_ = 0;
@@ -586,7 +618,8 @@ std::size_t feed_lines(Parser& parser, const char* b, std::size_t pos, std::size
 
 ReadResult parse_text(std::string_view text, const std::string& name, const Sink& sink,
                       const ReadOptions& options) {
-  Parser parser(name, sink, options);
+  ScratchLease scratch;
+  Parser parser(name, sink, options, (*scratch).batch);
   std::size_t lineno = 0;
   bool ok = true;
   const std::size_t pos = feed_lines(parser, text.data(), 0, text.size(), lineno, ok);
@@ -603,18 +636,14 @@ ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOpti
     r.error = Error{path, 0, 0, "", std::strerror(errno)};
     return r;
   }
-  Parser parser(path, sink, options);
-  // Reads of up to 4 MiB, or of the whole file when it is smaller (a day file is 100 kB): the buffer is
-  // neither larger than the file nor zero-filled, since a year of day files is 365 opens, and a 4 MiB
-  // buffer cleared and faulted in for each was most of their cost.
-  constexpr std::size_t kChunk = 4 << 20;
-  struct stat st {};
-  const std::size_t chunk =
-      ::fstat(fd, &st) == 0 && st.st_size >= 0
-          ? std::clamp<std::size_t>(static_cast<std::size_t>(st.st_size) + 1, 4096, kChunk)
-          : kChunk;
+  ScratchLease scratch;
+  Parser parser(path, sink, options, (*scratch).batch);
+  // Reads of kChunk into the lent buffer; a line longer than that (no IAGA-2002 line is) gets a buffer
+  // of its own, for this read only.
+  constexpr std::size_t chunk = kChunk;
   std::size_t capacity = chunk + 4096;
-  auto buf = std::make_unique_for_overwrite<char[]>(capacity);
+  std::unique_ptr<char[]> own;
+  char* buf = (*scratch).buf.get();
   std::size_t have = 0;  // bytes of an unfinished line carried over
   std::size_t lineno = 0;
   bool ok = true;
@@ -623,11 +652,12 @@ ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOpti
   for (;;) {
     if (capacity - have < chunk) {  // a line longer than a chunk: room for it and a chunk more
       auto bigger = std::make_unique_for_overwrite<char[]>(have + chunk);
-      std::memcpy(bigger.get(), buf.get(), have);
-      buf = std::move(bigger);
+      std::memcpy(bigger.get(), buf, have);
+      own = std::move(bigger);
+      buf = own.get();
       capacity = have + chunk;
     }
-    const ssize_t got = ::read(fd, buf.get() + have, capacity - have);
+    const ssize_t got = ::read(fd, buf + have, capacity - have);
     if (got < 0) {
       if (errno == EINTR) continue;
       io_error = Error{path, lineno, 0, "", std::string("read failed: ") + std::strerror(errno)};
@@ -637,14 +667,14 @@ ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOpti
     if (got == 0) {
       if (total > 0) {
         final_newline = false;
-        ok = parser.line(std::string_view(buf.get(), total), ++lineno);
+        ok = parser.line(std::string_view(buf, total), ++lineno);
       }
       break;
     }
-    const std::size_t pos = feed_lines(parser, buf.get(), 0, total, lineno, ok);
+    const std::size_t pos = feed_lines(parser, buf, 0, total, lineno, ok);
     if (!ok) break;
     have = total - pos;
-    std::memmove(buf.get(), buf.get() + pos, have);
+    std::memmove(buf, buf + pos, have);
   }
   ::close(fd);
   parser.announce_header_if_needed();
