@@ -29,6 +29,23 @@ namespace {
 
 using iaga::File;
 
+// Runs job(i) for every i < n on every core (at most 8 threads), each i once; returns when all are done.
+// The commands below then write what the jobs gave in i's order, as one thread would have.
+template <class Job>
+void on_every_core(std::size_t n, const Job& job) {
+  std::atomic<std::size_t> next{0};
+  const auto work = [&] {
+    for (std::size_t i; (i = next.fetch_add(1)) < n;)
+      job(i);
+  };
+  const std::size_t threads =
+      std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, n});
+  std::vector<std::jthread> pool;
+  for (std::size_t t = 1; t < threads; ++t)
+    pool.emplace_back(work);
+  work();
+}
+
 struct Loaded {
   std::vector<File> files;
   bool ok = true;
@@ -37,6 +54,25 @@ struct Loaded {
 Loaded load(const std::vector<std::string>& paths, bool skip_bad) {
   Loaded l;
   l.ok = read_iaga_files(paths, l.files, skip_bad);
+  return l;
+}
+
+// As load, the files read on every core: the same files, messages (in the files' order) and result.
+Loaded load_on_every_core(const std::vector<std::string>& paths, bool skip_bad) {
+  Loaded l;
+  l.files.assign(paths.size(), File{});
+  std::vector<iaga::ReadResult> results(paths.size());
+  on_every_core(paths.size(), [&](std::size_t i) {
+    results[i] = iaga::read_file(paths[i], l.files[i], {.skip_bad = skip_bad});
+  });
+  for (const iaga::ReadResult& r : results) {
+    for (const Error& e : r.skipped)
+      fmt::print(stderr, "skipped {}\n", e.to_string());
+    if (!r) {
+      fmt::print(stderr, "{}\n", r.error->to_string());
+      l.ok = false;
+    }
+  }
   return l;
 }
 
@@ -62,64 +98,43 @@ bool flush(std::string& buf, bool force) {
   return ok;
 }
 
-int run_dump(const std::vector<std::string>& paths, const std::string& frame, const std::string& format,
-             bool skip_bad) {
-  Loaded l = load(paths, skip_bad);
-  if (!l.ok) return kBadInput;
-  iaga::JoinedParts joined;  // the files' records in place, not copied into one series
-  if (auto e = iaga::join_in_time_order(l.files, joined)) {
-    fmt::print(stderr, "{}\n", e->to_string());
-    return kBadInput;
-  }
-  for (const std::string& n : joined.notes)
-    fmt::print(stderr, "note: {}\n", n);
-  if (!joined.first) return kOk;
-  const iaga::Header& h = joined.first->header;
-  const bool json = format == "json";
-  const int decimals = max_decimals(h);
-  std::string buf;
-  buf.reserve(1u << 21);
-  if (frame == "xyz") {
-    iaga::XyzConverter conv;
-    if (auto e = iaga::XyzConverter::make(h, joined.first->data_type(), joined.first->path, conv)) {
-      fmt::print(stderr, "{}\n", e->to_string());
-      return kBadInput;
-    }
-    const std::string s_name = conv.scalar() == iaga::Scalar::g ? "G" : "F";
-    if (!json) buf += fmt::format("time,X,Y,Z,{}\n", s_name);
-    for (const iaga::Record& r : joined.parts | std::views::join) {
-      const iaga::XyzSample x = conv.convert(r);
-      if (json) {
-        buf += "{\"time\":\"";
-        append_iso8601(buf, x.time);
-        buf += "\",\"X\":";
-        put_value(buf, x.x, decimals, true);
-        buf += ",\"Y\":";
-        put_value(buf, x.y, decimals, true);
-        buf += ",\"Z\":";
-        put_value(buf, x.z, decimals, true);
-        buf += ",\"" + s_name + "\":";
-        put_value(buf, x.s, decimals, true);
-        buf += "}\n";
-      } else {
-        append_iso8601(buf, x.time);
-        for (double v : {x.x, x.y, x.z, x.s}) {
-          buf += ',';
-          put_value(buf, v, decimals, false);
+// The records as dump writes them, appended to `out`.
+struct DumpFormat {
+  const iaga::Header& h;
+  bool json;
+  int decimals;                   // of X Y Z F: the most of the file's columns
+  const iaga::XyzConverter* xyz;  // null: the native elements
+  std::string s_name;             // F, or G
+
+  void append(std::string& buf, std::span<const iaga::Record> records) const {
+    if (xyz) {
+      for (const iaga::Record& r : records) {
+        const iaga::XyzSample x = xyz->convert(r);
+        if (json) {
+          buf += "{\"time\":\"";
+          append_iso8601(buf, x.time);
+          buf += "\",\"X\":";
+          put_value(buf, x.x, decimals, true);
+          buf += ",\"Y\":";
+          put_value(buf, x.y, decimals, true);
+          buf += ",\"Z\":";
+          put_value(buf, x.z, decimals, true);
+          buf += ",\"" + s_name + "\":";
+          put_value(buf, x.s, decimals, true);
+          buf += "}\n";
+        } else {
+          append_iso8601(buf, x.time);
+          for (double v : {x.x, x.y, x.z, x.s}) {
+            buf += ',';
+            put_value(buf, v, decimals, false);
+          }
+          buf += '\n';
         }
-        buf += '\n';
       }
-      if (!flush(buf, false)) return kFailure;
+      return;
     }
-  } else {
     const int n = h.layout.columns;
-    if (!json) {
-      buf += "time";
-      for (int i = 0; i < n; ++i)
-        buf += "," + h.elements[static_cast<std::size_t>(i)];
-      buf += '\n';
-    }
-    for (const iaga::Record& r : joined.parts | std::views::join) {
+    for (const iaga::Record& r : records) {
       if (json) {
         buf += "{\"time\":\"";
         append_iso8601(buf, r.time);
@@ -136,10 +151,65 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
         put_value(buf, r.value[k], h.layout.decimals[k], json);
       }
       buf += json ? "}\n" : "\n";
-      if (!flush(buf, false)) return kFailure;
     }
   }
-  return flush(buf, true) && std::fflush(stdout) == 0 ? kOk : kFailure;
+};
+
+bool write_out(const std::string& text) {
+  return std::fwrite(text.data(), 1, text.size(), stdout) == text.size();
+}
+
+// The files are read on every core, and their records formatted on every core, in slices of at most
+// kSlice records, a window of slices at a time, each window written in order: the output of one thread.
+int run_dump(const std::vector<std::string>& paths, const std::string& frame, const std::string& format,
+             bool skip_bad) {
+  Loaded l = load_on_every_core(paths, skip_bad);
+  if (!l.ok) return kBadInput;
+  iaga::JoinedParts joined;  // the files' records in place, not copied into one series
+  if (auto e = iaga::join_in_time_order(l.files, joined)) {
+    fmt::print(stderr, "{}\n", e->to_string());
+    return kBadInput;
+  }
+  for (const std::string& n : joined.notes)
+    fmt::print(stderr, "note: {}\n", n);
+  if (!joined.first) return kOk;
+  const iaga::Header& h = joined.first->header;
+  const bool json = format == "json";
+  DumpFormat f{h, json, max_decimals(h), nullptr, {}};
+  std::string head;
+  iaga::XyzConverter conv;
+  if (frame == "xyz") {
+    if (auto e = iaga::XyzConverter::make(h, joined.first->data_type(), joined.first->path, conv)) {
+      fmt::print(stderr, "{}\n", e->to_string());
+      return kBadInput;
+    }
+    f.xyz = &conv;
+    f.s_name = conv.scalar() == iaga::Scalar::g ? "G" : "F";
+    if (!json) head += fmt::format("time,X,Y,Z,{}\n", f.s_name);
+  } else if (!json) {
+    head += "time";
+    for (int i = 0; i < h.layout.columns; ++i)
+      head += "," + h.elements[static_cast<std::size_t>(i)];
+    head += '\n';
+  }
+  if (!write_out(head)) return kFailure;
+  constexpr std::size_t kSlice = 16384;  // records: about 1 MB of CSV
+  std::vector<std::span<const iaga::Record>> slices;
+  for (const auto& part : joined.parts)
+    for (std::size_t i = 0; i < part.size(); i += kSlice)
+      slices.push_back(part.subspan(i, std::min(kSlice, part.size() - i)));
+  constexpr std::size_t kWindow = 16;  // slices formatted at a time
+  std::vector<std::string> text(std::min(kWindow, slices.size()));
+  for (std::size_t w = 0; w < slices.size(); w += kWindow) {
+    const std::size_t n = std::min(kWindow, slices.size() - w);
+    on_every_core(n, [&](std::size_t i) {
+      text[i].clear();
+      f.append(text[i], slices[w + i]);
+    });
+    for (std::size_t i = 0; i < n; ++i)
+      if (!write_out(text[i])) return kFailure;
+  }
+  return std::fflush(stdout) == 0 ? kOk : kFailure;
 }
 
 nlohmann::json number_or_null(const std::optional<double>& v) {
@@ -239,23 +309,13 @@ InfoResult info_of(const std::string& path, bool skip_bad) {
 // is written in the files' order, as one reader would: the same stdout, stderr and exit status.
 int run_info(const std::vector<std::string>& paths, bool skip_bad) {
   std::vector<InfoResult> results(paths.size());
-  std::atomic<std::size_t> next{0};
-  const auto work = [&] {
-    for (std::size_t i; (i = next.fetch_add(1)) < paths.size();) {
-      try {
-        results[i] = info_of(paths[i], skip_bad);
-      } catch (...) {
-        results[i].thrown = std::current_exception();
-      }
+  on_every_core(paths.size(), [&](std::size_t i) {
+    try {
+      results[i] = info_of(paths[i], skip_bad);
+    } catch (...) {
+      results[i].thrown = std::current_exception();
     }
-  };
-  const std::size_t threads =
-      std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, paths.size()});
-  std::vector<std::jthread> pool;
-  for (std::size_t t = 1; t < threads; ++t)
-    pool.emplace_back(work);
-  work();
-  pool.clear();  // joined
+  });
   int rc = kOk;
   std::string out;
   for (InfoResult& res : results) {
