@@ -7,9 +7,9 @@
 #include <exception>
 #include <filesystem>
 #include <fstream>
-#include <ranges>
 #include <span>
 #include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
 
@@ -41,8 +41,12 @@ void on_every_core(std::size_t n, const Job& job) {
   const std::size_t threads =
       std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, n});
   std::vector<std::jthread> pool;
-  for (std::size_t t = 1; t < threads; ++t)
-    pool.emplace_back(work);
+  try {
+    for (std::size_t t = 1; t < threads; ++t)
+      pool.emplace_back(work);
+  } catch (const std::system_error&) {
+    // No more threads to be had: the ones started and this one do the work.
+  }
   work();
 }
 

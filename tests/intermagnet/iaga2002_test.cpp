@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <cmath>
 #include <string>
 #include <vector>
@@ -497,9 +499,80 @@ TEST(Iaga2002Join, FilesInTimeOrderWithOverlapPassedOver) {
   EXPECT_TRUE(join_in_time_order(mixed, j).has_value());
 }
 
+// JoinedParts (dump's join, without a copy) is Joined cut at the files: the same records, notes and errors.
+TEST(Iaga2002Join, PartsAreTheJoinedRecordsInPlace) {
+  MOURA_REQUIRE_SHARED();
+  std::vector<File> files(4);
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031031dmin.min"), files[0]));
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031029dmin.min"), files[1]));
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031030dmin.min"), files[2]));
+  // The second half of the 29th and all of the 30th: 720 records overlap the 29th, 1440 the 30th.
+  files[3] = files[1];
+  files[3].path = "half";
+  files[3].records.erase(files[3].records.begin(), files[3].records.begin() + 720);
+  files[3].records.insert(files[3].records.end(), files[2].records.begin(), files[2].records.end());
+  Joined j;
+  JoinedParts p;
+  ASSERT_FALSE(join_in_time_order(files, j));
+  ASSERT_FALSE(join_in_time_order(files, p));
+  EXPECT_EQ(p.first, j.first);
+  EXPECT_EQ(p.notes, j.notes);
+  ASSERT_EQ(j.notes.size(), 2u);
+  EXPECT_EQ(j.records.size(), 3u * 1440u);
+  std::size_t i = 0;
+  for (const auto& part : p.parts) {
+    // In place: each part lies within one file's records.
+    EXPECT_TRUE(std::any_of(files.begin(), files.end(), [&](const File& f) {
+      return part.data() >= f.records.data() &&
+             part.data() + part.size() <= f.records.data() + f.records.size();
+    }));
+    for (const Record& r : part) {
+      ASSERT_LT(i, j.records.size());
+      EXPECT_EQ(r.time, j.records[i].time);
+      EXPECT_EQ(r.value[0], j.records[i].value[0]);
+      ++i;
+    }
+  }
+  EXPECT_EQ(i, j.records.size());
+  std::vector<File> mixed(2);
+  ASSERT_TRUE(read_file(test::iaga_data("esk20031029dmin.min"), mixed[0]));
+  ASSERT_TRUE(read_file(test::iaga_data("bou20141101vmin.min"), mixed[1]));
+  const auto ej = join_in_time_order(mixed, j), ep = join_in_time_order(mixed, p);
+  ASSERT_TRUE(ej.has_value());
+  ASSERT_TRUE(ep.has_value());
+  EXPECT_EQ(ej->to_string(), ep->to_string());
+}
+
+// Each thread lends its reads one buffer and one batch: a sink that reads another file meanwhile gets its
+// own, and both files come out as read alone.
+TEST(Iaga2002Stream, ASinkThatReadsAnotherFileMeanwhile) {
+  MOURA_REQUIRE_SHARED();
+  const auto a = test::iaga_data("LLO20200106vsec.sec"), b = test::iaga_data("esk20031030dmin.min");
+  File alone_a, alone_b, inner;
+  ASSERT_TRUE(read_file(a, alone_a));
+  ASSERT_TRUE(read_file(b, alone_b));
+  std::vector<Record> outer;
+  Sink sink;
+  sink.on_records = [&](std::span<const Record> batch) {
+    outer.insert(outer.end(), batch.begin(), batch.end());
+    if (inner.records.empty()) {
+      ASSERT_TRUE(read_file(b, inner));
+    }
+  };
+  ASSERT_TRUE(read_stream(a, sink));
+  ASSERT_EQ(outer.size(), alone_a.records.size());
+  for (std::size_t i = 0; i < outer.size(); ++i) {
+    ASSERT_EQ(outer[i].time, alone_a.records[i].time);
+    ASSERT_EQ(outer[i].value[2], alone_a.records[i].value[2]);
+  }
+  ASSERT_EQ(inner.records.size(), alone_b.records.size());
+  for (std::size_t i = 0; i < inner.records.size(); ++i)
+    ASSERT_EQ(inner.records[i].value[0], alone_b.records[i].value[0]);
+}
+
 TEST(Iaga2002Stream, BatchesAcrossChunksMatchWholeText) {
   MOURA_REQUIRE_SHARED();
-  // The second file is over 1 MiB: read_stream carries lines across its read chunks.
+  // The second file is over 1 MiB: read_stream (reads of 128 KiB) carries lines across its read chunks.
   const auto path = test::iaga_data("LLO20200106vsec.sec");
   File f;
   ASSERT_TRUE(read_file(path, f));
