@@ -1,17 +1,22 @@
 // `moura iaga info | dump | convert`: the IAGA-2002 tools.
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <span>
 #include <string>
+#include <system_error>
+#include <thread>
 #include <vector>
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/number_text.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "service/atomic_file.hpp"
@@ -24,6 +29,27 @@ namespace {
 
 using iaga::File;
 
+// Runs job(i) for every i < n on every core (at most 8 threads), each i once; returns when all are done.
+// The commands below then write what the jobs gave in i's order, as one thread would have.
+template <class Job>
+void on_every_core(std::size_t n, const Job& job) {
+  std::atomic<std::size_t> next{0};
+  const auto work = [&] {
+    for (std::size_t i; (i = next.fetch_add(1)) < n;)
+      job(i);
+  };
+  const std::size_t threads =
+      std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, n});
+  std::vector<std::jthread> pool;
+  try {
+    for (std::size_t t = 1; t < threads; ++t)
+      pool.emplace_back(work);
+  } catch (const std::system_error&) {
+    // No more threads to be had: the ones started and this one do the work.
+  }
+  work();
+}
+
 struct Loaded {
   std::vector<File> files;
   bool ok = true;
@@ -35,12 +61,31 @@ Loaded load(const std::vector<std::string>& paths, bool skip_bad) {
   return l;
 }
 
+// As load, the files read on every core: the same files, messages (in the files' order) and result.
+Loaded load_on_every_core(const std::vector<std::string>& paths, bool skip_bad) {
+  Loaded l;
+  l.files.assign(paths.size(), File{});
+  std::vector<iaga::ReadResult> results(paths.size());
+  on_every_core(paths.size(), [&](std::size_t i) {
+    results[i] = iaga::read_file(paths[i], l.files[i], {.skip_bad = skip_bad});
+  });
+  for (const iaga::ReadResult& r : results) {
+    for (const Error& e : r.skipped)
+      fmt::print(stderr, "skipped {}\n", e.to_string());
+    if (!r) {
+      fmt::print(stderr, "{}\n", r.error->to_string());
+      l.ok = false;
+    }
+  }
+  return l;
+}
+
 void put_value(std::string& out, double v, int decimals, bool json) {
   if (!std::isfinite(v)) {
     if (json) out += "null";
     return;  // CSV: an empty field
   }
-  fmt::format_to(std::back_inserter(out), "{:.{}f}", v, decimals);
+  append_fixed_as_fmt(out, v, decimals);  // fmt's "{:.Nf}" text, fast for the values a file held
 }
 
 int max_decimals(const iaga::Header& h) {
@@ -57,64 +102,43 @@ bool flush(std::string& buf, bool force) {
   return ok;
 }
 
-int run_dump(const std::vector<std::string>& paths, const std::string& frame, const std::string& format,
-             bool skip_bad) {
-  Loaded l = load(paths, skip_bad);
-  if (!l.ok) return kBadInput;
-  iaga::Joined joined;
-  if (auto e = iaga::join_in_time_order(l.files, joined)) {
-    fmt::print(stderr, "{}\n", e->to_string());
-    return kBadInput;
-  }
-  for (const std::string& n : joined.notes)
-    fmt::print(stderr, "note: {}\n", n);
-  if (!joined.first) return kOk;
-  const iaga::Header& h = joined.first->header;
-  const bool json = format == "json";
-  const int decimals = max_decimals(h);
-  std::string buf;
-  buf.reserve(1u << 21);
-  if (frame == "xyz") {
-    iaga::XyzConverter conv;
-    if (auto e = iaga::XyzConverter::make(h, joined.first->data_type(), joined.first->path, conv)) {
-      fmt::print(stderr, "{}\n", e->to_string());
-      return kBadInput;
-    }
-    const std::string s_name = conv.scalar() == iaga::Scalar::g ? "G" : "F";
-    if (!json) buf += fmt::format("time,X,Y,Z,{}\n", s_name);
-    for (const iaga::Record& r : joined.records) {
-      const iaga::XyzSample x = conv.convert(r);
-      if (json) {
-        buf += "{\"time\":\"";
-        append_iso8601(buf, x.time);
-        buf += "\",\"X\":";
-        put_value(buf, x.x, decimals, true);
-        buf += ",\"Y\":";
-        put_value(buf, x.y, decimals, true);
-        buf += ",\"Z\":";
-        put_value(buf, x.z, decimals, true);
-        buf += ",\"" + s_name + "\":";
-        put_value(buf, x.s, decimals, true);
-        buf += "}\n";
-      } else {
-        append_iso8601(buf, x.time);
-        for (double v : {x.x, x.y, x.z, x.s}) {
-          buf += ',';
-          put_value(buf, v, decimals, false);
+// The records as dump writes them, appended to `out`.
+struct DumpFormat {
+  const iaga::Header& h;
+  bool json;
+  int decimals;                   // of X Y Z F: the most of the file's columns
+  const iaga::XyzConverter* xyz;  // null: the native elements
+  std::string s_name;             // F, or G
+
+  void append(std::string& buf, std::span<const iaga::Record> records) const {
+    if (xyz) {
+      for (const iaga::Record& r : records) {
+        const iaga::XyzSample x = xyz->convert(r);
+        if (json) {
+          buf += "{\"time\":\"";
+          append_iso8601(buf, x.time);
+          buf += "\",\"X\":";
+          put_value(buf, x.x, decimals, true);
+          buf += ",\"Y\":";
+          put_value(buf, x.y, decimals, true);
+          buf += ",\"Z\":";
+          put_value(buf, x.z, decimals, true);
+          buf += ",\"" + s_name + "\":";
+          put_value(buf, x.s, decimals, true);
+          buf += "}\n";
+        } else {
+          append_iso8601(buf, x.time);
+          for (double v : {x.x, x.y, x.z, x.s}) {
+            buf += ',';
+            put_value(buf, v, decimals, false);
+          }
+          buf += '\n';
         }
-        buf += '\n';
       }
-      if (!flush(buf, false)) return kFailure;
+      return;
     }
-  } else {
     const int n = h.layout.columns;
-    if (!json) {
-      buf += "time";
-      for (int i = 0; i < n; ++i)
-        buf += "," + h.elements[static_cast<std::size_t>(i)];
-      buf += '\n';
-    }
-    for (const iaga::Record& r : joined.records) {
+    for (const iaga::Record& r : records) {
       if (json) {
         buf += "{\"time\":\"";
         append_iso8601(buf, r.time);
@@ -131,10 +155,65 @@ int run_dump(const std::vector<std::string>& paths, const std::string& frame, co
         put_value(buf, r.value[k], h.layout.decimals[k], json);
       }
       buf += json ? "}\n" : "\n";
-      if (!flush(buf, false)) return kFailure;
     }
   }
-  return flush(buf, true) && std::fflush(stdout) == 0 ? kOk : kFailure;
+};
+
+bool write_out(const std::string& text) {
+  return std::fwrite(text.data(), 1, text.size(), stdout) == text.size();
+}
+
+// The files are read on every core, and their records formatted on every core, in slices of at most
+// kSlice records, a window of slices at a time, each window written in order: the output of one thread.
+int run_dump(const std::vector<std::string>& paths, const std::string& frame, const std::string& format,
+             bool skip_bad) {
+  Loaded l = load_on_every_core(paths, skip_bad);
+  if (!l.ok) return kBadInput;
+  iaga::JoinedParts joined;  // the files' records in place, not copied into one series
+  if (auto e = iaga::join_in_time_order(l.files, joined)) {
+    fmt::print(stderr, "{}\n", e->to_string());
+    return kBadInput;
+  }
+  for (const std::string& n : joined.notes)
+    fmt::print(stderr, "note: {}\n", n);
+  if (!joined.first) return kOk;
+  const iaga::Header& h = joined.first->header;
+  const bool json = format == "json";
+  DumpFormat f{h, json, max_decimals(h), nullptr, {}};
+  std::string head;
+  iaga::XyzConverter conv;
+  if (frame == "xyz") {
+    if (auto e = iaga::XyzConverter::make(h, joined.first->data_type(), joined.first->path, conv)) {
+      fmt::print(stderr, "{}\n", e->to_string());
+      return kBadInput;
+    }
+    f.xyz = &conv;
+    f.s_name = conv.scalar() == iaga::Scalar::g ? "G" : "F";
+    if (!json) head += fmt::format("time,X,Y,Z,{}\n", f.s_name);
+  } else if (!json) {
+    head += "time";
+    for (int i = 0; i < h.layout.columns; ++i)
+      head += "," + h.elements[static_cast<std::size_t>(i)];
+    head += '\n';
+  }
+  if (!write_out(head)) return kFailure;
+  constexpr std::size_t kSlice = 16384;  // records: about 1 MB of CSV
+  std::vector<std::span<const iaga::Record>> slices;
+  for (const auto& part : joined.parts)
+    for (std::size_t i = 0; i < part.size(); i += kSlice)
+      slices.push_back(part.subspan(i, std::min(kSlice, part.size() - i)));
+  constexpr std::size_t kWindow = 16;  // slices formatted at a time
+  std::vector<std::string> text(std::min(kWindow, slices.size()));
+  for (std::size_t w = 0; w < slices.size(); w += kWindow) {
+    const std::size_t n = std::min(kWindow, slices.size() - w);
+    on_every_core(n, [&](std::size_t i) {
+      text[i].clear();
+      f.append(text[i], slices[w + i]);
+    });
+    for (std::size_t i = 0; i < n; ++i)
+      if (!write_out(text[i])) return kFailure;
+  }
+  return std::fflush(stdout) == 0 ? kOk : kFailure;
 }
 
 nlohmann::json number_or_null(const std::optional<double>& v) {
@@ -169,59 +248,90 @@ struct RecordSummary {
   }
 };
 
+// What `info` says of one file: its JSON line, or its error; the lines it skipped (--skip-bad).
+struct InfoResult {
+  std::vector<std::string> skipped;
+  std::optional<std::string> error;
+  std::string line;           // the JSON object and its newline
+  std::exception_ptr thrown;  // from the JSON (text that is not UTF-8), given back in the file's turn
+};
+
+InfoResult info_of(const std::string& path, bool skip_bad) {
+  InfoResult out;
+  File f;  // the header and the path; the records are summarised, not kept
+  f.path = path;
+  RecordSummary sum;
+  iaga::Sink sink;
+  sink.on_header = [&f](const iaga::Header& h) { f.header = h; };
+  sink.on_records = [&sum](std::span<const iaga::Record> b) { sum.add(b); };
+  const iaga::ReadResult r = iaga::read_stream(path, sink, {.skip_bad = skip_bad});
+  for (const Error& e : r.skipped)
+    out.skipped.push_back(e.to_string());
+  if (!r) {
+    out.error = r.error->to_string();
+    return out;
+  }
+  f.header.final_newline = r.final_newline;
+  const iaga::Header& h = f.header;
+  nlohmann::json j;
+  j["file"] = path;
+  j["iaga_code"] = h.iaga_code();
+  j["station"] = h.field("Station Name");
+  j["source"] = h.field("Source of Data");
+  j["latitude"] = number_or_null(h.number_field("Geodetic Latitude"));
+  j["longitude"] = number_or_null(h.number_field("Geodetic Longitude"));
+  j["elevation"] = number_or_null(h.number_field("Elevation"));
+  j["reported"] = h.reported();
+  j["sensor_orientation"] = h.field("Sensor Orientation");
+  j["data_type"] = std::string(iaga::to_string(f.data_type()));
+  const double interval =
+      sum.smallest_step > 0 ? seconds_from_ns(sum.smallest_step) : h.interval_s().value_or(0.0);
+  j["interval_s"] = interval > 0 ? nlohmann::json(interval) : nlohmann::json(nullptr);
+  j["first"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.first));
+  j["last"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.last));
+  j["records"] = sum.records;
+  nlohmann::json missing = nlohmann::json::object(), not_recorded = nlohmann::json::object();
+  for (int i = 0; i < h.layout.columns; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    missing[h.elements[k]] = sum.missing[k];
+    not_recorded[h.elements[k]] = sum.not_recorded[k];
+  }
+  j["missing"] = missing;
+  j["not_recorded"] = not_recorded;
+  j["decbas_tenth_arcmin"] = number_or_null(h.decbas_tenth_arcmin());
+  j["publication_date"] = h.field("Publication Date");
+  j["line_ending"] = h.line_ending == iaga::LineEnding::crlf ? "crlf" : "lf";
+  if (auto st = h.start_time()) j["start_time"] = format_iso8601(*st);
+  if (auto d = h.duration_s()) j["duration_s"] = *d;
+  if (!r.skipped.empty()) j["skipped_lines"] = r.skipped.size();
+  out.line = j.dump();
+  out.line += '\n';
+  return out;
+}
+
+// The files are read on every core (a year of day files is 365 independent parses), and what each gives
+// is written in the files' order, as one reader would: the same stdout, stderr and exit status.
 int run_info(const std::vector<std::string>& paths, bool skip_bad) {
+  std::vector<InfoResult> results(paths.size());
+  on_every_core(paths.size(), [&](std::size_t i) {
+    try {
+      results[i] = info_of(paths[i], skip_bad);
+    } catch (...) {
+      results[i].thrown = std::current_exception();
+    }
+  });
   int rc = kOk;
   std::string out;
-  for (const std::string& path : paths) {
-    File f;  // the header and the path; the records are summarised, not kept
-    f.path = path;
-    RecordSummary sum;
-    iaga::Sink sink;
-    sink.on_header = [&f](const iaga::Header& h) { f.header = h; };
-    sink.on_records = [&sum](std::span<const iaga::Record> b) { sum.add(b); };
-    const iaga::ReadResult r = iaga::read_stream(path, sink, {.skip_bad = skip_bad});
-    for (const Error& e : r.skipped)
-      fmt::print(stderr, "skipped {}\n", e.to_string());
-    if (!r) {
-      fmt::print(stderr, "{}\n", r.error->to_string());
+  for (InfoResult& res : results) {
+    for (const std::string& e : res.skipped)
+      fmt::print(stderr, "skipped {}\n", e);
+    if (res.thrown) std::rethrow_exception(res.thrown);
+    if (res.error) {
+      fmt::print(stderr, "{}\n", *res.error);
       rc = kBadInput;
       continue;
     }
-    f.header.final_newline = r.final_newline;
-    const iaga::Header& h = f.header;
-    nlohmann::json j;
-    j["file"] = path;
-    j["iaga_code"] = h.iaga_code();
-    j["station"] = h.field("Station Name");
-    j["source"] = h.field("Source of Data");
-    j["latitude"] = number_or_null(h.number_field("Geodetic Latitude"));
-    j["longitude"] = number_or_null(h.number_field("Geodetic Longitude"));
-    j["elevation"] = number_or_null(h.number_field("Elevation"));
-    j["reported"] = h.reported();
-    j["sensor_orientation"] = h.field("Sensor Orientation");
-    j["data_type"] = std::string(iaga::to_string(f.data_type()));
-    const double interval =
-        sum.smallest_step > 0 ? seconds_from_ns(sum.smallest_step) : h.interval_s().value_or(0.0);
-    j["interval_s"] = interval > 0 ? nlohmann::json(interval) : nlohmann::json(nullptr);
-    j["first"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.first));
-    j["last"] = sum.records == 0 ? nlohmann::json(nullptr) : nlohmann::json(format_iso8601(sum.last));
-    j["records"] = sum.records;
-    nlohmann::json missing = nlohmann::json::object(), not_recorded = nlohmann::json::object();
-    for (int i = 0; i < h.layout.columns; ++i) {
-      const auto k = static_cast<std::size_t>(i);
-      missing[h.elements[k]] = sum.missing[k];
-      not_recorded[h.elements[k]] = sum.not_recorded[k];
-    }
-    j["missing"] = missing;
-    j["not_recorded"] = not_recorded;
-    j["decbas_tenth_arcmin"] = number_or_null(h.decbas_tenth_arcmin());
-    j["publication_date"] = h.field("Publication Date");
-    j["line_ending"] = h.line_ending == iaga::LineEnding::crlf ? "crlf" : "lf";
-    if (auto st = h.start_time()) j["start_time"] = format_iso8601(*st);
-    if (auto d = h.duration_s()) j["duration_s"] = *d;
-    if (!r.skipped.empty()) j["skipped_lines"] = r.skipped.size();
-    out += j.dump();
-    out += '\n';
+    out += res.line;
     if (!flush(out, false)) return kFailure;
   }
   return flush(out, true) && std::fflush(stdout) == 0 ? rc : kFailure;
