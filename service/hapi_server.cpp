@@ -16,6 +16,7 @@
 #include <spdlog/spdlog.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "service/store.hpp"
 #include "service/version.hpp"
 
@@ -247,12 +248,12 @@ void send_json(httplib::Response& res, const Status& s, nlohmann::json body) {
   body["HAPI"] = kHapiVersion;
   body["status"] = {{"code", s.code}, {"message", s.message}};
   res.status = http_status(s.code);
-  res.set_content(body.dump(1) + "\n", "application/json");
+  res.set_content(json_text(body, 1) + "\n", "application/json");
 }
 
 void send_error(httplib::Response& res, int code, const std::string& message) {
   res.status = http_status(code);
-  res.set_content(status_json({code, message}).dump() + "\n", "application/json");
+  res.set_content(json_text(status_json({code, message})) + "\n", "application/json");
 }
 
 // ---------------------------------------------------------------- rows
@@ -299,7 +300,7 @@ class RowWriter {
       return;
     }
     if (json_) {
-      out_ += nlohmann::json(v).dump();
+      out_ += json_text(nlohmann::json(v));
       return;
     }
     out_ += '"';
@@ -596,7 +597,7 @@ struct HapiServer::Impl {
     }
     const nlohmann::json j = info_json(*d, selected, span(*store));
     res.status = 200;
-    res.set_content(j.dump(1) + "\n", "application/json");
+    res.set_content(json_text(j, 1) + "\n", "application/json");
   }
 
   void data(const httplib::Request& req, httplib::Response& res) const {
@@ -693,12 +694,12 @@ struct HapiServer::Impl {
       h["status"] = {{"code", status.code}, {"message", status.message}};
       h["format"] = format;
       if (st->json) {
-        std::string text = h.dump();
+        std::string text = json_text(h);
         text.pop_back();  // the closing brace: the data follow
         st->head = text + ",\"data\":[\n";
         st->tail = "\n]}\n";
       } else {
-        const std::string text = h.dump(1);
+        const std::string text = json_text(h, 1);
         std::size_t b = 0;
         while (b < text.size()) {
           const std::size_t nl = text.find('\n', b);

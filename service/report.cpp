@@ -12,6 +12,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "fusion/instrument_config.hpp"
 #include "fusion/kindex.hpp"
 #include "service/atomic_file.hpp"
@@ -714,11 +715,11 @@ ReportOutcome write_report(Store& store, const ReportOptions& o) {
   if (ec) return fail(fmt::format("{}: cannot create the folder: {}", o.out_dir, ec.message()), false);
 
   const json j = report_json(o, d);
-  const std::string json_text = j.dump(1) + "\n";
-  const std::string html = page_html(o, d, j.dump());
+  const std::string json_doc = json_text(j, 1) + "\n";
+  const std::string html = page_html(o, d, json_text(j));
   const std::filesystem::path dir(o.out_dir);
   const std::vector<std::pair<std::string, std::string>> files{
-      {"report.json", json_text},
+      {"report.json", json_doc},
       {"minutes.csv", minutes_csv(d)},
       {"estimates.csv", estimates_csv(d)},
       {"suppressions.csv", suppressions_csv(d)},

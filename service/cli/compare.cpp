@@ -21,6 +21,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "fusion/comparison.hpp"
 #include "fusion/minute_filter.hpp"
 #include "fusion/rotation.hpp"
@@ -687,11 +688,11 @@ int run_compare(const CompareOptions& o) {
   if (result->alignment.matched == 0)
     fmt::print(stderr, "note: no MOURA minute found its reference minute ({} MOURA, {} reference minutes)\n",
                result->moura_minutes, result->reference_minutes);
-  return write_output(o.out,
-                      result_json(*result, stats, o.reference, first_pass_s, two_pass,
-                                  config.comparison.apply_rotation, config.comparison.rotation_warn_sigma_deg)
-                              .dump(2) +
-                          "\n");
+  return write_output(o.out, json_text(result_json(*result, stats, o.reference, first_pass_s, two_pass,
+                                                   config.comparison.apply_rotation,
+                                                   config.comparison.rotation_warn_sigma_deg),
+                                       2) +
+                                 "\n");
 }
 
 }  // namespace

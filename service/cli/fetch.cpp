@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "intermagnet/iaga2002.hpp"
 #include "intermagnet/reference_client.hpp"
 #include "service/atomic_file.hpp"
@@ -133,12 +134,11 @@ int run_fetch(const FetchOptions& o) {
     const int n = std::min(c.chunk_days, o.days - done);
     const im::FetchResult r = client.fetch_chunk(first_day + done, n);
     for (const im::Attempt& a : r.attempts)
-      log << nlohmann::json{{"url", a.url},
-                            {"status", a.status},
-                            {"outcome", a.outcome},
-                            {"seconds", a.seconds},
-                            {"backoff_s", a.backoff_s}}
-                 .dump()
+      log << json_text(nlohmann::json{{"url", a.url},
+                                      {"status", a.status},
+                                      {"outcome", a.outcome},
+                                      {"seconds", a.seconds},
+                                      {"backoff_s", a.backoff_s}})
           << "\n";
     if (!r.ok) {
       ++failed;

@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "core/number_text.hpp"
 #include "intermagnet/frame.hpp"
 #include "intermagnet/iaga2002.hpp"
@@ -304,7 +305,7 @@ InfoResult info_of(const std::string& path, bool skip_bad) {
   if (auto st = h.start_time()) j["start_time"] = format_iso8601(*st);
   if (auto d = h.duration_s()) j["duration_s"] = *d;
   if (!r.skipped.empty()) j["skipped_lines"] = r.skipped.size();
-  out.line = j.dump();
+  out.line = json_text(j);
   out.line += '\n';
   return out;
 }

@@ -14,6 +14,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "fusion/commencement.hpp"
 #include "fusion/kindex.hpp"
 #include "fusion/minute_filter.hpp"
@@ -197,7 +198,7 @@ int run_storms(const StormsOptions& opt) {
       doc["kindex"] = kindex_json(kstreams);
       doc["kindex_days"] = kindex_days_json(kstreams);
     }
-    fmt::print("{}\n", doc.dump(2));
+    fmt::print("{}\n", json_text(doc, 2));
     return kOk;
   }
   for (const Stream& s : streams) {

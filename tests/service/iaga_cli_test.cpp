@@ -177,6 +177,24 @@ TEST(MouraCli, InfoReportsTheMetadata) {
   EXPECT_TRUE(llo["latitude"].is_null());
 }
 
+// IAGA-2002 is ASCII, but a header in Latin-1 is met (an accented station name): info reports the file,
+// its JSON still valid, the byte that is not UTF-8 shown as U+FFFD. It aborted with an uncaught
+// nlohmann exception (exit 134) before.
+TEST(MouraCli, InfoOfAHeaderInLatin1IsValidJson) {
+  MOURA_REQUIRE_SHARED();
+  TempDir dir;
+  std::string text = read_all(iaga_data("bou20141101vmin.min"));
+  const std::size_t at = text.find("Boulder");
+  ASSERT_NE(at, std::string::npos);
+  text[at + 1] = '\xf6';  // "B\xf6ulder": o with diaeresis in Latin-1, not UTF-8
+  write_all(dir / "latin1.min", text);
+  const RunResult r = run_moura("iaga info '" + (dir / "latin1.min").string() + "'", dir);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto info = nlohmann::json::parse(r.out);
+  EXPECT_EQ(info["station"], "B\xef\xbf\xbdulder");
+  EXPECT_EQ(info["records"], 1440);
+}
+
 TEST(MouraCli, ConvertWritesBackIdenticalAndToXyz) {
   MOURA_REQUIRE_SHARED();
   TempDir dir;

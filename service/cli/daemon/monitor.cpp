@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "service/cli/command.hpp"
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
@@ -107,7 +108,7 @@ int run_list(dds::Participant& p, const MonitorOptions& o, int domain) {
   }
   if (o.json) {
     for (const auto& [g, j] : participants)
-      fmt::print("{}\n", j.dump());
+      fmt::print("{}\n", json_text(j));
   } else {
     fmt::print("{} participant(s) on domain {}\n", participants.size(), domain);
     for (const auto& [g, j] : participants) {
@@ -231,7 +232,7 @@ int run_monitor(const MonitorOptions& o) {
         }
         const nlohmann::json j = dds::to_json(r->spec(), buf[i]);
         if (o.json)
-          fmt::print("{}\n", j.dump());
+          fmt::print("{}\n", json_text(j));
         else
           fmt::print("{:<20} {}\n", r->spec().name, flat(j));
         ++received;
