@@ -25,12 +25,17 @@ function(moura_add_test_dir dir label)
     if(MOURA_TEST_SERIAL_${name})
       list(APPEND extra RUN_SERIAL TRUE)
     endif()
+    # Only the service's tests start `moura` ($MOURA_BINARY). The generator expression makes a target
+    # depend on `moura`, so it is not given to the others: their programs compile beside the service's
+    # libraries instead of waiting for the whole service to be linked.
+    if(dir STREQUAL "service")
+      list(APPEND extra ENVIRONMENT "MOURA_BINARY=$<TARGET_FILE:moura>")
+    endif()
     add_executable(${target} ${src})
     set_property(GLOBAL APPEND PROPERTY MOURA_GTEST_TARGETS ${target})
     target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main moura_test_support)
     gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60
-                         PROPERTIES LABELS "${test_label}" ENVIRONMENT "MOURA_BINARY=$<TARGET_FILE:moura>"
-                                    ${extra})
+                         PROPERTIES LABELS "${test_label}" ${extra})
   endforeach()
 endfunction()
 
