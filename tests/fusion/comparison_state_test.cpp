@@ -801,9 +801,17 @@ TEST(ComparisonState, FourteenDayStateSizeAndTimes) {
     drain(cmp, f, counts);
   }
   using Clock = std::chrono::steady_clock;
+  // The repetitions only make the printed times medians (docs/comparison.md quotes the plain build's);
+  // each asserts the same of the same state. Under the sanitizers the times are not the product's, and
+  // a result() with the joint fit takes about 13 s there: one of each keeps every assertion.
+#ifdef MOURA_SANITIZED
+  constexpr int kSaves = 1, kFits = 1;
+#else
+  constexpr int kSaves = 15, kFits = 3;
+#endif
   std::string blob;
   std::vector<double> save_ms, restore_ms;
-  for (int k = 0; k < 15; ++k) {
+  for (int k = 0; k < kSaves; ++k) {
     const auto t0 = Clock::now();
     blob = cmp.save_state();
     const auto t1 = Clock::now();
@@ -818,7 +826,7 @@ TEST(ComparisonState, FourteenDayStateSizeAndTimes) {
   std::sort(save_ms.begin(), save_ms.end());
   std::sort(restore_ms.begin(), restore_ms.end());
   std::vector<double> fit_ms, fit_cpu_ms;
-  for (int k = 0; k < 3; ++k) {
+  for (int k = 0; k < kFits; ++k) {
     const auto t0 = Clock::now();
     const std::clock_t c0 = std::clock();
     const ComparisonResult r = cmp.result();
