@@ -90,41 +90,46 @@ ReferenceClient::ReferenceClient(ClientConfig config, Sleep sleep, Get get, std:
   config_.attempts = std::max(1, config_.attempts);
 }
 
+bool iaga_minutes(std::string_view text, const std::string& name, const std::string& observatory,
+                  std::vector<ReferenceMinute>& minutes, iaga::Provenance& provenance, std::string& why) {
+  iaga::Header header;
+  std::vector<iaga::Record> records;
+  iaga::Sink sink;
+  sink.on_header = [&](const iaga::Header& h) { header = h; };
+  sink.on_records = [&](std::span<const iaga::Record> b) {
+    records.insert(records.end(), b.begin(), b.end());
+  };
+  const iaga::ReadResult rr = iaga::parse_text(text, name, sink);
+  if (!rr) {
+    why = "not IAGA-2002: " + rr.error->to_string();
+    return false;
+  }
+  iaga::File f;
+  f.path = name;
+  f.header = header;
+  iaga::XyzConverter conv;
+  if (auto e = iaga::XyzConverter::make(header, f.data_type(), name, conv)) {
+    why = e->to_string();
+    return false;
+  }
+  for (const iaga::Record& rec : records) {
+    const iaga::XyzSample s = conv.convert(rec);
+    minutes.push_back({s.time, s.x, s.y, s.z, conv.scalar() == iaga::Scalar::f ? s.s : NAN});
+  }
+  f.records = std::move(records);
+  provenance = iaga::provenance_of(f);
+  if (!provenance.observatory.empty() && lower(provenance.observatory) != lower(observatory)) {
+    why = fmt::format("{}: the data are of {}, not {}", name, provenance.observatory, observatory);
+    return false;
+  }
+  return true;
+}
+
 bool ReferenceClient::accept(const HttpResponse& r, const std::string& url, FetchResult& out,
                              std::string& why) {
   std::vector<ReferenceMinute> minutes;
   if (config_.api == Api::gin) {
-    iaga::Header header;
-    std::vector<iaga::Record> records;
-    iaga::Sink sink;
-    sink.on_header = [&](const iaga::Header& h) { header = h; };
-    sink.on_records = [&](std::span<const iaga::Record> b) {
-      records.insert(records.end(), b.begin(), b.end());
-    };
-    const iaga::ReadResult rr = iaga::parse_text(r.body, url, sink);
-    if (!rr) {
-      why = "not IAGA-2002: " + rr.error->to_string();
-      return false;
-    }
-    iaga::File f;
-    f.path = url;
-    f.header = header;
-    iaga::XyzConverter conv;
-    if (auto e = iaga::XyzConverter::make(header, f.data_type(), url, conv)) {
-      why = e->to_string();
-      return false;
-    }
-    for (const iaga::Record& rec : records) {
-      const iaga::XyzSample s = conv.convert(rec);
-      minutes.push_back({s.time, s.x, s.y, s.z, conv.scalar() == iaga::Scalar::f ? s.s : NAN});
-    }
-    f.records = std::move(records);
-    out.provenance = iaga::provenance_of(f);
-    if (!out.provenance.observatory.empty() &&
-        lower(out.provenance.observatory) != lower(config_.observatory)) {
-      why = fmt::format("the data are of {}, not {}", out.provenance.observatory, config_.observatory);
-      return false;
-    }
+    if (!iaga_minutes(r.body, url, config_.observatory, minutes, out.provenance, why)) return false;
   } else {
     if (auto e = parse_hapi_csv(r.body, url, minutes)) {
       why = "not HAPI CSV: " + e->to_string();

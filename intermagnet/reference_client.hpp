@@ -77,6 +77,12 @@ struct Refusal {
 };
 std::optional<Refusal> check_response(const HttpResponse& r);
 
+// The minutes of an IAGA-2002 text as a GIN response is taken (X Y Z, and F when the file reports it), in
+// the text's order, with its provenance; the file's IAGA code must be `observatory`'s. False with `why`
+// (located: `name`, line, field). The service's client and `moura reprocess`'s day files both read so.
+bool iaga_minutes(std::string_view text, const std::string& name, const std::string& observatory,
+                  std::vector<ReferenceMinute>& minutes, iaga::Provenance& provenance, std::string& why);
+
 class ReferenceClient {
  public:
   using Sleep = std::function<void(double seconds)>;

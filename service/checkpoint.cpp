@@ -61,6 +61,7 @@ struct Meta {
   std::vector<std::uint64_t> counts;
   std::optional<input::FilePosition> input;
   std::uint64_t input_after = 0;
+  std::optional<TimeNs> data_time;
 };
 
 std::optional<Meta> parse_meta(const Json& j, std::string& why) {
@@ -113,6 +114,11 @@ std::optional<Meta> parse_meta(const Json& j, std::string& why) {
     m.input = input::FilePosition{*name, *dev, *ino, *at};
     m.input_after = *after;
   }
+  if (j.contains("data_time_ns")) {
+    const auto t = integer_field<TimeNs>(j, "data_time_ns", why);
+    if (!t) return std::nullopt;
+    m.data_time = *t;
+  }
   if (const auto it = j.find("made"); it != j.end() && it->is_string()) m.made = it->get<std::string>();
   return m;
 }
@@ -121,6 +127,10 @@ std::optional<Meta> parse_meta(const Json& j, std::string& why) {
 
 Checkpoints::Checkpoints(std::string station, std::string fingerprint)
     : station_(std::move(station)), fingerprint_(std::move(fingerprint)) {}
+
+bool Checkpoints::present(Store& store) {
+  return store.state(kCheckpointMeta).has_value();
+}
 
 Checkpoints::Counts Checkpoints::counts_of(const FrameCheckStats& s) {
   Counts c{};
@@ -198,6 +208,7 @@ Checkpoints::Restored Checkpoints::restore(Store& store, const std::string& obse
   p.input_lines = m->input_lines;
   p.input = m->input;
   p.input_after = m->input_after;
+  p.data_time = m->data_time;
   for (std::size_t j = 0; j < std::min(m->counts.size(), kCounts); ++j)
     at_checkpoint_[j] = m->counts[j];
   r.journal = RawJournal::Position{m->journal_file, m->journal_offset};
@@ -234,6 +245,7 @@ StoreWriter::Work Checkpoints::take(const Comparison& comparison, const StreamPo
     meta["input_offset"] = at.input->offset;
     meta["input_after"] = at.input_after;
   }
+  if (at.data_time) meta["data_time_ns"] = *at.data_time;
   std::string blob = comparison.save_state();
   at_checkpoint_ = now;
   return [meta = meta.dump(), blob = std::move(blob), delta, day, st = station_](Store& s) {

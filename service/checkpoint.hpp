@@ -32,6 +32,9 @@ struct StreamPosition {
   // restart reads it again from (service/input.hpp).
   std::optional<input::FilePosition> input;
   std::uint64_t input_after = 0;  // lines after `input` already handled (from the journal's replay)
+  // `moura reprocess`: the data's time (the newest frame's), through which the reference files' minutes
+  // were handed to the comparison; absent in the live service's checkpoints.
+  std::optional<TimeNs> data_time;
 };
 
 class Checkpoints {
@@ -39,6 +42,8 @@ class Checkpoints {
   // `fingerprint`: state_fingerprint of the configuration; a checkpoint made under another one is not
   // restored.
   Checkpoints(std::string station, std::string fingerprint);
+  // Whether the store holds a checkpoint (restorable or not).
+  static bool present(Store& store);
 
   struct Restored {
     std::unique_ptr<Comparison> comparison;  // from the checkpoint, or afresh

@@ -48,6 +48,14 @@ std::vector<std::string> journal_files(const std::string& dir, const std::string
   return out;
 }
 
+// The station's name, kept to characters that are safe in a file name, and '-'.
+std::string file_prefix(const std::string& station) {
+  std::string p;
+  for (char c : station)
+    p += std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ? c : '_';
+  return p + '-';
+}
+
 // fsync of a folder: the names made or renamed in it are durable.
 bool sync_folder(const std::string& dir) {
   const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
@@ -69,16 +77,30 @@ std::unique_ptr<RawJournal> RawJournal::open(const std::string& dir, const std::
   }
   std::unique_ptr<RawJournal> j(new RawJournal);
   j->dir_ = dir;
-  // The station's name, kept to characters that are safe in a file name.
-  for (char c : station)
-    j->prefix_ += std::isalnum(static_cast<unsigned char>(c)) || c == '-' || c == '_' ? c : '_';
-  j->prefix_ += '-';
+  j->prefix_ = file_prefix(station);
   const std::vector<std::string> files = journal_files(dir, j->prefix_);
   if (!files.empty()) {
     j->position_.file = files.back();
     if (!j->repair_newest(error)) return nullptr;
   }
   return j;
+}
+
+std::unique_ptr<RawJournal> RawJournal::reader(const std::string& dir, const std::string& station,
+                                               std::string& error) {
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    error = fmt::format("{}: not a folder (the raw journal)", dir);
+    return nullptr;
+  }
+  std::unique_ptr<RawJournal> j(new RawJournal);
+  j->dir_ = dir;
+  j->prefix_ = file_prefix(station);
+  return j;
+}
+
+std::vector<std::string> RawJournal::files() const {
+  return journal_files(dir_, prefix_);
 }
 
 // A power cut can leave the newest file with the start of a line and no line end (what was written

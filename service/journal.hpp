@@ -19,6 +19,7 @@
 #include <mutex>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "core/time.hpp"
 
@@ -34,6 +35,10 @@ class RawJournal {
   // nullptr with `error` when the folder cannot be made or the newest file cannot be repaired.
   static std::unique_ptr<RawJournal> open(const std::string& dir, const std::string& station,
                                           std::string& error);
+  // A journal to replay only (`moura reprocess`): nothing in the folder is made, repaired or deleted.
+  // nullptr with `error` when the folder is not there.
+  static std::unique_ptr<RawJournal> reader(const std::string& dir, const std::string& station,
+                                            std::string& error);
   ~RawJournal();
   RawJournal(const RawJournal&) = delete;
   RawJournal& operator=(const RawJournal&) = delete;
@@ -74,6 +79,8 @@ class RawJournal {
   int prune(std::int64_t day, const std::string& needed = {}, bool keep_all = false);
   const std::string& error() const { return error_; }
   const std::string& dir() const { return dir_; }
+  // The journal's day files, oldest first.
+  std::vector<std::string> files() const;
   std::string file_name(std::int64_t day) const;
 
  private:

@@ -5,13 +5,9 @@
 
 namespace moura {
 
-namespace {
-
 std::string data_type_name(iaga::DataType t) {
   return t == iaga::DataType::unknown ? std::string("variation") : std::string(iaga::to_string(t));
 }
-
-}  // namespace
 
 ReferenceSync::ReferenceSync(intermagnet::ReferenceClient& client, Store& store, Queue queue,
                              ReferenceSyncConfig config)

@@ -16,6 +16,9 @@
 
 namespace moura {
 
+// The store's name of a publication state (reference_minutes.data_type): an unknown one is "variation".
+std::string data_type_name(iaga::DataType t);
+
 struct ReferenceSyncConfig {
   int backfill_days = 30;               // how far back gaps are filled
   double min_refetch_interval_s = 600;  // a partial day (or today) is asked again at most this often

@@ -49,15 +49,35 @@ void ReportScheduler::join() {
   if (thread_.joinable()) thread_.join();
 }
 
+namespace {
+
+// The latest day whose report is due at `t` under `rs`.
+std::int64_t latest_due(TimeNs t, const ReportSettings& rs) {
+  const std::int64_t day = floor_div(t, kNsPerDay);
+  const TimeNs at = TimeNs{rs.time_utc_min} * 60 * kNsPerSecond;
+  return t - day * kNsPerDay >= at ? day - 1 : day - 2;
+}
+
+}  // namespace
+
+bool ReportScheduler::due(const ReportSettings& rs) const {
+  if (!rs.enabled || running_) return false;
+  const TimeNs t = clock_.now();
+  const std::int64_t next = next_day_ == INT64_MIN ? floor_div(t, kNsPerDay) : next_day_;
+  return next <= latest_due(t, rs);
+}
+
 void ReportScheduler::schedule(const ReportSettings& rs, const ExportSettings& es, bool seconds) {
   if (!rs.enabled || running_) return;
   const TimeNs t = clock_.now();
   const std::int64_t day = floor_div(t, kNsPerDay);
-  const TimeNs at = TimeNs{rs.time_utc_min} * 60 * kNsPerSecond;
-  const std::int64_t due = t - day * kNsPerDay >= at ? day - 1 : day - 2;  // the latest day due
   // A station's first start: its first report is of the day it started (not of days before it ran).
-  if (next_day_ == INT64_MIN) next_day_ = day;
-  if (next_day_ > due) return;
+  // Kept in the store at once, so that a restart before that report still makes it.
+  if (next_day_ == INT64_MIN) {
+    next_day_ = day;
+    writer_.push([d = day - 1](Store& s) { return s.put_state(kReportState, std::to_string(d)); });
+  }
+  if (next_day_ > latest_due(t, rs)) return;
   const std::int64_t d = next_day_++;
   join();
   running_ = true;

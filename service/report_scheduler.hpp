@@ -6,6 +6,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <thread>
 
@@ -33,6 +34,9 @@ class ReportScheduler {
   // file(s) under `es` (docs/export.md): the minute file, and the second file when `seconds` (the store
   // keeps frame samples). Called by one thread.
   void schedule(const ReportSettings& rs, const ExportSettings& es = disabled_export(), bool seconds = false);
+  // Whether schedule() would start a report now (`moura reprocess` flushes the store first and waits
+  // for it, so that the report is made of the rows up to the data's time, whatever the machine's speed).
+  bool due(const ReportSettings& rs) const;
   static ExportSettings disabled_export() {
     ExportSettings e;
     e.enabled = false;

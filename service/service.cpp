@@ -7,6 +7,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <filesystem>
+#include <fstream>
 #include <mutex>
 #include <set>
 #include <thread>
@@ -24,6 +25,7 @@
 #include "service/hapi_server.hpp"
 #include "service/input.hpp"
 #include "service/journal.hpp"
+#include "service/reference_files.hpp"
 #include "service/reference_poller.hpp"
 #include "service/report_scheduler.hpp"
 #include "service/rows.hpp"
@@ -202,6 +204,20 @@ struct Service::Impl {
   std::thread fusion_thread;
   bool stopped = false;
 
+  // Reprocessing (ServiceOptions::reprocess): the settings, the reference's day files, the day loaded
+  // and its minutes not handed over yet, and what the run did.
+  struct Reprocess {
+    ReprocessSettings settings;
+    std::unique_ptr<ReferenceFiles> files;
+    TimeNs fed_through = INT64_MIN;  // the data's time: minutes up to it were handed to the comparison
+    std::int64_t loaded_day = INT64_MIN;
+    ReferenceFiles::Day day;
+    std::size_t next = 0;  // in day.minutes
+    bool reports_started = false;
+    ReprocessSummary summary;
+  };
+  std::optional<Reprocess> reprocessing;
+
   void beat() {
     heartbeat_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                        std::chrono::steady_clock::now().time_since_epoch())
@@ -362,8 +378,9 @@ struct Service::Impl {
 
   // The units that run threads of their own, on the store writer, DDS and the clock made above.
   void make_units(std::int64_t next_report_day) {
-    reference = std::make_unique<ReferencePoller>(config.station.store.path, observatory,
-                                                  config.station.reference, clock, *writer, *dds);
+    if (!reprocessing)
+      reference = std::make_unique<ReferencePoller>(config.station.store.path, observatory,
+                                                    config.station.reference, clock, *writer, *dds);
     report = std::make_unique<ReportScheduler>(config.station.store.path, station, observatory,
                                                next_report_day, clock, *writer, *dds);
   }
@@ -511,6 +528,9 @@ struct Service::Impl {
       if (at.have_frame && key != at.checkpoint_key) checkpoint();
       at.checkpoint_key = key;
       at.last_day = floor_div(f.time, kNsPerDay);
+      // Reprocessing stops before a frame it cannot give its reference or report (the last checkpoint
+      // stays before it).
+      if (reprocessing && !data_time_passes(f.time)) return;
     }
     std::unique_lock l(mu);
     ++counters.lines;
@@ -543,6 +563,7 @@ struct Service::Impl {
   }
 
   void drain_references() {
+    if (!reference) return;
     const std::vector<im::ReferenceMinute> q = reference->take();
     if (q.empty()) return;
     std::lock_guard l(mu);
@@ -698,6 +719,236 @@ struct Service::Impl {
     ++counters.checkpoints;
   }
 
+  // ---------------------------------------------------------------- reprocessing
+  // The store's checkpoint (refused when it is not this configuration's: a reprocessing goes into a new
+  // store), the journal to read, where the run starts and whether it may.
+  bool open_reprocess(Store& store, const ReprocessSettings& settings, std::string& error) {
+    reprocessing.emplace();
+    Reprocess& rp = *reprocessing;
+    rp.settings = settings;
+    ReprocessSummary& sum = rp.summary;
+    const std::string& path = config.station.store.path;
+    const bool had_checkpoint = Checkpoints::present(store);
+    std::string why;
+    const std::optional<StoreSubjects> subjects = store.subjects(why);
+    if (!subjects) {
+      error = fmt::format("{}: {}", path, why);
+      return false;
+    }
+    restore(store);
+    if (!counters.restored && had_checkpoint) {
+      error = fmt::format(
+          "{}: its checkpoint was not made under this configuration and version (the warning above says "
+          "why): "
+          "reprocess into a new store",
+          path);
+      return false;
+    }
+    if (!counters.restored && (!subjects->stations.empty() || !subjects->observatories.empty())) {
+      error = fmt::format(
+          "{}: holds rows but no checkpoint (not a store that moura reprocess made): reprocess "
+          "into a new store",
+          path);
+      return false;
+    }
+    if (86400 % static_cast<std::int64_t>(std::max(1.0, store_settings.checkpoint_s)) != 0 ||
+        store_settings.checkpoint_s != std::floor(store_settings.checkpoint_s))
+      spdlog::warn(
+          "reprocess: [store] checkpoint_s {:g} does not divide a day: runs that stop at a day's end "
+          "attribute suppression counts to days otherwise than one pass",
+          store_settings.checkpoint_s);
+    journal = RawJournal::reader(settings.journal_dir, station, error);
+    if (!journal) return false;
+    if (!replay.from) replay.from = RawJournal::Position{};
+    if (replay.from->file.empty()) replay.from->offset = 0;
+    sum.resumed = counters.restored;
+    sum.from = replay.from->file.empty() ? std::string("the journal's start")
+                                         : fmt::format("{}:{}", replay.from->file, replay.from->offset);
+    // The line the run would start with.
+    std::optional<RawJournal::Position> next;
+    if (journal->replay(
+            *replay.from,
+            [&](std::string_view, const RawJournal::Position& w) {
+              next = w;
+              return false;
+            },
+            error) < 0)
+      return false;
+    const auto month = [](std::int64_t day) { return format_iso8601(day * kNsPerDay).substr(0, 7); };
+    if (!next) {
+      sum.nothing_to_do = true;
+      sum.message = fmt::format("nothing to do: the journal {} has no line after where the store stands ({})",
+                                journal->dir(), sum.from);
+    } else if (settings.month_first_day && journal_day(next->file) < *settings.month_first_day) {
+      error = fmt::format(
+          "--month {}: the store {} stands at {} ({}), before that month: {} must be reprocessed first "
+          "(months "
+          "go in order)",
+          month(*settings.month_first_day), path, sum.from, next->file, month(journal_day(next->file)));
+      return false;
+    } else if (settings.last_day && journal_day(next->file) > *settings.last_day) {
+      sum.nothing_to_do = true;
+      sum.message = fmt::format(
+          "nothing to do: {} was reprocessed already (the store stands at {}, the next file "
+          "is {})",
+          month(*settings.last_day), sum.from, next->file);
+    }
+    rp.files = ReferenceFiles::open(settings.reference_dir, observatory, error);
+    if (!rp.files) return false;
+    rp.fed_through = at.data_time.value_or(at.have_frame ? at.last_frame_time : INT64_MIN);
+    clock = ServiceClock::data_driven(rp.fed_through == INT64_MIN ? 0 : rp.fed_through);
+    return true;
+  }
+
+  // The run: the journal's lines from the checkpoint's position through the last day's file, as the
+  // restart's replay takes them (the checkpoints the lines call for at each line's position), then a
+  // checkpoint where it stopped.
+  void reprocess_journal() {
+    Reprocess& rp = *reprocessing;
+    ReprocessSummary& sum = rp.summary;
+    std::optional<RawJournal::Position> after;  // after the last line processed
+    bool bounded = false;
+    std::string error;
+    std::string file;
+    const std::int64_t n = journal->replay(
+        *replay.from,
+        [&](std::string_view line, const RawJournal::Position& where) {
+          replay_at = where;
+          if (rp.settings.last_day && where.file != file && journal_day(where.file) > *rp.settings.last_day) {
+            bounded = true;
+            return false;
+          }
+          file = where.file;
+          const std::uint64_t bad = counters.bad_lines;
+          handle_line(line, true);
+          if (counters.bad_lines != bad && ++sum.bad_lines <= kShownBadLines)
+            spdlog::warn("{}:{}: not a frame ({}); dropped and counted, as the live service does",
+                         (fs::path(journal->dir()) / where.file).string(), line_number(where),
+                         bad_line_reason(line));
+          after = RawJournal::Position{where.file, where.offset + static_cast<std::int64_t>(line.size()) + 1};
+          return !sum.failed;
+        },
+        error);
+    if (n < 0) {
+      sum.failed = true;
+      sum.message = error;
+    }
+    if (sum.bad_lines > kShownBadLines)
+      spdlog::warn("... and {} more bad journal lines", sum.bad_lines - kShownBadLines);
+    if (!bounded && !sum.failed && after) replay_at = after;
+    sum.lines = n > 0 ? static_cast<std::uint64_t>(n) : 0;
+    if (replay_at) sum.to = fmt::format("{}:{}", replay_at->file, replay_at->offset);
+    // After a failure the last checkpoint taken stays: the store is taken up again from there.
+    if (!sum.failed) checkpoint();
+    replay_at.reset();
+  }
+
+  static constexpr std::uint64_t kShownBadLines = 20;
+
+  // The day of a journal file's name (<station>-YYYY-MM-DD.csv).
+  static std::int64_t journal_day(const std::string& name) {
+    if (name.size() < 14) return INT64_MIN;
+    const auto t = parse_iso8601(name.substr(name.size() - 14, 10) + "T00:00:00Z");
+    return t ? floor_div(*t, kNsPerDay) : INT64_MIN;
+  }
+
+  // The line number of a position (header lines counted): read for the few bad lines shown.
+  std::int64_t line_number(const RawJournal::Position& where) const {
+    std::ifstream in(fs::path(journal->dir()) / where.file, std::ios::binary);
+    std::int64_t line = 1, read = 0;
+    char buf[65536];
+    while (read < where.offset && in) {
+      in.read(buf, static_cast<std::streamsize>(std::min<std::int64_t>(sizeof buf, where.offset - read)));
+      const std::streamsize got = in.gcount();
+      if (got <= 0) break;
+      line += std::count(buf, buf + got, '\n');
+      read += got;
+    }
+    return line;
+  }
+
+  static std::string bad_line_reason(std::string_view line) {
+    RawFrame f;
+    const std::optional<FrameError> e = parse_raw_frame(line, f);
+    if (!e) return "rejected";
+    return fmt::format("column {}{}: {}", e->column, e->field.empty() ? "" : " (" + e->field + ")",
+                       e->reason);
+  }
+
+  // The data's time moves to a frame's `t` (never back): the clock, the reference's minutes up to it,
+  // the report due, the retention of a new day.
+  bool data_time_passes(TimeNs t) {
+    Reprocess& rp = *reprocessing;
+    if (rp.summary.failed) return false;
+    if (t <= rp.fed_through) return true;
+    const bool new_day =
+        rp.fed_through == INT64_MIN || floor_div(t, kNsPerDay) != floor_div(rp.fed_through, kNsPerDay);
+    if (!feed_reference(t)) return false;
+    rp.fed_through = t;
+    at.data_time = t;
+    clock.set_data_time(t);
+    if (report_settings.enabled && (!rp.reports_started || report->due(report_settings))) {
+      // The report is made of the rows up to here: everything queued is committed first.
+      if (!writer->flush(3600)) {
+        rp.summary.failed = true;
+        rp.summary.message = fmt::format("store: not committed within an hour ({})", writer->state());
+        return false;
+      }
+      report->schedule(report_settings, export_settings, store_settings.frame_samples);
+      report->join();
+      rp.reports_started = true;
+    }
+    if (new_day) writer->push(prune_work(t - static_cast<TimeNs>(store_settings.retention_days * 86400e9)));
+    return true;
+  }
+
+  // The reference's minutes in (fed_through, t], day file by day file, each to the comparison and the
+  // store as the reference thread hands them over.
+  bool feed_reference(TimeNs t) {
+    Reprocess& rp = *reprocessing;
+    const std::int64_t last = floor_div(t, kNsPerDay);
+    std::lock_guard l(mu);
+    bool pushed = false;
+    for (;;) {
+      if (rp.next < rp.day.minutes.size()) {
+        const ReferenceRow& m = rp.day.minutes[rp.next];
+        if (m.time > t) break;
+        ++rp.next;
+        if (m.time <= rp.fed_through) continue;  // handed over before the checkpoint
+        writer->push([m](Store& s) { return s.put_reference(m); });
+        comparison->push_reference(m.time, m.x, m.y, m.z, m.f);
+        last_reference = std::max(last_reference, m.time);
+        ++rp.summary.reference_minutes;
+        pushed = true;
+        continue;
+      }
+      if (rp.loaded_day != INT64_MIN && rp.loaded_day >= last) break;
+      rp.loaded_day = rp.loaded_day == INT64_MIN
+                          ? floor_div(rp.fed_through == INT64_MIN ? t : rp.fed_through, kNsPerDay)
+                          : rp.loaded_day + 1;
+      rp.next = 0;
+      std::string error;
+      if (!rp.files->read_day(rp.loaded_day, rp.day, error)) {
+        rp.summary.failed = true;
+        rp.summary.bad_input = true;
+        rp.summary.message = error;
+        rp.day = {};
+        break;
+      }
+      if (rp.day.file.empty()) {
+        ++rp.summary.missing_reference_days;
+        spdlog::warn(
+            "reference {}: no day file of {} in {}: its minutes are absent, MOURA's minutes wait the "
+            "horizon and go unmatched, as when the live service cannot fetch a day",
+            observatory, format_iso8601(rp.loaded_day * kNsPerDay).substr(0, 10), rp.settings.reference_dir);
+      } else {
+        ++rp.summary.reference_files;
+      }
+    }
+    if (pushed) drain_outputs_locked(true);
+    return !rp.summary.failed;
+  }
+
   void housekeeping() {
     ReportSettings rs;
     ExportSettings es;
@@ -811,7 +1062,7 @@ struct Service::Impl {
   // What is wrong, for Health ("" when nothing is).
   std::string health_detail_locked() const {
     std::string detail;
-    const std::string fetch_error = reference->fetch_error();
+    const std::string fetch_error = reference ? reference->fetch_error() : std::string();
     if (!input_error.empty()) detail += "input: " + input_error;
     if (journal && (journal->held() > 0 || journal->lost() > 0))
       detail += fmt::format("{}raw journal: {} line(s) held in memory until the disk takes them, {} lost{}",
@@ -839,12 +1090,23 @@ Service::~Service() {
   stop();
 }
 
-std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& error) {
+std::unique_ptr<Service> Service::create(ServiceOptions options, std::string& error, bool* bad_input) {
   std::unique_ptr<Service> svc(new Service);
   Impl& s = *svc->impl_;
   s.configure(options.config);
   std::unique_ptr<Store> store = open_store(s.config.station.store.path, error);
   if (!store) return nullptr;
+  if (options.reprocess) {
+    if (!s.open_reprocess(*store, *options.reprocess, error)) {
+      if (bad_input) *bad_input = true;
+      return nullptr;
+    }
+    const std::int64_t next_report_day = ReportScheduler::next_day(*store);
+    s.writer = std::make_unique<StoreWriter>(std::move(store));
+    s.dds = dds::Publisher::none();
+    s.make_units(next_report_day);
+    return svc;
+  }
   s.restore(*store);
   const std::int64_t next_report_day = ReportScheduler::next_day(*store);
   s.writer = std::make_unique<StoreWriter>(std::move(store));
@@ -870,6 +1132,34 @@ void Service::start() {
                s.observatory, s.config.station.reference.base_url, s.config.station.store.path);
   s.fusion_thread = std::thread([&s] { s.fusion_loop(); });
   s.reference->start();
+}
+
+ReprocessSummary Service::reprocess() {
+  Impl& s = *impl_;
+  ReprocessSummary& sum = s.reprocessing->summary;
+  if (!sum.nothing_to_do) {
+    spdlog::info("reprocess: station {} from {}{} (journal {}, reference {} in {}, store {})", s.station,
+                 sum.from, sum.resumed ? ", the store's checkpoint" : "", s.journal->dir(), s.observatory,
+                 s.reprocessing->settings.reference_dir, s.config.station.store.path);
+    s.reprocess_journal();
+  }
+  if (!s.writer->flush(3600) && !sum.failed) {
+    sum.failed = true;
+    sum.message = fmt::format("store: not committed within an hour ({})", s.writer->state());
+  }
+  if (!sum.failed && (s.writer->dropped() > 0 || s.writer->refused() > 0)) {
+    sum.failed = true;
+    sum.message = fmt::format("store: {} write(s) dropped, {} refused ({})", s.writer->dropped(),
+                              s.writer->refused(), s.writer->last_refused());
+  }
+  stop();
+  const ServiceCounters c = counters();
+  sum.frames = c.frames;
+  sum.minutes = c.minutes;
+  sum.estimates = c.estimates;
+  sum.checkpoints = c.checkpoints;
+  sum.reports = c.reports;
+  return sum;
 }
 
 bool Service::finished() const {

@@ -32,11 +32,40 @@
 
 namespace moura {
 
+// `moura reprocess` (docs/reprocess.md): the station's raw journal run through this service's own
+// pipeline again, as the restart's replay runs it, on the caller's thread (Service::reprocess()), from where
+// the store's checkpoint stands (or the journal's start) through `last_day`'s file. What differs from
+// `moura serve`: no input, DDS, reference thread nor HAPI server; the journal is only read; the reference's
+// minutes come from IAGA-2002 day files, each handed to the comparison (and the store) just before the
+// first frame at or after its time, as if it arrived on time; the service's clock is the data's time (the
+// newest frame's), which also drives the checkpoints' `made`, the retention and the nightly reports, each
+// made as its time passes, after the store has committed everything before it.
+struct ReprocessSettings {
+  std::string journal_dir;    // the station's raw journal, read only
+  std::string reference_dir;  // the observatory's IAGA-2002 day files (service/reference_files.hpp)
+  std::optional<std::int64_t> last_day;  // the last journal day file processed (days since the epoch)
+  // `--month`: the run must start within this month (the store stands at its start, or within it).
+  std::optional<std::int64_t> month_first_day;
+};
+
 struct ServiceOptions {
   Config config;
   // The instrument the simulator's frames come from (default: the calibration itself). The demo
   // gives one with other ΔOFFSET coefficients, for the estimators to find.
   std::optional<InstrumentConfig> simulator_truth;
+  std::optional<ReprocessSettings> reprocess;
+};
+
+// What Service::reprocess() did.
+struct ReprocessSummary {
+  bool nothing_to_do = false;  // the store already stands past the run's last file: nothing was written
+  std::string message;         // why nothing was done, or "" ; the error that stopped the run (failed)
+  bool failed = false;         // a bad reference file or a store that cannot be written: stopped there
+  bool bad_input = false;      // failed on a bad input file (exit 2), not on the store (exit 1)
+  bool resumed = false;        // from the store's checkpoint
+  std::string from, to;        // journal positions, "file:offset"
+  std::uint64_t lines = 0, frames = 0, bad_lines = 0, reference_minutes = 0, reference_files = 0;
+  std::uint64_t missing_reference_days = 0, reports = 0, checkpoints = 0, minutes = 0, estimates = 0;
 };
 
 struct ServiceCounters {
@@ -51,12 +80,16 @@ class Service {
  public:
   // Opens the store, the journal, DDS and the input; restores the checkpoint. nullptr with `error`
   // (one line naming what failed) when the service cannot run.
-  static std::unique_ptr<Service> create(ServiceOptions options, std::string& error);
+  // `bad_input` (when given) tells a refusal of the input (exit 2) from a failure (exit 1).
+  static std::unique_ptr<Service> create(ServiceOptions options, std::string& error,
+                                         bool* bad_input = nullptr);
   ~Service();
   Service(const Service&) = delete;
   Service& operator=(const Service&) = delete;
 
   void start();
+  // ServiceOptions::reprocess: runs the journal through, on this thread, then stops (stop()).
+  ReprocessSummary reprocess();
   // True when the input has ended (a plain file) and everything was processed.
   bool finished() const;
   // True once the raw journal's lines after the checkpoint have been processed again and the input is

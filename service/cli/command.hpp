@@ -17,11 +17,13 @@ void add_compare_command(CLI::App& app, int& exit_code);      // compare (batch 
 void add_instrument_commands(CLI::App& app, int& exit_code);  // config check, simulate, calibrate
 void add_fetch_command(CLI::App& app, int& exit_code);        // fetch (INTERMAGNET)
 // The subcommands that run or read the service (service/cli/daemon/).
-void add_monitor_command(CLI::App& app, int& exit_code);  // monitor (DDS)
-void add_report_command(CLI::App& app, int& exit_code);   // report (the nightly report of one day)
-void add_export_command(CLI::App& app, int& exit_code);   // export (IAGA-2002 day files of the station)
-void add_hapi_command(CLI::App& app, int& exit_code);     // hapi (the HAPI server alone, over a store)
-void add_serve_command(CLI::App& app, int& exit_code);    // serve (the live service)
-void add_demo_command(CLI::App& app, int& exit_code);     // demo (the service on a simulated station)
+void add_monitor_command(CLI::App& app, int& exit_code);    // monitor (DDS)
+void add_report_command(CLI::App& app, int& exit_code);     // report (the nightly report of one day)
+void add_export_command(CLI::App& app, int& exit_code);     // export (IAGA-2002 day files of the station)
+void add_hapi_command(CLI::App& app, int& exit_code);       // hapi (the HAPI server alone, over a store)
+void add_serve_command(CLI::App& app, int& exit_code);      // serve (the live service)
+void add_demo_command(CLI::App& app, int& exit_code);       // demo (the service on a simulated station)
+void add_reprocess_command(CLI::App& app, int& exit_code);  // reprocess (a journal through the service again)
+void add_store_commands(CLI::App& app, int& exit_code);     // store dump, store compare
 
 }  // namespace moura::cli

@@ -218,8 +218,14 @@ std::unique_ptr<Publisher> Publisher::create(const DdsConfig& config, int sample
   return p;
 }
 
+std::unique_ptr<Publisher> Publisher::none() {
+  std::unique_ptr<Publisher> p(new Publisher);
+  p->rotation_error_ = p->kindex_error_ = "no DDS";
+  return p;
+}
+
 bool Publisher::put(const std::unique_ptr<Writer>& w, const void* sample) {
-  return w->write(sample) == DDS_RETCODE_OK;
+  return w && w->write(sample) == DDS_RETCODE_OK;
 }
 
 }  // namespace moura::dds

@@ -69,6 +69,8 @@ class Publisher {
   // nullptr, with `error`, when the participant or a writer cannot be created. The CalibratedSample
   // writer is `sample_history` deep (dds::sample_history).
   static std::unique_ptr<Publisher> create(const DdsConfig& config, int sample_history, std::string& error);
+  // No participant and no writer: every write() is false (`moura reprocess`, which publishes nothing).
+  static std::unique_ptr<Publisher> none();
 
   bool write(const moura_CalibratedSample& s) { return put(sample_, &s); }
   bool write(const moura_MinuteSample& s) { return put(minute_, &s); }
