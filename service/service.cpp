@@ -515,9 +515,10 @@ struct Service::Impl {
 
   void handle_line(std::string_view line, bool replaying) {
     if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
-    ++at.input_lines;
-    if (line.empty()) return;
-    if (line.rfind("time_utc,", 0) == 0) return;  // a header (a file input's first line)
+    if (line.empty() || line.rfind("time_utc,", 0) == 0) {  // a header (a file input's first line)
+      ++at.input_lines;
+      return;
+    }
     RawFrame f;
     const std::optional<FrameError> e = parse_raw_frame(line, f);
     if (!e) {
@@ -532,6 +533,8 @@ struct Service::Impl {
       // stays before it).
       if (reprocessing && !data_time_passes(f.time)) return;
     }
+    // Counted after the checkpoint, which stands before this line (a restart from it takes it again).
+    ++at.input_lines;
     std::unique_lock l(mu);
     ++counters.lines;
     if (replaying) ++counters.replayed_lines;

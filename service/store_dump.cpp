@@ -229,7 +229,7 @@ std::string StoreValue::text() const {
       const bool printable = std::all_of(bytes.begin(), bytes.end(), [](char c) {
         return static_cast<unsigned char>(c) >= 0x20 && c != 0x7f;
       });
-      if (type == SQLITE_TEXT && printable && bytes.size() <= 400) {
+      if (printable && bytes.size() <= 400) {
         std::string q = "\"";
         for (char c : bytes)
           q += c == '"' || c == '\\' ? std::string("\\") + c : std::string(1, c);

@@ -168,14 +168,16 @@ TEST(Reprocess, BadInputIsLocatedAndNothingStoredIsLost) {
   const RunResult bad = run_moura(a.args(dir / "bad.sqlite", dir / "rb", "--through 2013-01", damaged), dir);
   EXPECT_EQ(bad.exit_code, 0) << bad.err;
   EXPECT_NE(bad.err.find("TEST-1-2013-01-31.csv:1001: not a frame"), std::string::npos) << bad.err;
-  const auto count = [&](const fs::path& db) {
+  // One more malformed line than the clean journal, and one more frame missing from the sequence after it.
+  const auto count = [&](const fs::path& db, const std::string& reason) {
     std::int64_t n = 0;
     for (const auto& [axis, why, c] :
          open_store(db)->suppressions("TEST-1", INT64_MIN / kNsPerDay, INT64_MAX / kNsPerDay))
-      if (axis == "frame") n += c;
+      if (axis == "frame" && why == reason) n += c;
     return n;
   };
-  EXPECT_EQ(count(dir / "bad.sqlite"), count(dir / "clean.sqlite") + 1);
+  EXPECT_EQ(count(dir / "bad.sqlite", "malformed"), count(dir / "clean.sqlite", "malformed") + 1);
+  EXPECT_EQ(count(dir / "bad.sqlite", "frames_missing"), count(dir / "clean.sqlite", "frames_missing") + 1);
 
   // Without 2013-02-01's reference file: a warning naming the day, its minutes unmatched.
   const fs::path partial = dir / "ref-partial";
@@ -185,10 +187,16 @@ TEST(Reprocess, BadInputIsLocatedAndNothingStoredIsLost) {
   EXPECT_EQ(gap.exit_code, 0) << gap.err;
   EXPECT_NE(gap.err.find("no day file of 2013-02-01"), std::string::npos) << gap.err;
   EXPECT_NE(gap.out.find("1 day(s) without one"), std::string::npos) << gap.out;
-  const TimeNs feb1 = *parse_iso8601("2013-02-01T06:00:00Z");
-  const auto unmatched =
-      open_store(dir / "gap.sqlite")->comparisons("TEST-1", feb1, feb1 + 3600 * kNsPerSecond);
-  ASSERT_FALSE(unmatched.empty());
+  // Its minutes are there, its reference minutes not; MOURA's minutes of that day waited the horizon (24 h)
+  // for them: those of its first hour went unmatched by the data's end, the rest still wait.
+  const TimeNs feb1 = *parse_iso8601("2013-02-01T00:00:00Z");
+  auto g = open_store(dir / "gap.sqlite");
+  EXPECT_GT(g->minutes("TEST-1", feb1, feb1 + 86400 * kNsPerSecond).size(), 1400u);
+  EXPECT_TRUE(g->reference_minutes("SPT", feb1, feb1 + 86400 * kNsPerSecond).empty());
+  EXPECT_GT(g->reference_minutes("SPT", feb1 + 86400 * kNsPerSecond, kEnd).size(), 50u);
+  const auto unmatched = g->comparisons("TEST-1", feb1, feb1 + 86400 * kNsPerSecond);
+  ASSERT_GT(unmatched.size(), 40u);
+  EXPECT_LT(unmatched.size(), 70u);
   for (const ComparisonRow& c : unmatched)
     EXPECT_TRUE(std::isnan(c.reference[0]));
 
