@@ -44,3 +44,6 @@ moura_add_bench(bench_hapi hapi_bench.cpp LIBS moura_hapi moura_test_support_lib
 # thread and one per core), `moura calibrate` and `moura compare`, best of N, and their ratios to `wc -l`.
 moura_add_bench(bench_raw_frames raw_frames_bench.cpp LIBS moura_config moura_common moura_test_support_lib
                 SPAWNS_MOURA)
+# Reprocessing (issue 15, docs/reprocess.md): one station × two months of a 1 Hz journal, one pass against
+# the two month runs in separate processes, and the stores compared.
+moura_add_bench(bench_reprocess reprocess_bench.cpp LIBS moura_service SPAWNS_MOURA)

@@ -1,0 +1,114 @@
+// `moura reprocess` (issue 15; docs/reprocess.md): one station, two months of a raw journal at 1 Hz (the
+// simulator's frames written by RawJournal as the service writes them) and the synthetic observatory's
+// IAGA-2002 day files; the wall time of one pass over both months against the two month runs in separate
+// processes, in the same run, and `moura store compare` of the two stores (reports included).
+//   bench_reprocess [days_per_month (default 7)] [folder (default build/bench-reprocess)]
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <fmt/format.h>
+
+#include "fusion/reference_field.hpp"
+#include "fusion/simulator.hpp"
+#include "service/config.hpp"
+#include "service/journal.hpp"
+#include "service/synthetic_reference.hpp"
+
+namespace fs = std::filesystem;
+using namespace moura;
+
+namespace {
+
+std::string read_all(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+double timed(const std::string& cmd) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const int rc = std::system(cmd.c_str());
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (rc != 0) {
+    fmt::print(stderr, "failed ({}): {}\n", rc, cmd);
+    std::exit(1);
+  }
+  return s;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int days = argc > 1 ? std::atoi(argv[1]) : 7;
+  const fs::path dir = argc > 2 ? fs::path(argv[2]) : fs::path(MOURA_BINARY_DIR) / "bench-reprocess";
+  if (days < 1 || days > 28) {
+    fmt::print(stderr, "days_per_month: 1 to 28\n");
+    return 2;
+  }
+  fs::remove_all(dir);
+  fs::create_directories(dir / "ref");
+  Config config;
+  const std::string shipped = std::string(MOURA_SOURCE_DIR) + "/config/moura-qm.toml";
+  if (const ConfigResult r = parse_config(read_all(shipped), shipped, config); !r) {
+    fmt::print(stderr, "{}\n", r.error->to_string());
+    return 1;
+  }
+  config.station.name = "BENCH-1";
+  config.station.activity.k9_nt = 500;
+  config.station.activity.longitude_deg = 355.65;
+  { std::ofstream(dir / "station.toml") << to_toml(config); }
+  const TimeNs feb = *parse_iso8601("2013-02-01T00:00:00Z");
+  const TimeNs first = feb - days * kNsPerDay, end = feb + days * kNsPerDay;
+  std::string error;
+  auto journal = RawJournal::open((dir / "raw").string(), "BENCH-1", error);
+  if (!journal) {
+    fmt::print(stderr, "{}\n", error);
+    return 1;
+  }
+  Simulator sim(config.instrument, config.simulator);
+  std::string lines;
+  std::uint64_t frames = 0;
+  for (TimeNs t = first; t < end; t += kNsPerSecond, ++frames) {
+    lines.clear();
+    sim.append_lines(lines, sim.next(t, synthetic_field(config.simulator.field, t)));
+    std::string_view v = lines;
+    while (!v.empty()) {
+      const std::size_t nl = v.find('\n');
+      journal->append(v.substr(0, nl), floor_div(t, kNsPerDay));
+      v.remove_prefix(nl == std::string_view::npos ? v.size() : nl + 1);
+    }
+  }
+  journal.reset();
+  for (std::int64_t d = floor_div(first, kNsPerDay); d < floor_div(end, kNsPerDay); ++d) {
+    const std::string date = format_iso8601(d * kNsPerDay).substr(0, 10);
+    std::ofstream(dir / "ref" /
+                  ("spt" + date.substr(0, 4) + date.substr(5, 2) + date.substr(8, 2) + "vmin.min"))
+        << synthetic_iaga(config.simulator.field, "SPT", d, 1, INT64_MAX);
+  }
+  const std::string moura = std::string(MOURA_BINARY_DIR) + "/moura";
+  const auto run = [&](const std::string& db, const std::string& reports, const std::string& more) {
+    return timed(
+        fmt::format("'{}' reprocess --config '{}' --journal '{}' --reference '{}' --db '{}' --report-dir "
+                    "'{}' --log-level warn {} >/dev/null",
+                    moura, (dir / "station.toml").string(), (dir / "raw").string(), (dir / "ref").string(),
+                    (dir / db).string(), (dir / reports).string(), more));
+  };
+  const double one = run("one.sqlite", "one-reports", "");
+  const double m1 = run("months.sqlite", "months-reports", "--month 2013-01");
+  const double m2 = run("months.sqlite", "months-reports", "--month 2013-02");
+  fmt::print("bench_reprocess: 1 station, 2 months of {} day(s) at 1 Hz ({} frames)\n", days, frames);
+  fmt::print("  one pass over both months   {:8.2f} s wall\n", one);
+  fmt::print("  --month 2013-01             {:8.2f} s wall\n", m1);
+  fmt::print("  --month 2013-02             {:8.2f} s wall (restores month 1's checkpoint)\n", m2);
+  fmt::print("  the two month runs          {:8.2f} s wall, {:.3f} x the one pass\n", m1 + m2,
+             (m1 + m2) / one);
+  std::fflush(stdout);
+  const int same = std::system(fmt::format("'{}' store compare '{}' '{}' --reports '{}' '{}'", moura,
+                                           (dir / "one.sqlite").string(), (dir / "months.sqlite").string(),
+                                           (dir / "one-reports").string(), (dir / "months-reports").string())
+                                   .c_str());
+  return same == 0 ? 0 : 1;
+}
