@@ -741,16 +741,15 @@ struct Service::Impl {
     restore(store);
     if (!counters.restored && had_checkpoint) {
       error = fmt::format(
-          "{}: its checkpoint was not made under this configuration and version (the warning above says "
-          "why): "
-          "reprocess into a new store",
+          "{}: its checkpoint was not made under this configuration and version (the warning above "
+          "says why): reprocess into a new store",
           path);
       return false;
     }
     if (!counters.restored && (!subjects->stations.empty() || !subjects->observatories.empty())) {
       error = fmt::format(
-          "{}: holds rows but no checkpoint (not a store that moura reprocess made): reprocess "
-          "into a new store",
+          "{}: holds rows but no checkpoint (not a store that moura reprocess made): reprocess into "
+          "a new store",
           path);
       return false;
     }
@@ -784,16 +783,14 @@ struct Service::Impl {
                                 journal->dir(), sum.from);
     } else if (settings.month_first_day && journal_day(next->file) < *settings.month_first_day) {
       error = fmt::format(
-          "--month {}: the store {} stands at {} ({}), before that month: {} must be reprocessed first "
-          "(months "
-          "go in order)",
+          "--month {}: the store {} stands at {} ({}), before that month: {} must be reprocessed "
+          "first (months go in order)",
           month(*settings.month_first_day), path, sum.from, next->file, month(journal_day(next->file)));
       return false;
     } else if (settings.last_day && journal_day(next->file) > *settings.last_day) {
       sum.nothing_to_do = true;
       sum.message = fmt::format(
-          "nothing to do: {} was reprocessed already (the store stands at {}, the next file "
-          "is {})",
+          "nothing to do: {} was reprocessed already (the store stands at {}, the next file is {})",
           month(*settings.last_day), sum.from, next->file);
     }
     rp.files = ReferenceFiles::open(settings.reference_dir, observatory, error);
