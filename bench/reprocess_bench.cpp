@@ -3,6 +3,8 @@
 // IAGA-2002 day files; the wall time of one pass over both months against the two month runs in separate
 // processes, in the same run, and `moura store compare` of the two stores (reports included).
 //   bench_reprocess [days_per_month (default 7)] [folder (default build/bench-reprocess)]
+#include <sys/resource.h>
+
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -28,10 +30,25 @@ std::string read_all(const fs::path& p) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
-double timed(const std::string& cmd) {
+double cpu_of_children() {
+  rusage u{};
+  ::getrusage(RUSAGE_CHILDREN, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec) * 1e-6;
+}
+
+struct Timed {
+  double wall = 0, cpu = 0;
+};
+
+// Wall and CPU (user + system) seconds of a command: on a shared machine the CPU tells the work apart
+// from the load.
+Timed timed(const std::string& cmd) {
+  const double c0 = cpu_of_children();
   const auto t0 = std::chrono::steady_clock::now();
   const int rc = std::system(cmd.c_str());
-  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const Timed s{std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(),
+                cpu_of_children() - c0};
   if (rc != 0) {
     fmt::print(stderr, "failed ({}): {}\n", rc, cmd);
     std::exit(1);
@@ -96,15 +113,18 @@ int main(int argc, char** argv) {
                     moura, (dir / "station.toml").string(), (dir / "raw").string(), (dir / "ref").string(),
                     (dir / db).string(), (dir / reports).string(), more));
   };
-  const double one = run("one.sqlite", "one-reports", "");
-  const double m1 = run("months.sqlite", "months-reports", "--month 2013-01");
-  const double m2 = run("months.sqlite", "months-reports", "--month 2013-02");
+  const Timed one = run("one.sqlite", "one-reports", "");
+  const Timed m1 = run("months.sqlite", "months-reports", "--month 2013-01");
+  const Timed m2 = run("months.sqlite", "months-reports", "--month 2013-02");
   fmt::print("bench_reprocess: 1 station, 2 months of {} day(s) at 1 Hz ({} frames)\n", days, frames);
-  fmt::print("  one pass over both months   {:8.2f} s wall\n", one);
-  fmt::print("  --month 2013-01             {:8.2f} s wall\n", m1);
-  fmt::print("  --month 2013-02             {:8.2f} s wall (restores month 1's checkpoint)\n", m2);
-  fmt::print("  the two month runs          {:8.2f} s wall, {:.3f} x the one pass\n", m1 + m2,
-             (m1 + m2) / one);
+  fmt::print("  one pass over both months   {:8.2f} s wall {:8.2f} s CPU\n", one.wall, one.cpu);
+  fmt::print("  --month 2013-01             {:8.2f} s wall {:8.2f} s CPU\n", m1.wall, m1.cpu);
+  fmt::print("  --month 2013-02             {:8.2f} s wall {:8.2f} s CPU (restores month 1's checkpoint)\n",
+             m2.wall, m2.cpu);
+  fmt::print(
+      "  the two month runs          {:8.2f} s wall {:8.2f} s CPU: {:.3f} x the one pass's wall, {:.3f} x "
+      "its CPU\n",
+      m1.wall + m2.wall, m1.cpu + m2.cpu, (m1.wall + m2.wall) / one.wall, (m1.cpu + m2.cpu) / one.cpu);
   std::fflush(stdout);
   const int same = std::system(fmt::format("'{}' store compare '{}' '{}' --reports '{}' '{}'", moura,
                                            (dir / "one.sqlite").string(), (dir / "months.sqlite").string(),
