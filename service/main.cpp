@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   moura::cli::add_hapi_command(app, exit_code);
   moura::cli::add_serve_command(app, exit_code);
   moura::cli::add_demo_command(app, exit_code);
+  moura::cli::add_network_summary_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

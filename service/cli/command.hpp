@@ -23,5 +23,6 @@ void add_export_command(CLI::App& app, int& exit_code);   // export (IAGA-2002 d
 void add_hapi_command(CLI::App& app, int& exit_code);     // hapi (the HAPI server alone, over a store)
 void add_serve_command(CLI::App& app, int& exit_code);    // serve (the live service)
 void add_demo_command(CLI::App& app, int& exit_code);     // demo (the service on a simulated station)
+void add_network_summary_command(CLI::App& app, int& exit_code);  // network-summary (stores side by side)
 
 }  // namespace moura::cli
