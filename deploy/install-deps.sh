@@ -25,6 +25,7 @@ packages=(
   chromium                       # the report test renders the page headless
   clang libclang-rt-14-dev       # libFuzzer and sanitizer runtimes
   clang-format clang-tidy        # the project's formatting and lint configs
+  parallel slurm-wlm munge       # deploy/reprocess/: GNU parallel, a one-node Slurm in the reprocessing load test
 )
 
 missing=()

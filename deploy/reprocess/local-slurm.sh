@@ -2,7 +2,7 @@
 # A one-node Slurm of its own in one folder, on 127.0.0.1 only: munged, slurmctld and slurmd (Debian's
 # munge and slurm-wlm), for the load test and for trying the array scripts by hand. Not a cluster's setup.
 #
-#   local-slurm.sh start DIR [CTLD_PORT]   # prints: export SLURM_CONF=DIR/slurm.conf
+#   local-slurm.sh start DIR [CTLD_PORT [WATCH_PID [LIFETIME_S]]]   # prints: export SLURM_CONF=DIR/slurm.conf
 #   local-slurm.sh stop DIR
 #
 # Everything lives in DIR: the munge key and socket, slurm.conf, state, spool, logs and pid files; the
@@ -11,6 +11,8 @@
 # The node has the host's cores; ProctrackType=proctrack/linuxproc and TaskPlugin=task/none (no cgroups),
 # no accounting. `start` waits (at most 30 s) until the node is idle, and stops what it started otherwise.
 # `stop` kills the daemons of DIR by their pid files only, and waits (at most 10 s) until they are gone.
+# WATCH_PID (a test's process): a watcher of its own session stops the daemons as soon as that process is
+# gone, however it ended (killed by a timeout too), or after LIFETIME_S seconds (default 600) at the latest.
 set -euo pipefail
 
 usage() {
@@ -40,6 +42,12 @@ stop() {
   done
   for pid in "${pids[@]}"; do kill -9 "$pid" 2>/dev/null || true; done
   rm -f "$dir/slurmd.pid" "$dir/slurmctld.pid" "$dir/munge/munged.pid"
+  # The watcher, unless it is the one stopping.
+  if [ -s "$dir/watcher.pid" ]; then
+    pid=$(cat "$dir/watcher.pid")
+    if [ "$pid" != "$PPID" ]; then kill "$pid" 2>/dev/null || true; fi
+    rm -f "$dir/watcher.pid"
+  fi
 }
 
 case $cmd in
@@ -52,6 +60,8 @@ case $cmd in
 esac
 
 port=${3:-16817}
+watch=${4:-}
+lifetime=${5:-600}
 for b in munged slurmctld slurmd; do
   command -v "$b" >/dev/null 2>&1 || [ -x "/usr/sbin/$b" ] ||
     { echo "$0: $b is not installed (Debian: munge, slurm-wlm)" >&2; exit 3; }
@@ -105,6 +115,14 @@ fail() {
   stop
   exit 1
 }
+if [ -n "$watch" ]; then
+  # Started before the daemons, so that it stops what did start even if this script is killed midway.
+  # shellcheck disable=SC2016 # the watcher's own script
+  setsid bash -c 'end=$((SECONDS + $3)); while kill -0 "$2" 2>/dev/null && [ $SECONDS -lt $end ]; do sleep 1; done
+                  "$1" stop "$4"' watcher "$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)/$(basename "$0")" \
+    "$watch" "$lifetime" "$dir" </dev/null >/dev/null 2>&1 &
+  echo $! >"$dir/watcher.pid"
+fi
 munged -f --socket="$dir/munge/munge.sock" --key-file="$dir/munge/munge.key" --log-file="$dir/log/munged.log" \
   --pid-file="$dir/munge/munged.pid" --seed-file="$dir/munge/munged.seed" --num-threads=2 ||
   fail "munged did not start"
