@@ -3,15 +3,17 @@
 #
 #   submit-slurm.sh [--wait] [--max-running K] STATIONS_LIST OUT [sbatch options ...]
 #
-# --wait: return when every task has ended (exit 0 only when all succeeded). --max-running K: at most K
+# Prints the job id. --wait: return when every task has ended, with 0 only when all succeeded (it asks
+# squeue every second, then scontrol for the tasks' exit codes: sooner than sbatch --wait, whose polling
+# backs off to many seconds, and needs no accounting database). --max-running K: at most K
 # stations at once (--array=…%K). Further options go to sbatch (--partition, --time, --mem …).
 set -euo pipefail
 
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
-wait=() throttle=""
+wait=0 throttle=""
 while [ $# -gt 0 ]; do
   case $1 in
-    --wait) wait=(--wait); shift ;;
+    --wait) wait=1; shift ;;
     --max-running) throttle="%$2"; shift 2 ;;
     *) break ;;
   esac
@@ -28,5 +30,15 @@ n=$(sed -e 's/#.*//' -e '/^[[:space:]]*$/d' "$list" | wc -l)
 list=$(cd "$(dirname "$list")" && pwd)/$(basename "$list")
 mkdir -p "$out"
 out=$(cd "$out" && pwd)
-exec sbatch "${wait[@]}" --parsable --array="0-$((n - 1))$throttle" --chdir="$out" \
-  --export="ALL,MOURA_REPROCESS_DIR=$here" "$@" "$here/reprocess-array.sbatch" "$list" "$out"
+job=$(sbatch --parsable --array="0-$((n - 1))$throttle" --chdir="$out" \
+  --export="ALL,MOURA_REPROCESS_DIR=$here" "$@" "$here/reprocess-array.sbatch" "$list" "$out")
+job=${job%%;*}
+echo "$job"
+[ "$wait" -eq 1 ] || exit 0
+while [ -n "$(squeue -h -j "$job" -o %i 2>/dev/null)" ]; do sleep 1; done
+# Every task's ExitCode=status:signal, while Slurm still knows the job (MinJobAge, 300 s by default).
+codes=$(scontrol -o show job "$job" 2>/dev/null | grep -o 'ExitCode=[0-9]*:[0-9]*' || true)
+[ "$(echo "$codes" | grep -c .)" -eq "$n" ] ||
+  { echo "$0: job $job: $n tasks, but Slurm gives $(echo "$codes" | grep -c .) exit codes" >&2; exit 1; }
+bad=$(echo "$codes" | grep -vc 'ExitCode=0:0' || true)
+[ "$bad" -eq 0 ] || { echo "$0: job $job: $bad of $n stations failed (see $out/moura-reprocess-${job}_*.out)" >&2; exit 1; }

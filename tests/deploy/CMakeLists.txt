@@ -17,7 +17,13 @@ add_test(NAME deploy.package
 add_test(NAME deploy.idl_subscriber
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/idl_subscriber.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR} 226)
 
-set_tests_properties(deploy.unit_verify deploy.station_config deploy.station_dds deploy.idl_subscriber PROPERTIES
+# deploy/reprocess/ under GNU parallel with a stand-in for `moura reprocess`: months in order, a failed
+# month stops its station, a run again takes up there (the real reprocessing: service_reprocess_scheduler_test).
+add_test(NAME deploy.reprocess_scripts
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/reprocess_scripts.sh ${PROJECT_SOURCE_DIR}/deploy/reprocess)
+
+set_tests_properties(deploy.unit_verify deploy.station_config deploy.station_dds deploy.idl_subscriber deploy.reprocess_scripts
+                     PROPERTIES
                      LABELS "integration;deploy" TIMEOUT 120)
 set_tests_properties(deploy.package PROPERTIES
                      LABELS "integration;deploy" TIMEOUT 600)
