@@ -5,7 +5,9 @@
 #   local-slurm.sh start DIR [CTLD_PORT [WATCH_PID [LIFETIME_S]]]   # prints: export SLURM_CONF=DIR/slurm.conf
 #   local-slurm.sh stop DIR
 #
-# Everything lives in DIR: the munge key and socket, slurm.conf, state, spool, logs and pid files; the
+# Everything lives in DIR but for the sockets: munge's and slurmd's spool (where its steps' sockets are) are
+# in a folder of its own under /tmp, since a socket's path has at most 108 bytes (DIR/runtime names it).
+# In DIR: the munge key, slurm.conf, state, spool, logs and pid files; the
 # daemons run as the calling user (root in a container: SlurmUser=root). Ports CTLD_PORT (default 16817)
 # and CTLD_PORT+1 (slurmd), both bound to 127.0.0.1 (CommunicationParameters=NoInAddrAny,NoCtldInAddrAny).
 # The node has the host's cores; ProctrackType=proctrack/linuxproc and TaskPlugin=task/none (no cgroups),
@@ -42,6 +44,10 @@ stop() {
   done
   for pid in "${pids[@]}"; do kill -9 "$pid" 2>/dev/null || true; done
   rm -f "$dir/slurmd.pid" "$dir/slurmctld.pid" "$dir/munge/munged.pid"
+  if [ -s "$dir/runtime" ]; then
+    rm -rf "$(cat "$dir/runtime")"
+    rm -f "$dir/runtime"
+  fi
   # The watcher, unless it is the one stopping.
   if [ -s "$dir/watcher.pid" ]; then
     pid=$(cat "$dir/watcher.pid")
@@ -68,7 +74,7 @@ for b in munged slurmctld slurmd; do
 done
 PATH=$PATH:/usr/sbin
 node=moura-node
-mkdir -p "$dir/munge" "$dir/state" "$dir/spool" "$dir/log"
+mkdir -p "$dir/munge" "$dir/state" "$dir/log"
 chmod 755 "$dir"
 chmod 711 "$dir/munge"
 if [ ! -s "$dir/munge/munge.key" ]; then
@@ -76,6 +82,11 @@ if [ ! -s "$dir/munge/munge.key" ]; then
   chmod 600 "$dir/munge/munge.key"
 fi
 user=$(id -un)
+runtime=$(mktemp -d /tmp/moura-slurm.XXXXXX)
+chmod 711 "$runtime"
+mkdir -p "$runtime/spool"
+echo "$runtime" >"$dir/runtime"
+socket=$runtime/munge.sock
 cat >"$dir/slurm.conf" <<CONF
 ClusterName=moura-local
 SlurmctldHost=localhost(127.0.0.1)
@@ -84,11 +95,11 @@ SlurmdPort=$((port + 1))
 SlurmUser=$user
 SlurmdUser=$user
 AuthType=auth/munge
-AuthInfo=socket=$dir/munge/munge.sock
+AuthInfo=socket=$socket
 CredType=cred/munge
 CommunicationParameters=NoInAddrAny,NoCtldInAddrAny
 StateSaveLocation=$dir/state
-SlurmdSpoolDir=$dir/spool
+SlurmdSpoolDir=$runtime/spool
 SlurmctldPidFile=$dir/slurmctld.pid
 SlurmdPidFile=$dir/slurmd.pid
 SlurmctldLogFile=$dir/log/slurmctld.log
@@ -124,7 +135,7 @@ if [ -n "$watch" ]; then
     "$watch" "$lifetime" "$dir" </dev/null >/dev/null 2>&1 &
   echo $! >"$dir/watcher.pid"
 fi
-munged -f --socket="$dir/munge/munge.sock" --key-file="$dir/munge/munge.key" --log-file="$dir/log/munged.log" \
+munged -f --socket="$socket" --key-file="$dir/munge/munge.key" --log-file="$dir/log/munged.log" \
   --pid-file="$dir/munge/munged.pid" --seed-file="$dir/munge/munged.seed" --num-threads=2 ||
   fail "munged did not start"
 slurmctld -c -i || fail "slurmctld did not start"

@@ -86,7 +86,7 @@ if command -v sbatch >/dev/null 2>&1 && [ -x /usr/sbin/slurmctld ] && [ -x /usr/
   trap '"$scripts/local-slurm.sh" stop "$tmp/slurm" >/dev/null 2>&1; rm -rf "$tmp"' EXIT
   "$scripts/local-slurm.sh" start "$tmp/slurm" "$port" $$ 120 >"$tmp/slurm.log" 2>&1 ||
     fail "a one-node Slurm does not start: $(cat "$tmp/slurm.log")"
-  SLURM_CONF=$tmp/slurm/slurm.conf "$scripts/submit-slurm.sh" --wait "$tmp/stations.list" "$tmp/out4" \
+  SLURM_CONF=$tmp/slurm/slurm.conf "$scripts/submit-slurm.sh" --wait --timeout 60 "$tmp/stations.list" "$tmp/out4" \
     >"$tmp/submit.log" 2>&1 || fail "submit-slurm.sh: $(cat "$tmp/submit.log" "$tmp"/out4/moura-reprocess-*.out)"
   for s in A B C; do
     [ "$(cat "$tmp/out4/$s/store.sqlite")" = "$(printf '2013-01\n2013-02\n2013-03')" ] ||
@@ -96,7 +96,7 @@ if command -v sbatch >/dev/null 2>&1 && [ -x /usr/sbin/slurmctld ] && [ -x /usr/
   # A station's failed month fails the array's wait, naming the count.
   rc=0
   FAKE_FAIL=$tmp/out5/C/store.sqlite SLURM_CONF=$tmp/slurm/slurm.conf \
-    "$scripts/submit-slurm.sh" --wait "$tmp/stations.list" "$tmp/out5" >"$tmp/submit5.log" 2>&1 || rc=$?
+    "$scripts/submit-slurm.sh" --wait --timeout 60 "$tmp/stations.list" "$tmp/out5" >"$tmp/submit5.log" 2>&1 || rc=$?
   { [ $rc -eq 1 ] && grep -q "1 of 3 stations failed" "$tmp/submit5.log"; } || fail "Slurm, a failed station: exit $rc, $(cat "$tmp/submit5.log")"
   [ "$(cat "$tmp/out5/C/store.sqlite")" = 2013-01 ] || fail "Slurm: C went on past its failed month"
   echo "reprocess scripts: ok (GNU parallel and Slurm)"
