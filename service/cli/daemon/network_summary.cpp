@@ -1,7 +1,7 @@
-// `moura network-summary`: after a reprocessing (deploy/reprocess/README.md), every station of one or more stores
-// side by side (docs/network-summary.md): the latest adopted ΔOFFSET of each axis with its 1σ (total,
-// statistical, systematic), the latest rotation estimate of each sensor with its σ, the storms and the
-// K index of each stream. One Markdown table on stdout, and the same as JSON (moura.network-summary/1).
+// `moura network-summary`: after a reprocessing (deploy/reprocess/README.md), every station of one or
+// more stores side by side (docs/network-summary.md): the latest adopted ΔOFFSET of each axis with its 1σ
+// (total, statistical, systematic), the latest rotation estimate of each sensor with its σ, the storms and
+// the K index of each stream. One Markdown table on stdout, and the same as JSON (moura.network-summary/1).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
