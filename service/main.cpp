@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
   moura::cli::add_demo_command(app, exit_code);
   moura::cli::add_reprocess_command(app, exit_code);
   moura::cli::add_store_commands(app, exit_code);
+  moura::cli::add_network_summary_command(app, exit_code);
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {

@@ -25,5 +25,6 @@ void add_serve_command(CLI::App& app, int& exit_code);      // serve (the live s
 void add_demo_command(CLI::App& app, int& exit_code);       // demo (the service on a simulated station)
 void add_reprocess_command(CLI::App& app, int& exit_code);  // reprocess (a journal through the service again)
 void add_store_commands(CLI::App& app, int& exit_code);     // store dump, store compare
+void add_network_summary_command(CLI::App& app, int& exit_code);  // network-summary (stores side by side)
 
 }  // namespace moura::cli
