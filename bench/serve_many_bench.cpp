@@ -1,10 +1,12 @@
 // Many stations on one host, and a soak (issue 13, "Load and scale"; docs/benchmarks.md).
 //
 //   build/bench/bench_serve_many [--stations N] [--seconds S] [--monitors M] [--partitions P] [--rate HZ]
-//   build/bench/bench_serve_many --soak [--days D] [--speed X] [--rate HZ] [--sample-s S]
+//                                [--start-interval S] [--backfill-days D] [--dds-config XML] [--all-to-all]
+//   build/bench/bench_serve_many --soak [--days D] [--speed X] [--rate HZ] [--sample-s S] [--warmup-days W]
 //
-// Many (default 100 stations, 600 s, 2 monitors, 2 partitions, 10 Hz): N `moura serve` with the simulator
-// at speed 1, one DDS domain of the bench's own, loopback only, station k in partition net-(k mod P),
+// Many (default 100 stations 0.3 s apart, 600 s, 2 monitors, 2 partitions, 10 Hz): N `moura serve` with
+// the simulator at speed 1, one DDS domain of the bench's own, loopback only (the stations' DDS peers are
+// the monitors' ports, --all-to-all: every port of the host), station k in partition net-(k mod P),
 // M `moura monitor --json --partition '*'` started before them, and a `moura monitor --topic Health`
 // that joins half-way (tests/support/many_stations.hpp). Prints each station's discovery time at each
 // monitor, the monitors' seq counts, CPU % of a core and VmRSS from /proc, and judges the goals: every
@@ -15,7 +17,7 @@
 // the reference server on the same sped-up clock, the bench's Health reader subscribed), its file
 // descriptors, threads and VmRSS from /proc every S wall seconds (default 5), the service's own time
 // from Health; prints the least-squares slope of each per simulated day (after the first tenth of the
-// run) with its standard error.
+// run, or --warmup-days) with its standard error, and writes every sample to serve-soak/soak.csv.
 #include <fcntl.h>
 #include <signal.h>
 #include <unistd.h>
@@ -64,6 +66,11 @@ int run_many(int argc, char** argv) {
   many::Options o;
   o.stations = 100;
   o.seconds = 600;
+  // A central host's set-up (docs/dds.md, "Many participants on one host"): the stations' peers are
+  // the monitors, and the services start 0.3 s apart (--all-to-all and --start-interval 0.1 were
+  // the first runs' set-up: docs/benchmarks.md).
+  o.star = true;
+  o.start_interval_s = 0.3;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const auto next = [&] { return i + 1 < argc ? std::atof(argv[++i]) : 0.0; };
@@ -77,10 +84,19 @@ int run_many(int argc, char** argv) {
       o.partitions = static_cast<int>(next());
     else if (a == "--rate")
       o.rate_hz = next();
+    else if (a == "--all-to-all")
+      o.star = false;
+    else if (a == "--backfill-days")
+      o.backfill_days = static_cast<int>(next());
+    else if (a == "--start-interval")
+      o.start_interval_s = next();
+    else if (a == "--dds-config" && i + 1 < argc)
+      o.dds_config = argv[++i];
     else {
       fmt::print(stderr,
                  "usage: bench_serve_many [--stations N] [--seconds S] [--monitors M] [--partitions P] "
-                 "[--rate HZ] | --soak [--days D] [--speed X] [--rate HZ] [--sample-s S]\n");
+                 "[--rate HZ] [--start-interval S] [--backfill-days D] [--dds-config XML] [--all-to-all] | "
+                 "--soak [--days D] [--speed X] [--rate HZ] [--sample-s S]\n");
       return 2;
     }
   }
@@ -88,8 +104,11 @@ int run_many(int argc, char** argv) {
   o.dir = fs::path(MOURA_BINARY_DIR) / "bench" / "serve-many";
   o.moura = std::string(MOURA_BINARY_DIR) + "/moura";
   o.shipped_config = shipped();
-  fmt::print("bench_serve_many: {} stations, {} s, {} monitors, domain {}, load average {}\n", o.stations,
-             o.seconds, o.monitors, o.domain, many::loadavg());
+  fmt::print(
+      "bench_serve_many: {} stations {} s apart, {} s, {} monitors, domain {}, stations' peers {}, load "
+      "average {}\n",
+      o.stations, o.start_interval_s, o.seconds, o.monitors, o.domain,
+      o.star ? "the monitors" : "every port of the host", many::loadavg());
   std::fflush(stdout);
   const many::Result r = many::run(o);
   many::print(stdout, o, r, true);
@@ -106,7 +125,7 @@ int run_many(int argc, char** argv) {
 
 // ------------------------------------------------------------------ soak
 int run_soak(int argc, char** argv) {
-  double days = 30, speed = 100, rate = 10, every = 5;
+  double days = 30, speed = 100, rate = 10, every = 5, warmup_days = -1;
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     const auto next = [&] { return i + 1 < argc ? std::atof(argv[++i]) : 0.0; };
@@ -118,9 +137,12 @@ int run_soak(int argc, char** argv) {
       rate = next();
     else if (a == "--sample-s")
       every = next();
+    else if (a == "--warmup-days")
+      warmup_days = next();
     else {
       fmt::print(stderr,
-                 "usage: bench_serve_many --soak [--days D] [--speed X] [--rate HZ] [--sample-s S]\n");
+                 "usage: bench_serve_many --soak [--days D] [--speed X] [--rate HZ] [--sample-s S] "
+                 "[--warmup-days W]\n");
       return 2;
     }
   }
@@ -229,9 +251,17 @@ int run_soak(int argc, char** argv) {
   }
   const int code = serve.stop(30);
   const double wall = many::wall_now() - t0;
-  // After the first tenth of the run (the writer's history and the store's caches fill).
+  // Every sample, for reading the curve (soak.csv beside the station's files).
+  {
+    std::ofstream csv(dir / "soak.csv", std::ios::trunc);
+    csv << "wall_s,simulated_days,fds,threads,vmrss_kib\n";
+    for (const Point& q : pts)
+      csv << fmt::format("{:.1f},{:.4f},{},{},{}\n", q.wall_s, q.sim_days, q.fds, q.threads, q.rss_kib);
+  }
+  // After the warm-up (default: the first tenth of the run; the writer's history and the store's
+  // caches fill).
   std::vector<double> x, fds, threads, rss;
-  const double from = pts.empty() ? 0 : pts.back().sim_days / 10;
+  const double from = warmup_days >= 0 ? warmup_days : pts.empty() ? 0 : pts.back().sim_days / 10;
   for (const Point& q : pts)
     if (q.sim_days >= from) {
       x.push_back(q.sim_days);

@@ -245,12 +245,20 @@ struct Options {
   std::filesystem::path dir;   // emptied
   std::string moura;           // the binary
   std::string shipped_config;  // config/moura-qm.toml
+  std::string dds_config;      // empty: the shipped config's (the embedded loopback default)
+  int backfill_days = 1;       // [reference] backfill_days: the minutes each station publishes at start
+  // The stations' DDS peers are the monitors alone (their unicast discovery ports, participant
+  // indices 0 … monitors-1: they start first on the bench's own domain), as a station on its own
+  // network lists its monitoring hosts; false: every port of the host (the loopback default), so
+  // that every station also discovers every other (docs/dds.md, "Many participants on one host").
+  bool star = false;
 };
 
 struct ProcFigures {
   std::string name;
   pid_t pid = 0;
-  double cpu_pct = NAN;  // of one core, over the measured window
+  double cpu_pct = NAN;      // of one core, over the measured window
+  double cpu_start_s = NAN;  // CPU seconds from the process's start to the measured window
   long rss_max_kib = 0, rss_last_kib = 0, threads = 0, fds = 0;
   int exit_code = -1;
 };
@@ -282,6 +290,19 @@ inline std::string tail_of(const std::filesystem::path& p, std::size_t n = 1500)
   return s.size() > n ? s.substr(s.size() - n) : s;
 }
 
+// The loopback default (or `dds_config`) with the monitors' unicast discovery ports as the only peers
+// (Cyclone's default port mapping: 7400 + 250·domain + 10 + 2·index).
+inline std::string star_config(const Options& o) {
+  std::string peers;
+  for (int m = 0; m < o.monitors; ++m)
+    peers += fmt::format("<Peer Address=\"127.0.0.1:{}\"/>", 7400 + 250 * o.domain + 10 + 2 * m);
+  std::string xml = o.dds_config.empty() ? std::string(dds::kLoopbackConfig) : o.dds_config;
+  const std::string from = "<Peers><Peer Address=\"127.0.0.1\"/></Peers>";
+  const auto at = xml.find(from);
+  if (at != std::string::npos) xml.replace(at, from.size(), "<Peers>" + peers + "</Peers>");
+  return xml;
+}
+
 inline Config station_config(const Options& o, int k, const std::filesystem::path& dir,
                              const std::string& ref) {
   Config c;
@@ -293,12 +314,14 @@ inline Config station_config(const Options& o, int k, const std::filesystem::pat
   st.report.dir = (dir / "reports").string();
   st.dds.domain_id = o.domain;
   st.dds.partition = fmt::format("net-{}", k % std::max(1, o.partitions));
+  if (!o.dds_config.empty()) st.dds.config = o.dds_config;
+  if (o.star) st.dds.config = star_config(o);
   st.input.kind = InputKind::simulator;
   st.input.start = parse_iso8601("2013-02-21T00:00:00Z");
   st.input.speed = 1;
   c.simulator.rate_hz = o.rate_hz;
   st.reference.base_url = ref;
-  st.reference.backfill_days = 1;
+  st.reference.backfill_days = o.backfill_days;
   st.reference.attempts = 2;
   st.reference.backoff_initial_s = 0.1;
   st.reference.backoff_max_s = 1;
@@ -326,6 +349,13 @@ inline Result run(const Options& o) {
   ReferenceServer ref(first.simulator.field, 1, kStart);
 
   const std::string domain = std::to_string(o.domain);
+  const auto monitor_args = [&](std::vector<std::string> a) {
+    if (!o.dds_config.empty()) {
+      a.push_back("--dds-config");
+      a.push_back(o.dds_config);
+    }
+    return a;
+  };
   // The monitors first: every station's start is then a discovery.
   std::vector<std::unique_ptr<MonitorTap>> taps;
   std::vector<std::unique_ptr<Process>> monitors;
@@ -336,7 +366,7 @@ inline Result run(const Options& o) {
       return r;
     }
     monitors.push_back(std::make_unique<Process>(
-        std::vector<std::string>{o.moura, "monitor", "--json", "--domain", domain, "--partition", "*"},
+        monitor_args({o.moura, "monitor", "--json", "--domain", domain, "--partition", "*"}),
         std::vector<std::string>{}, taps.back()->path(), o.dir / fmt::format("monitor-{}.err", m + 1)));
   }
   std::this_thread::sleep_for(std::chrono::seconds(1));
@@ -380,7 +410,10 @@ inline Result run(const Options& o) {
       p->rss_last_kib = ps.rss_kib;
       p->threads = ps.threads;
       p->fds = ps.fds;
-      if (measure_from > 0 && !cpu_from.count(p->pid)) cpu_from[p->pid] = ps.cpu_s;
+      if (measure_from > 0 && !cpu_from.count(p->pid)) {
+        cpu_from[p->pid] = ps.cpu_s;
+        p->cpu_start_s = ps.cpu_s;
+      }
       if (last && cpu_from.count(p->pid))
         p->cpu_pct = 100 * (ps.cpu_s - cpu_from[p->pid]) / (wall_now() - measure_from);
     }
@@ -401,8 +434,8 @@ inline Result run(const Options& o) {
       late_tap = std::make_unique<MonitorTap>(o.dir / "monitor-late.fifo");
       late_start = wall_now();
       late = std::make_unique<Process>(
-          std::vector<std::string>{o.moura, "monitor", "--json", "--domain", domain, "--partition", "*",
-                                   "--topic", "Health", "--duration", fmt::format("{}", o.late_window_s)},
+          monitor_args({o.moura, "monitor", "--json", "--domain", domain, "--partition", "*", "--topic",
+                        "Health", "--duration", fmt::format("{}", o.late_window_s)}),
           std::vector<std::string>{}, late_tap->path(), o.dir / "monitor-late.err");
       r.late.name = "monitor-late";
       r.late.pid = late->pid();
@@ -546,9 +579,12 @@ inline void print(std::FILE* out, const Options& o, const Result& r, bool per_st
       restarts += q.restarts;
     }
     if (per_station)
-      fmt::print(out, "  {} {} discovered {} s, CPU {:.2f} %, VmRSS max {:.1f} MiB, threads {}, fds {}\n",
-                 s.proc.name, s.partition, discovered(s), s.proc.cpu_pct,
-                 static_cast<double>(s.proc.rss_max_kib) / 1024, s.proc.threads, s.proc.fds);
+      fmt::print(
+          out,
+          "  {} {} discovered {} s, CPU {:.2f} s at start then {:.2f} %, VmRSS max {:.1f} MiB, threads {}, "
+          "fds {}\n",
+          s.proc.name, s.partition, discovered(s), s.proc.cpu_start_s, s.proc.cpu_pct,
+          static_cast<double>(s.proc.rss_max_kib) / 1024, s.proc.threads, s.proc.fds);
   }
   const auto mx = [](const std::vector<double>& v) {  // NaN (never heard) wins
     double m = -INFINITY;
