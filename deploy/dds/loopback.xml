@@ -16,5 +16,10 @@
         <Peer Address="127.0.0.1"/>
       </Peers>
     </Discovery>
+    <Internal>
+      <!-- Ask for 8 MiB per socket, accept what the kernel grants (capped by net.core.rmem_max;
+           docs/dds.md, "Many participants on one host"). -->
+      <SocketReceiveBufferSize min="default" max="8MiB"/>
+    </Internal>
   </Domain>
 </CycloneDDS>

@@ -42,6 +42,12 @@
         -->
       </Peers>
     </Discovery>
+    <Internal>
+      <!-- Each socket asks for an 8 MiB receive buffer and accepts whatever the kernel grants, so a
+           small net.core.rmem_max is never an error; raise it (sysctl net.core.rmem_max=8388608) on
+           a host that receives many stations (docs/dds.md, "Many participants on one host"). -->
+      <SocketReceiveBufferSize min="default" max="8MiB"/>
+    </Internal>
     <!-- To debug discovery, uncomment: Cyclone's trace goes to the journal with the service's log.
     <Tracing>
       <Verbosity>fine</Verbosity>

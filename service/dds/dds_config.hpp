@@ -12,13 +12,15 @@ namespace moura::dds {
 // real interface in its own config). The same as deploy/dds/loopback.xml. Cyclone takes indices
 // below the maximum, 0 … 118: 119 participants (processes) a host and domain, whose unicast ports
 // (7410 + 250·domain + 2·index and the next) stay inside the domain's own 250 ports (docs/dds.md,
-// "Many participants on one host").
+// "Many participants on one host"). Each socket asks for an 8 MiB receive buffer and takes what the
+// kernel grants (net.core.rmem_max): a monitor of many stations lost datagrams at Cyclone's 1 MiB.
 inline constexpr int kLoopbackMaxAutoParticipantIndex = 119;
 inline constexpr const char* kLoopbackConfig =
     "<CycloneDDS><Domain Id=\"any\"><General><Interfaces><NetworkInterface name=\"lo\"/></Interfaces>"
     "<AllowMulticast>false</AllowMulticast></General><Discovery><ParticipantIndex>auto</ParticipantIndex>"
     "<MaxAutoParticipantIndex>119</MaxAutoParticipantIndex><Peers><Peer Address=\"127.0.0.1\"/></Peers>"
-    "</Discovery></Domain></CycloneDDS>";
+    "</Discovery><Internal><SocketReceiveBufferSize min=\"default\" max=\"8MiB\"/></Internal></Domain>"
+    "</CycloneDDS>";
 static_assert(std::string_view(kLoopbackConfig).find("<MaxAutoParticipantIndex>119<") !=
                   std::string_view::npos,
               "kLoopbackConfig carries kLoopbackMaxAutoParticipantIndex");
