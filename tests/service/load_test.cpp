@@ -262,10 +262,18 @@ TEST(Load, HundredHertzWithEightSubscribers) {
   // Flat: the last quarter no worse than the second (past the start-up) beyond what a shared machine's
   // scheduling explains; memory bounded by the comparison's windows and the writer's history, not the
   // run. The history fills within seconds and its memory then comes and goes by tens of MiB at these
-  // rates, so the last quarter's median is held against the first half's.
+  // rates, and once in a run it may step up by ≈ 78 MiB (106 → 184 MiB) and stay there, at a random
+  // time (docs/reliability.md): a step that stays is not growth. So the last quarter's median is held
+  // against the highest VmRSS of the three quarters before it, and every sample against an absolute
+  // bound above the full simulated day's plateau (264 MiB, bench/serve_load_24h.sh); growth over a
+  // month is the soak's (bench_serve_many --soak).
   EXPECT_LT(percentile(quarter[3], 0.5), 100.0) << "the service falls behind the frames";
   EXPECT_LT(p99[3], 2 * p99[1] + 50) << "latency grows over the run";
-  EXPECT_LT(rss_median[3], std::max(rss_median[0], rss_median[1]) + 32) << "memory grows over the run";
+  EXPECT_LT(rss_median[3], std::max({rss_max[0], rss_max[1], rss_max[2]}) + 32)
+      << "memory grows over the run";
+#ifndef MOURA_SANITIZED  // under ASan, VmRSS is mostly its quarantine and shadow, not the service's own
+  EXPECT_LT(*std::max_element(rss_max.begin(), rss_max.end()), 320.0) << "memory past its bound";
+#endif
 }
 
 // A participant whose CalibratedSample listener sleeps `stall_s`, `stalls` times, the first
