@@ -46,4 +46,4 @@ moura_add_bench(bench_raw_frames raw_frames_bench.cpp LIBS moura_config moura_co
                 SPAWNS_MOURA)
 # Reprocessing (issue 15, docs/reprocess.md): one station × two months of a 1 Hz journal, one pass against
 # the two month runs in separate processes, and the stores compared.
-moura_add_bench(bench_reprocess reprocess_bench.cpp LIBS moura_service SPAWNS_MOURA)
+moura_add_bench(bench_reprocess reprocess_bench.cpp LIBS moura_service moura_test_support_lib SPAWNS_MOURA)

@@ -19,6 +19,7 @@
 #include "service/config.hpp"
 #include "service/journal.hpp"
 #include "service/synthetic_reference.hpp"
+#include "support/simulated_journal.hpp"
 
 namespace fs = std::filesystem;
 using namespace moura;
@@ -86,18 +87,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   Simulator sim(config.instrument, config.simulator);
-  std::string lines;
-  std::uint64_t frames = 0;
-  for (TimeNs t = first; t < end; t += kNsPerSecond, ++frames) {
-    lines.clear();
-    sim.append_lines(lines, sim.next(t, synthetic_field(config.simulator.field, t)));
-    std::string_view v = lines;
-    while (!v.empty()) {
-      const std::size_t nl = v.find('\n');
-      journal->append(v.substr(0, nl), floor_div(t, kNsPerDay));
-      v.remove_prefix(nl == std::string_view::npos ? v.size() : nl + 1);
-    }
-  }
+  const std::uint64_t frames =
+      test::journal_simulated_frames(*journal, sim, config.simulator.field, first, end);
   journal.reset();
   for (std::int64_t d = floor_div(first, kNsPerDay); d < floor_div(end, kNsPerDay); ++d) {
     const std::string date = format_iso8601(d * kNsPerDay).substr(0, 10);

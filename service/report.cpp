@@ -35,17 +35,9 @@ constexpr std::array<const char*, 4> kReasons{"adc_range", "symmetry", "spike", 
 // Decimals kept: nT and °C to 1 pT / 1 m°C (far below the instrument's noise), ppm/°C to 0.001.
 constexpr int kNtDecimals = 3, kCDecimals = 3, kPpmDecimals = 3, kFractionDecimals = 4;
 
-double round_to(double v, int decimals) {
-  if (!std::isfinite(v)) return kNaN;
-  const double scale = std::pow(10.0, decimals);
-  const double r = std::round(v * scale) / scale;
-  return r == 0 ? 0.0 : r;  // no "-0"
-}
-
-// The same rounded number in JSON (null when absent) and in CSV (empty when absent).
+// The rounded number (core/json_text.hpp) in JSON (null when absent) and in CSV (empty when absent).
 json jnum(double v, int decimals) {
-  const double r = round_to(v, decimals);
-  return std::isfinite(r) ? json(r) : json(nullptr);
+  return json_rounded<json>(v, decimals);
 }
 std::string cnum(double v, int decimals) {
   const double r = round_to(v, decimals);

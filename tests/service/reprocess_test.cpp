@@ -14,6 +14,7 @@
 #include "service/journal.hpp"
 #include "service/serve_support.hpp"
 #include "service/synthetic_reference.hpp"
+#include "support/simulated_journal.hpp"
 
 namespace moura {
 namespace {
@@ -42,17 +43,7 @@ struct Archive {
     auto journal = RawJournal::open(raw.string(), "TEST-1", error);
     EXPECT_TRUE(journal) << error;
     Simulator sim(config.instrument, config.simulator);
-    std::string lines;
-    for (TimeNs t = kFirst; t < kEnd; t += kNsPerSecond) {
-      lines.clear();
-      sim.append_lines(lines, sim.next(t, synthetic_field(config.simulator.field, t)));
-      std::string_view v = lines;
-      while (!v.empty()) {
-        const std::size_t nl = v.find('\n');
-        journal->append(v.substr(0, nl), floor_div(t, kNsPerDay));
-        v.remove_prefix(nl == std::string_view::npos ? v.size() : nl + 1);
-      }
-    }
+    test::journal_simulated_frames(*journal, sim, config.simulator.field, kFirst, kEnd);
     fs::create_directories(ref);
     for (std::int64_t day = floor_div(kFirst, kNsPerDay); day <= floor_div(kEnd, kNsPerDay); ++day) {
       const std::string date = format_iso8601(day * kNsPerDay).substr(0, 10);

@@ -16,6 +16,7 @@
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
+#include "core/json_text.hpp"
 #include "service/cli/command.hpp"
 #include "service/cli/daemon/read_store.hpp"
 
@@ -34,16 +35,8 @@ struct NetworkSummaryOptions {
   std::string json_out, markdown_out;
 };
 
-double round_to(double v, int decimals) {
-  if (!std::isfinite(v)) return std::numeric_limits<double>::quiet_NaN();
-  const double s = std::pow(10.0, decimals);
-  const double r = std::round(v * s) / s;
-  return r == 0 ? 0.0 : r;  // no "-0"
-}
-
 json jnum(double v, int decimals) {
-  const double r = round_to(v, decimals);
-  return std::isfinite(r) ? json(r) : json(nullptr);
+  return json_rounded<json>(v, decimals);
 }
 
 json jtime(TimeNs t) {
