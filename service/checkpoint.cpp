@@ -219,8 +219,8 @@ Checkpoints::Restored Checkpoints::restore(Store& store, const std::string& obse
   return r;
 }
 
-StoreWriter::Work Checkpoints::take(const Comparison& comparison, const StreamPosition& at,
-                                    const RawJournal::Position& journal, TimeNs made) {
+StoreWriter::CheckpointWork Checkpoints::take(const Comparison& comparison, const StreamPosition& at,
+                                              const RawJournal::Position& journal, TimeNs made) {
   const Counts now = counts_of(comparison.frame_check());
   const std::int64_t day = floor_div(at.last_frame_time, kNsPerDay);
   std::vector<std::pair<std::size_t, std::int64_t>> delta;
@@ -248,14 +248,20 @@ StoreWriter::Work Checkpoints::take(const Comparison& comparison, const StreamPo
   if (at.data_time) meta["data_time_ns"] = *at.data_time;
   std::string blob = comparison.save_state();
   at_checkpoint_ = now;
-  return [meta = meta.dump(), blob = std::move(blob), delta, day, st = station_](Store& s) {
-    for (const auto& [j, n] : delta) {
-      const auto [axis, reason] = count_name(j);
-      if (const int rc = s.add_suppressions(st, day, axis, reason, n); rc != SQLITE_OK) return rc;
-    }
+  StoreWriter::CheckpointWork work;
+  if (!delta.empty())
+    work.increments = [delta, day, st = station_](Store& s) {
+      for (const auto& [j, n] : delta) {
+        const auto [axis, reason] = count_name(j);
+        if (const int rc = s.add_suppressions(st, day, axis, reason, n); rc != SQLITE_OK) return rc;
+      }
+      return SQLITE_OK;
+    };
+  work.state = [meta = meta.dump(), blob = std::move(blob)](Store& s) {
     if (const int rc = s.put_state(kCheckpointState, blob); rc != SQLITE_OK) return rc;
     return s.put_state(kCheckpointMeta, meta);
   };
+  return work;
 }
 
 std::optional<JournaledFrame> last_journaled_frame(const RawJournal& journal,

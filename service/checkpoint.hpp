@@ -59,9 +59,11 @@ class Checkpoints {
                    const std::function<std::unique_ptr<Comparison>()>& make);
 
   // The store work of a checkpoint of `comparison` at `at`, made at `made` (the service's clock): its
-  // meta row, its blob and the suppression counts since the last one, one transaction.
-  StoreWriter::Work take(const Comparison& comparison, const StreamPosition& at,
-                         const RawJournal::Position& journal, TimeNs made);
+  // meta row and its blob (the state), and the suppression counts since the last one (the increments),
+  // committed in one transaction (StoreWriter::push_checkpoint; a newer checkpoint takes over the
+  // increments of one still waiting).
+  StoreWriter::CheckpointWork take(const Comparison& comparison, const StreamPosition& at,
+                                   const RawJournal::Position& journal, TimeNs made);
 
  private:
   // Cumulative suppression counts, flattened: [axis × reason], the whole-frame drops, then the other

@@ -710,15 +710,16 @@ struct Service::Impl {
     } else if (journal) {
       position = journal->position();
     }
-    writer->push_checkpoint(
-        [this, w = checkpoints->take(*comparison, p, position, clock.now()), file = position.file](Store& s) {
-          const int rc = w(s);
-          if (rc == 0) {  // SQLITE_OK: stored once the batch commits (after_commit)
-            std::lock_guard cl(checkpoint_mu);
-            checkpoint_ran = file;
-          }
-          return rc;
-        });
+    StoreWriter::CheckpointWork w = checkpoints->take(*comparison, p, position, clock.now());
+    w.state = [this, state = std::move(w.state), file = position.file](Store& s) {
+      const int rc = state(s);
+      if (rc == 0) {  // SQLITE_OK: stored once the batch commits (after_commit)
+        std::lock_guard cl(checkpoint_mu);
+        checkpoint_ran = file;
+      }
+      return rc;
+    };
+    writer->push_checkpoint(std::move(w));
     ++counters.checkpoints;
   }
 

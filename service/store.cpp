@@ -859,6 +859,11 @@ bool StoreWriter::trim_locked() {
     first_drop = first_drop || dropped_++ == 0;
     dropped_any_ = true;
   }
+  // A checkpoint after what was dropped is never committed (the rows it stands after are gone).
+  if (dropped_any_ && pending_) {
+    pending_.reset();
+    ++held_;
+  }
   return first_drop;
 }
 
@@ -880,26 +885,58 @@ void StoreWriter::push(Work w) {
   cv_.notify_one();
 }
 
-void StoreWriter::push_checkpoint(Work w) {
-  // Checked when it runs: a drop after it was queued (of rows queued before it) holds it back too.
-  push([this, w = std::move(w)](Store& s) {
+StoreWriter::CheckpointWork StoreWriter::merge(CheckpointWork older, CheckpointWork newer) {
+  // The older's state goes (freed here); its increments run before the newer's, in one transaction.
+  CheckpointWork out{std::move(older.increments), std::move(newer.state)};
+  if (!out.increments) {
+    out.increments = std::move(newer.increments);
+  } else if (newer.increments) {
+    out.increments = [a = std::move(out.increments), b = std::move(newer.increments)](Store& s) {
+      const int rc = a(s);
+      return rc != SQLITE_OK ? rc : b(s);
+    };
+  }
+  return out;
+}
+
+void StoreWriter::push_checkpoint(CheckpointWork w) {
+  {
+    std::lock_guard<std::mutex> l(mu_);
     if (dropped_any_) {
       ++held_;
-      return SQLITE_OK;
+      return;
     }
-    return w(s);
-  });
+    const std::size_t ahead = queue_.size() + in_flight_rows_;
+    if (pending_) {
+      pending_->work = merge(std::move(pending_->work), std::move(w));
+      pending_->ahead = ahead;
+      ++replaced_;
+    } else {
+      pending_ = PendingCheckpoint{std::move(w), ahead};
+    }
+  }
+  cv_.notify_one();
+}
+
+// The waiting checkpoint can go with a batch of the `taken` works at the queue's front.
+bool StoreWriter::checkpoint_ready_locked(std::size_t taken) const {
+  return pending_ && pending_->ahead <= taken;
 }
 
 std::uint64_t StoreWriter::held_checkpoints() const {
   return held_;
 }
 
+std::uint64_t StoreWriter::replaced_checkpoints() const {
+  std::lock_guard<std::mutex> l(mu_);
+  return replaced_;
+}
+
 bool StoreWriter::flush(double seconds) {
   std::unique_lock<std::mutex> l(mu_);
   cv_.notify_one();
   return done_cv_.wait_for(l, std::chrono::duration<double>(seconds),
-                           [this] { return queue_.empty() && in_flight_ == 0; });
+                           [this] { return queue_.empty() && in_flight_ == 0 && !pending_; });
 }
 
 std::string StoreWriter::state() const {
@@ -908,7 +945,7 @@ std::string StoreWriter::state() const {
 }
 std::size_t StoreWriter::backlog() const {
   std::lock_guard<std::mutex> l(mu_);
-  return queue_.size() + in_flight_;
+  return queue_.size() + in_flight_ + (pending_ ? 1 : 0);
 }
 std::uint64_t StoreWriter::dropped() const {
   std::lock_guard<std::mutex> l(mu_);
@@ -927,40 +964,53 @@ void StoreWriter::run() {
   constexpr std::size_t kMaxBatch = 20'000;
   std::vector<Work> batch;
   for (;;) {
+    std::optional<PendingCheckpoint> checkpoint;  // committed with this batch, after its rows
     {
       std::unique_lock<std::mutex> l(mu_);
-      cv_.wait(l, [this] { return stop_ || !queue_.empty(); });
-      if (queue_.empty() && stop_) return;
+      cv_.wait(l, [this] { return stop_ || !queue_.empty() || checkpoint_ready_locked(0); });
+      if (queue_.empty() && !checkpoint_ready_locked(0) && stop_) return;
       const std::size_t n = std::min(queue_.size(), kMaxBatch);
       batch.clear();
       for (std::size_t i = 0; i < n; ++i) {
         batch.push_back(std::move(queue_.front()));
         queue_.pop_front();
       }
-      in_flight_ = batch.size();
+      if (checkpoint_ready_locked(n)) {
+        checkpoint = std::move(pending_);
+        pending_.reset();
+      }
+      in_flight_rows_ = n;
+      in_flight_ = n + (checkpoint ? 1 : 0);
     }
+    const std::size_t rows = batch.size();
     // A transaction left open by a failed rollback is ended first: BEGIN inside it would fail forever.
     if (store_->in_transaction()) store_->rollback();
     int rc = store_->begin();
-    std::size_t failed = batch.size();  // the work that failed, if one did
-    for (std::size_t i = 0; rc == SQLITE_OK && i < batch.size(); ++i) {
-      rc = batch[i](*store_);
-      // SQLite rolls the whole transaction back by itself on some errors (an I/O error, a full disk,
-      // no memory). Work that went on after one would be committed statement by statement, and
-      // again when the batch is retried (`count = count + …` twice): the batch fails here instead.
+    std::size_t failed = rows + 1;  // the work that failed, if one did (rows: the checkpoint)
+    // SQLite rolls the whole transaction back by itself on some errors (an I/O error, a full disk,
+    // no memory). Work that went on after one would be committed statement by statement, and
+    // again when the batch is retried (`count = count + …` twice): the batch fails here instead.
+    const auto run_one = [&](const Work& w, std::size_t index) {
+      rc = w(*store_);
       if (rc == SQLITE_OK && !store_->in_transaction()) {
         rc = store_->error_code();
         if (rc == SQLITE_OK) rc = SQLITE_ABORT;
       }
-      if (rc != SQLITE_OK) failed = i;
-    }
+      if (rc != SQLITE_OK) failed = index;
+    };
+    for (std::size_t i = 0; rc == SQLITE_OK && i < rows; ++i)
+      run_one(batch[i], i);
+    if (rc == SQLITE_OK && checkpoint && checkpoint->work.increments)
+      run_one(checkpoint->work.increments, rows);
+    if (rc == SQLITE_OK && checkpoint) run_one(checkpoint->work.state, rows);
     if (rc == SQLITE_OK && before_commit_) before_commit_();
     if (rc == SQLITE_OK) rc = store_->commit();  // its failure is no work's own: nothing refused
     if (rc == SQLITE_OK && after_commit_) after_commit_();
     std::unique_lock<std::mutex> l(mu_);
     if (rc == SQLITE_OK) {
+      if (pending_) pending_->ahead -= std::min(pending_->ahead, rows);
       state_ = "ok";
-      in_flight_ = 0;
+      in_flight_ = in_flight_rows_ = 0;
       done_cv_.notify_all();
       continue;
     }
@@ -971,16 +1021,31 @@ void StoreWriter::run() {
     // A work that can never succeed (its statement does not compile against the file's schema, a
     // constraint) would hold every later row back for ever: it alone is refused, logged and counted
     // (Health says so), and the rest is tried again at once.
-    const bool refuse = !transient(rc) && failed < batch.size();
+    const bool refuse = !transient(rc) && failed <= rows;
     if (refuse) {
       ++refused_;
       last_refused_ = state_;
       spdlog::error("store: a write refused for good and dropped ({}); {} so far", state_, refused_);
-      batch.erase(batch.begin() + static_cast<std::ptrdiff_t>(failed));
+      if (failed < rows) {
+        batch.erase(batch.begin() + static_cast<std::ptrdiff_t>(failed));
+        if (pending_ && pending_->ahead > 0) --pending_->ahead;  // it counted the row refused
+      } else {
+        checkpoint.reset();
+      }
+    }
+    // The checkpoint back to wait behind the rows put back, or, when a newer one came meanwhile, its
+    // increments carried into that one (which counted these rows already).
+    if (checkpoint) {
+      if (pending_) {
+        pending_->work = merge(std::move(checkpoint->work), std::move(pending_->work));
+        ++replaced_;
+      } else {
+        pending_ = PendingCheckpoint{std::move(checkpoint->work), batch.size()};
+      }
     }
     for (auto it = batch.rbegin(); it != batch.rend(); ++it)
       queue_.push_front(std::move(*it));
-    in_flight_ = 0;
+    in_flight_ = in_flight_rows_ = 0;
     // The batch back ahead of what was queued while it ran: the bound holds for both together (the
     // writes pushed meanwhile saw only the queue), so the oldest beyond it go now.
     if (trim_locked()) log_first_drop();

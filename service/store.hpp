@@ -121,9 +121,23 @@ class Store {
 // the oldest are dropped and counted (an error in the log, and Health says so), and from then on no
 // checkpoint is committed (push_checkpoint): the last one stored stays before the rows dropped, so
 // that a restart makes them again from the raw journal.
+//
+// At most one checkpoint waits: a newer one replaces the one not yet committed (its state is worth
+// nothing once a newer exists; the rows it adds to are carried into the newer), so a store that cannot
+// be written for a day holds one checkpoint's state in memory, not one per `checkpoint_s` (a 14-day
+// comparison state is ≈ 4.4 MB). A checkpoint is committed in the batch of the last work queued before
+// it, or in a later one, never before that work.
 class StoreWriter {
  public:
   using Work = std::function<int(Store&)>;
+  // A checkpoint's work in two parts: `increments`, rows that add to what is stored (`count = count +
+  // …`), committed only with the checkpoint they belong to so that a restart from the one before never
+  // counts them twice (may be empty); `state`, the state and its position, which a newer checkpoint
+  // replaces.
+  struct CheckpointWork {
+    Work increments;
+    Work state;
+  };
   StoreWriter(std::unique_ptr<Store> store, std::size_t max_queue = 1'000'000, double retry_s = 1.0);
   ~StoreWriter();  // flushes what it can, then stops
 
@@ -134,14 +148,17 @@ class StoreWriter {
   // Run in the writer's thread after each commit that succeeded (the service learns there which
   // checkpoint is stored). Set before the first push.
   void after_commit(std::function<void()> f) { after_commit_ = std::move(f); }
-  // A checkpoint's work (service/checkpoint.hpp): queued as any, but not run once anything was
-  // dropped; counted in held_checkpoints().
-  void push_checkpoint(Work w);
+  // A checkpoint's work (service/checkpoint.hpp): committed after everything pushed before it, but not
+  // once anything was dropped (counted in held_checkpoints()); a newer one pushed while it waits takes
+  // its place (counted in replaced_checkpoints()).
+  void push_checkpoint(CheckpointWork w);
+  void push_checkpoint(Work state) { push_checkpoint(CheckpointWork{nullptr, std::move(state)}); }
   std::uint64_t held_checkpoints() const;
+  std::uint64_t replaced_checkpoints() const;
   // Blocks until everything queued so far is committed, or `seconds` passes; true when flushed.
   bool flush(double seconds);
-  std::string state() const;  // "ok", "disk full", "locked", or the error
-  std::size_t backlog() const;
+  std::string state() const;    // "ok", "disk full", "locked", or the error
+  std::size_t backlog() const;  // works queued or in a batch, the waiting checkpoint included
   std::uint64_t dropped() const;
   // Works refused for good (an error that retrying cannot mend: the statement does not compile
   // against the file's schema, a constraint), each dropped alone and logged; and the last one's error.
@@ -157,8 +174,18 @@ class StoreWriter {
   double retry_s_;
   mutable std::mutex mu_;
   std::condition_variable cv_, done_cv_;
+  // The checkpoint waiting (at most one): `ahead` counts the works queued or in flight that must be
+  // committed before it, or with it.
+  struct PendingCheckpoint {
+    CheckpointWork work;
+    std::size_t ahead = 0;
+  };
+  static CheckpointWork merge(CheckpointWork older, CheckpointWork newer);
+  bool checkpoint_ready_locked(std::size_t taken) const;
   std::deque<Work> queue_;
-  std::size_t in_flight_ = 0;
+  std::optional<PendingCheckpoint> pending_;
+  std::size_t in_flight_ = 0, in_flight_rows_ = 0;
+  std::uint64_t replaced_ = 0;
   std::uint64_t dropped_ = 0;
   std::uint64_t refused_ = 0;
   std::atomic<bool> dropped_any_{false};

@@ -636,9 +636,10 @@ TEST(Serve, TheJointFitsEstimatesReachALateJoinerWithTheirSigmas) {
     std::string error;
     auto store = Store::open(st.db.string(), error);
     ASSERT_TRUE(store) << error;
-    StoreWriter::Work work = checkpoints.take(c, at, RawJournal::Position{}, at.last_frame_time);
+    StoreWriter::CheckpointWork work = checkpoints.take(c, at, RawJournal::Position{}, at.last_frame_time);
     ASSERT_EQ(store->begin(), SQLITE_OK);
-    ASSERT_EQ(work(*store), SQLITE_OK);
+    if (work.increments) ASSERT_EQ(work.increments(*store), SQLITE_OK);
+    ASSERT_EQ(work.state(*store), SQLITE_OK);
     ASSERT_EQ(store->commit(), SQLITE_OK);
   }
   ReferenceServer ref(cfg.simulator.field, speed);

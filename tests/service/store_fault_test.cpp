@@ -745,5 +745,76 @@ TEST(StoreFault, AFullQueueHoldsCheckpointsBack) {
               static_cast<unsigned long long>(w.held_checkpoints()), n[0].c_str());
 }
 
+// A store that cannot be written for a long time (a disk full that lasts) while the service goes on
+// taking a checkpoint every `checkpoint_s`: the writer holds one checkpoint's state, not one per period
+// (a 14-day comparison state is ≈ 4.4 MB: a day of them every 10 minutes would be 630 MB), the
+// increments of every replaced checkpoint go into the one committed, none twice, and each checkpoint is
+// committed after every row queued before it.
+TEST(StoreFault, ANewerCheckpointReplacesTheOneWaitingAndCarriesItsIncrements) {
+  TempDir dir;
+  install_fault_vfs();
+  const auto db = dir / "moura.db";
+  make_store(db);
+  std::string error;
+  auto store = Store::open(db.string(), error);
+  ASSERT_TRUE(store) << error;
+  StoreWriter w(std::move(store), 1'000'000, 0.01);
+  std::vector<std::weak_ptr<std::string>> states;  // each checkpoint's state, 1 MB
+  std::mutex seen_mu;
+  std::vector<std::pair<int, std::size_t>> seen;  // (checkpoint, minutes stored when it ran)
+  const auto checkpoint = [&](int n) {
+    auto state = std::make_shared<std::string>(1 << 20, static_cast<char>('a' + n % 26));
+    states.push_back(state);
+    StoreWriter::CheckpointWork c;
+    c.increments = [](Store& s) { return s.add_suppressions("ST", 0, "X1", "spike", 1); };
+    c.state = [&, n, state](Store& s) {
+      {
+        std::lock_guard<std::mutex> l(seen_mu);
+        seen.emplace_back(n, s.minutes("TOLEDO", 0, INT64_MAX).size());
+      }
+      if (const int rc = s.put_state("checkpoint.state", *state); rc != SQLITE_OK) return rc;
+      return s.put_state("checkpoint.meta", std::to_string(n));
+    };
+    return c;
+  };
+  faults().arm(Op::write, 0, SQLITE_FULL, -1);
+  constexpr int kCheckpoints = 60;
+  std::size_t most_alive = 0;
+  for (int k = 1; k <= kCheckpoints; ++k) {
+    for (int i = 0; i < 10; ++i)
+      w.push(store_work(minute((k - 1) * 10 + i)));
+    w.push_checkpoint(checkpoint(k));
+    std::size_t alive = 0;
+    for (const auto& s : states)
+      alive += s.expired() ? 0 : 1;
+    most_alive = std::max(most_alive, alive);
+    if (k % 10 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(30));  // retries meanwhile
+  }
+  EXPECT_FALSE(w.flush(0.3));
+  EXPECT_EQ(w.state(), "disk full");
+  EXPECT_EQ(w.backlog(), kCheckpoints * 10u + 1u) << "the rows and one checkpoint wait";
+  // One waiting, and at most one more in a batch being tried.
+  EXPECT_LE(most_alive, 2u);
+  faults().disarm();
+  ASSERT_TRUE(w.flush(20));
+  EXPECT_EQ(w.state(), "ok");
+  EXPECT_EQ(w.dropped(), 0u);
+  EXPECT_EQ(w.held_checkpoints(), 0u);
+  EXPECT_GE(w.replaced_checkpoints(), static_cast<std::uint64_t>(kCheckpoints - 2));
+  Direct other(db);
+  EXPECT_EQ(other.rows("SELECT value FROM state WHERE name='checkpoint.meta'"),
+            std::vector<std::string>{std::to_string(kCheckpoints)});
+  EXPECT_EQ(other.rows("SELECT count FROM suppressions"),
+            std::vector<std::string>{std::to_string(kCheckpoints)})
+      << "every checkpoint's increments once";
+  EXPECT_EQ(other.rows("SELECT count(*) FROM minutes"),
+            std::vector<std::string>{std::to_string(kCheckpoints * 10)});
+  // Each run of a checkpoint's state (the failed tries included) saw every row queued before it.
+  for (const auto& [n, minutes] : seen)
+    EXPECT_GE(minutes, static_cast<std::size_t>(n) * 10u) << "checkpoint " << n << " ran before its rows";
+  std::printf("%d checkpoints of 1 MB against a full disk: %zu state(s) alive at most, %llu replaced\n",
+              kCheckpoints, most_alive, static_cast<unsigned long long>(w.replaced_checkpoints()));
+}
+
 }  // namespace
 }  // namespace moura
