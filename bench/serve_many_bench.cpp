@@ -2,14 +2,17 @@
 //
 //   build/bench/bench_serve_many [--stations N] [--seconds S] [--monitors M] [--partitions P] [--rate HZ]
 //                                [--start-interval S] [--backfill-days D] [--dds-config XML] [--all-to-all]
+//                                [--monitor-nice N[,N...]] [--tap-log]
 //   build/bench/bench_serve_many --soak [--days D] [--speed X] [--rate HZ] [--sample-s S] [--warmup-days W]
 //
 // Many (default 100 stations 0.3 s apart, 600 s, 2 monitors, 2 partitions, 10 Hz): N `moura serve` with
 // the simulator at speed 1, one DDS domain of the bench's own, loopback only (the stations' DDS peers are
 // the monitors' ports, --all-to-all: every port of the host), station k in partition net-(k mod P),
-// M `moura monitor --json --partition '*'` started before them, and a `moura monitor --topic Health`
-// that joins half-way (tests/support/many_stations.hpp). Prints each station's discovery time at each
-// monitor, the monitors' seq counts, CPU % of a core and VmRSS from /proc, and judges the goals: every
+// M `moura monitor --json --partition '*'` started before them, at nice -10 as on a central host
+// (--monitor-nice: one value for all or one per monitor; 0 is the first runs'), and a `moura monitor
+// --topic Health` that joins half-way (tests/support/many_stations.hpp). --tap-log writes each line the
+// monitors print with its arrival time (serve-many/monitor-N.taplog). Prints each station's discovery time at
+// each monitor, the monitors' seq counts, CPU % of a core and VmRSS from /proc, and judges the goals: every
 // station heard within 10 s, nothing missing, each service under 2 % of a core and 50 MB, the late
 // monitor gets every station's Health. Exit 1 when a goal is missed.
 //
@@ -71,6 +74,9 @@ int run_many(int argc, char** argv) {
   // the first runs' set-up: docs/benchmarks.md).
   o.star = true;
   o.start_interval_s = 0.3;
+  // The monitors at nice -10 (a central host's, docs/dds.md): at nice 0 on these 2 cores their DDS
+  // threads stood runnable and starved while the services started, and heard stations 10–30 s late.
+  o.monitor_nice = {-10};
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     const auto next = [&] { return i + 1 < argc ? std::atof(argv[++i]) : 0.0; };
@@ -92,10 +98,21 @@ int run_many(int argc, char** argv) {
       o.start_interval_s = next();
     else if (a == "--dds-config" && i + 1 < argc)
       o.dds_config = argv[++i];
+    else if (a == "--monitor-nice" && i + 1 < argc) {
+      o.monitor_nice.clear();
+      std::string list = argv[++i];
+      for (std::size_t at = 0; at <= list.size();) {
+        const auto comma = std::min(list.find(',', at), list.size());
+        o.monitor_nice.push_back(std::atoi(list.substr(at, comma - at).c_str()));
+        at = comma + 1;
+      }
+    } else if (a == "--tap-log")
+      o.tap_log = true;
     else {
       fmt::print(stderr,
                  "usage: bench_serve_many [--stations N] [--seconds S] [--monitors M] [--partitions P] "
-                 "[--rate HZ] [--start-interval S] [--backfill-days D] [--dds-config XML] [--all-to-all] | "
+                 "[--rate HZ] [--start-interval S] [--backfill-days D] [--dds-config XML] [--all-to-all] "
+                 "[--monitor-nice N[,N...]] [--tap-log] | "
                  "--soak [--days D] [--speed X] [--rate HZ] [--sample-s S]\n");
       return 2;
     }
@@ -105,9 +122,9 @@ int run_many(int argc, char** argv) {
   o.moura = std::string(MOURA_BINARY_DIR) + "/moura";
   o.shipped_config = shipped();
   fmt::print(
-      "bench_serve_many: {} stations {} s apart, {} s, {} monitors, domain {}, stations' peers {}, load "
-      "average {}\n",
-      o.stations, o.start_interval_s, o.seconds, o.monitors, o.domain,
+      "bench_serve_many: {} stations {} s apart, {} s, {} monitors (nice {}), domain {}, stations' peers {}, "
+      "load average {}\n",
+      o.stations, o.start_interval_s, o.seconds, o.monitors, fmt::join(o.monitor_nice, ","), o.domain,
       o.star ? "the monitors" : "every port of the host", many::loadavg());
   std::fflush(stdout);
   const many::Result r = many::run(o);

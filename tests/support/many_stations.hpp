@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -130,7 +131,10 @@ struct Heard {
 
 class MonitorTap {
  public:
-  explicit MonitorTap(const std::filesystem::path& fifo) : path_(fifo) {
+  // `log`: when given, every line's arrival (wall clock, topic, station) is written there.
+  explicit MonitorTap(const std::filesystem::path& fifo, const std::filesystem::path& log = {})
+      : path_(fifo) {
+    if (!log.empty()) log_ = std::fopen(log.c_str(), "w");
     std::filesystem::remove(fifo);
     if (::mkfifo(fifo.c_str(), 0600) != 0) return;
     // Opened before the writer: no event is reported until one has opened it (Linux).
@@ -141,6 +145,7 @@ class MonitorTap {
     stop_ = true;
     if (thread_.joinable()) thread_.join();
     if (fd_ >= 0) ::close(fd_);
+    if (log_) std::fclose(log_);
   }
   MonitorTap(const MonitorTap&) = delete;
   MonitorTap& operator=(const MonitorTap&) = delete;
@@ -174,6 +179,7 @@ class MonitorTap {
     if (!sample && !health) return;
     const std::string station = field(l, "station");
     const double now = wall_now();
+    if (log_) fmt::print(log_, "{:.3f} {} {}\n", now, topic, station);
     std::lock_guard lock(mu_);
     Heard& h = heard_[station];
     if (sample) {
@@ -207,6 +213,7 @@ class MonitorTap {
   int fd_ = -1;
   std::thread thread_;
   std::atomic<bool> stop_{false}, eof_{false};
+  std::FILE* log_ = nullptr;
   mutable std::mutex mu_;
   std::map<std::string, Heard> heard_;
 };
@@ -246,7 +253,12 @@ struct Options {
   std::string moura;           // the binary
   std::string shipped_config;  // config/moura-qm.toml
   std::string dds_config;      // empty: the shipped config's (the embedded loopback default)
-  int backfill_days = 1;       // [reference] backfill_days: the minutes each station publishes at start
+  bool tap_log = false;        // each monitor's lines with their arrival: monitor-N.taplog
+  // The monitors' nice value (`/usr/bin/nice -n`), one for all or one per monitor (the late one takes
+  // the first); empty: inherited. A monitor that shares the cores with the services it receives
+  // needs the CPU when they start (docs/dds.md, "Many participants on one host").
+  std::vector<int> monitor_nice;
+  int backfill_days = 1;  // [reference] backfill_days: the minutes each station publishes at start
   // The stations' DDS peers are the monitors alone (their unicast discovery ports, participant
   // indices 0 … monitors-1: they start first on the bench's own domain), as a station on its own
   // network lists its monitoring hosts; false: every port of the host (the loopback default), so
@@ -270,6 +282,9 @@ struct StationFigures {
   std::vector<double> discovered_s;  // per monitor: first sample − start (NaN: never)
   std::vector<SeqCount> seq;         // per monitor, the monitor's own count
   double late_health_s = NAN;        // the late monitor: its first Health of this station − its start
+  // From the start (spawn) to the service's log line "DDS: CalibratedSample history": its participant
+  // and writers made, so that discovery can begin (NaN: not found).
+  double dds_up_s = NAN;
 };
 
 struct Result {
@@ -283,6 +298,25 @@ struct Result {
   double wall_s = 0;
   std::string load_start, load_end;
 };
+
+// The wall time (s) of the first line of a `moura serve` log that holds `what` (spdlog's
+// "2026-12-22T07:36:11.926Z info ..."), NaN when none.
+inline double log_time(const std::filesystem::path& log, const std::string& what) {
+  std::ifstream f(log);
+  std::string l;
+  while (std::getline(f, l)) {
+    if (l.find(what) == std::string::npos) continue;
+    std::tm tm{};
+    int ms = 0;
+    if (std::sscanf(l.c_str(), "%4d-%2d-%2dT%2d:%2d:%2d.%3dZ", &tm.tm_year, &tm.tm_mon, &tm.tm_mday,
+                    &tm.tm_hour, &tm.tm_min, &tm.tm_sec, &ms) != 7)
+      return NAN;
+    tm.tm_year -= 1900;
+    tm.tm_mon -= 1;
+    return static_cast<double>(::timegm(&tm)) + ms / 1000.0;
+  }
+  return NAN;
+}
 
 inline std::string tail_of(const std::filesystem::path& p, std::size_t n = 1500) {
   std::ifstream f(p, std::ios::binary);
@@ -349,10 +383,15 @@ inline Result run(const Options& o) {
   ReferenceServer ref(first.simulator.field, 1, kStart);
 
   const std::string domain = std::to_string(o.domain);
-  const auto monitor_args = [&](std::vector<std::string> a) {
+  // Monitor m's command line (the late one: m = 0's nice), under `nice -n` when asked.
+  const auto monitor_args = [&](std::vector<std::string> a, int m) {
     if (!o.dds_config.empty()) {
       a.push_back("--dds-config");
       a.push_back(o.dds_config);
+    }
+    if (!o.monitor_nice.empty()) {
+      const auto k = std::min(static_cast<std::size_t>(m), o.monitor_nice.size() - 1);
+      a.insert(a.begin(), {"/usr/bin/nice", "-n", std::to_string(o.monitor_nice[k])});
     }
     return a;
   };
@@ -360,13 +399,15 @@ inline Result run(const Options& o) {
   std::vector<std::unique_ptr<MonitorTap>> taps;
   std::vector<std::unique_ptr<Process>> monitors;
   for (int m = 0; m < o.monitors; ++m) {
-    taps.push_back(std::make_unique<MonitorTap>(o.dir / fmt::format("monitor-{}.fifo", m + 1)));
+    taps.push_back(std::make_unique<MonitorTap>(
+        o.dir / fmt::format("monitor-{}.fifo", m + 1),
+        o.tap_log ? o.dir / fmt::format("monitor-{}.taplog", m + 1) : std::filesystem::path{}));
     if (!taps.back()->ok()) {
       r.error = "cannot make the FIFO " + taps.back()->path().string();
       return r;
     }
     monitors.push_back(std::make_unique<Process>(
-        monitor_args({o.moura, "monitor", "--json", "--domain", domain, "--partition", "*"}),
+        monitor_args({o.moura, "monitor", "--json", "--domain", domain, "--partition", "*"}, m),
         std::vector<std::string>{}, taps.back()->path(), o.dir / fmt::format("monitor-{}.err", m + 1)));
   }
   std::this_thread::sleep_for(std::chrono::seconds(1));
@@ -435,7 +476,8 @@ inline Result run(const Options& o) {
       late_start = wall_now();
       late = std::make_unique<Process>(
           monitor_args({o.moura, "monitor", "--json", "--domain", domain, "--partition", "*", "--topic",
-                        "Health", "--duration", fmt::format("{}", o.late_window_s)}),
+                        "Health", "--duration", fmt::format("{}", o.late_window_s)},
+                       0),
           std::vector<std::string>{}, late_tap->path(), o.dir / "monitor-late.err");
       r.late.name = "monitor-late";
       r.late.pid = late->pid();
@@ -479,6 +521,8 @@ inline Result run(const Options& o) {
   for (std::size_t k = 0; k < serves.size(); ++k)
     r.stations[k].proc.exit_code = serves[k]->stop(15);
 
+  for (auto& s : r.stations)
+    s.dds_up_s = log_time(o.dir / s.proc.name / "serve.err", "DDS: CalibratedSample history") - s.start_wall;
   for (std::size_t m = 0; m < monitors.size(); ++m) {
     const auto heard = taps[m]->heard();
     const auto counts = seq_counts(o.dir / fmt::format("monitor-{}.err", m + 1));
@@ -566,11 +610,14 @@ inline std::string discovered(const StationFigures& s) {
 }
 
 inline void print(std::FILE* out, const Options& o, const Result& r, bool per_station) {
-  std::vector<double> disc, cpu, rss;
+  std::vector<double> disc, up, after_up, cpu, rss;
   long received = 0, missing = 0, restarts = 0;
   for (const auto& s : r.stations) {
-    for (double d : s.discovered_s)
+    for (double d : s.discovered_s) {
       disc.push_back(d);
+      after_up.push_back(d - s.dds_up_s);
+    }
+    up.push_back(s.dds_up_s);
     cpu.push_back(s.proc.cpu_pct);
     rss.push_back(static_cast<double>(s.proc.rss_max_kib) / 1024);
     for (const auto& q : s.seq) {
@@ -581,9 +628,9 @@ inline void print(std::FILE* out, const Options& o, const Result& r, bool per_st
     if (per_station)
       fmt::print(
           out,
-          "  {} {} discovered {} s, CPU {:.2f} s at start then {:.2f} %, VmRSS max {:.1f} MiB, threads {}, "
-          "fds {}\n",
-          s.proc.name, s.partition, discovered(s), s.proc.cpu_start_s, s.proc.cpu_pct,
+          "  {} {} pid {} DDS up {:.2f} s, discovered {} s, CPU {:.2f} s at start then {:.2f} %, VmRSS max "
+          "{:.1f} MiB, threads {}, fds {}\n",
+          s.proc.name, s.partition, s.proc.pid, s.dds_up_s, discovered(s), s.proc.cpu_start_s, s.proc.cpu_pct,
           static_cast<double>(s.proc.rss_max_kib) / 1024, s.proc.threads, s.proc.fds);
   }
   const auto mx = [](const std::vector<double>& v) {  // NaN (never heard) wins
@@ -601,6 +648,11 @@ inline void print(std::FILE* out, const Options& o, const Result& r, bool per_st
       out,
       "many: discovery (first sample at a monitor − the station's start) median {:.2f} s, max {:.2f} s\n",
       median(disc), mx(disc));
+  fmt::print(
+      out,
+      "many: of which the service's start (to its DDS participant) median {:.2f} s, max {:.2f} s; from "
+      "there to the first sample median {:.2f} s, max {:.2f} s\n",
+      median(up), mx(up), median(after_up), mx(after_up));
   fmt::print(out, "many: CalibratedSample at the monitors: {} received, {} missing, {} restart(s)\n",
              received, missing, restarts);
   fmt::print(out,
@@ -608,8 +660,8 @@ inline void print(std::FILE* out, const Options& o, const Result& r, bool per_st
              "{:.1f}, max {:.1f}\n",
              r.measured_s, median(cpu), mx(cpu), median(rss), mx(rss));
   for (const auto& m : r.monitors)
-    fmt::print(out, "many: {} CPU {:.2f} % of a core, VmRSS max {:.1f} MiB\n", m.name, m.cpu_pct,
-               static_cast<double>(m.rss_max_kib) / 1024);
+    fmt::print(out, "many: {} (pid {}) CPU {:.2f} % of a core, VmRSS max {:.1f} MiB\n", m.name, m.pid,
+               m.cpu_pct, static_cast<double>(m.rss_max_kib) / 1024);
   fmt::print(out,
              "many: late monitor (Health only): {} of {} stations' state, all within {:.2f} s of its start\n",
              r.late_heard, o.stations, r.late_all_s);
