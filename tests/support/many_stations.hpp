@@ -8,6 +8,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -254,9 +255,10 @@ struct Options {
   std::string shipped_config;  // config/moura-qm.toml
   std::string dds_config;      // empty: the shipped config's (the embedded loopback default)
   bool tap_log = false;        // each monitor's lines with their arrival: monitor-N.taplog
-  // The monitors' nice value (`/usr/bin/nice -n`), one for all or one per monitor (the late one takes
-  // the first); empty: inherited. A monitor that shares the cores with the services it receives
-  // needs the CPU when they start (docs/dds.md, "Many participants on one host").
+  // The monitors' nice value (absolute: `/usr/bin/nice -n` by its difference from this process's),
+  // one for all or one per monitor (the late one takes the first); empty: inherited. A monitor that shares
+  // the cores with the services it receives needs the CPU when they start (docs/dds.md, "Many participants on
+  // one host").
   std::vector<int> monitor_nice;
   int backfill_days = 1;  // [reference] backfill_days: the minutes each station publishes at start
   // The stations' DDS peers are the monitors alone (their unicast discovery ports, participant
@@ -391,7 +393,8 @@ inline Result run(const Options& o) {
     }
     if (!o.monitor_nice.empty()) {
       const auto k = std::min(static_cast<std::size_t>(m), o.monitor_nice.size() - 1);
-      a.insert(a.begin(), {"/usr/bin/nice", "-n", std::to_string(o.monitor_nice[k])});
+      const int by = o.monitor_nice[k] - ::getpriority(PRIO_PROCESS, 0);
+      a.insert(a.begin(), {"/usr/bin/nice", "-n", std::to_string(by)});
     }
     return a;
   };
