@@ -39,6 +39,7 @@
 
 #include "service/config.hpp"
 #include "service/dds/dds.hpp"
+#include "service/store.hpp"
 #include "support/many_stations.hpp"
 #include "support/process.hpp"
 #include "support/reference_server.hpp"
@@ -309,8 +310,28 @@ int run_soak(int argc, char** argv) {
   line("fds", fds, "");
   line("threads", threads, "");
   line("VmRSS", rss, "MiB");
+  // The x axis is the service's clock (Health); the data are the simulator's frames, which fall behind
+  // that clock when the fusion thread cannot keep up (a loaded machine, a high speed): the minutes
+  // stored say how much of the month really went through.
+  bool faithful = false;
+  {
+    std::string e;
+    if (auto store = Store::open((dir / "moura.db").string(), e, true)) {
+      const std::vector<MinuteRow> m = store->minutes(st.name, kStart, end + kNsPerDay);
+      const double covered =
+          m.empty() ? 0 : static_cast<double>(m.back().time + kNsPerMinute - kStart) / 1e9 / 86400;
+      faithful = covered >= 0.99 * days;
+      fmt::print(
+          "soak: data: {} minutes stored, {} … {} ({:.2f} of {} days{})\n", m.size(),
+          m.empty() ? "-" : format_iso8601(m.front().time), m.empty() ? "-" : format_iso8601(m.back().time),
+          covered, days,
+          faithful ? "" : ": the frames fell behind the service's clock, the run is not the whole span");
+    } else {
+      fmt::print("soak: data: the store could not be read: {}\n", e);
+    }
+  }
   if (!ok) fmt::print("soak: {}\n", why);
-  return ok && code == 0 ? 0 : 1;
+  return ok && faithful && code == 0 ? 0 : 1;
 }
 
 }  // namespace
