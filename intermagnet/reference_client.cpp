@@ -7,7 +7,6 @@
 
 #include <fmt/format.h>
 
-#include "core/enum_names.hpp"
 #include "core/text.hpp"
 
 namespace moura::intermagnet {
@@ -25,28 +24,7 @@ std::string lower(std::string s) {
   return s;
 }
 
-// Names by enumerator value (core/enum_names.hpp).
-constexpr std::array<std::string_view, 2> kApiNames{"gin", "hapi"};
-constexpr std::array<std::string_view, 6> kPublicationStateNames{"best-avail", "definitive", "quasi-def",
-                                                                 "adjusted",   "reported",   "adj-or-rep"};
-
 }  // namespace
-
-std::string_view to_string(Api api) {
-  return enum_name(kApiNames, api, "hapi");
-}
-
-std::optional<Api> api_from_string(std::string_view s) {
-  return enum_from_name<Api>(kApiNames, s);
-}
-
-std::string_view to_string(PublicationState s) {
-  return enum_name(kPublicationStateNames, s, "adj-or-rep");
-}
-
-std::optional<PublicationState> publication_state_from_string(std::string_view s) {
-  return enum_from_name<PublicationState>(kPublicationStateNames, s);
-}
 
 std::string gin_data_url(const ClientConfig& c, std::int64_t first_day, int days) {
   return fmt::format(

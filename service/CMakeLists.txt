@@ -1,4 +1,5 @@
-# service/: the daemon and its I/O, the offline tools, and the `moura` executable that has them all.
+# service/: the daemon and its I/O, the offline tools, and the `moura` executable: a front end that runs
+# the offline tools itself and loads the module moura-daemon.so for everything else (docs/architecture.md §2).
 configure_file(version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/service/version.hpp @ONLY)
 # The shipped configuration, compiled in for `moura demo` (configure runs again when the file changes).
 file(READ ${PROJECT_SOURCE_DIR}/config/moura-qm.toml MOURA_DEFAULT_CONFIG)
@@ -6,10 +7,10 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_
 configure_file(default_config.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/service/default_config.hpp @ONLY)
 
 # The libraries, by what they need. A new file goes where its needs are: in cli/ when it is an offline
-# tool (core/, fusion/, intermagnet/, files, curl: no DDS, SQLite or systemd), in cli/daemon/ when it is a
+# tool (core/, fusion/, IAGA-2002, files: no network, DDS, SQLite or systemd), in cli/daemon/ when it is a
 # subcommand that runs or reads the service, in dds/ when it speaks DDS, and otherwise in service/
 # itself, which is the daemon (moura_service) except for the few files the lists below give to a
-# library of their own.
+# library of their own. cli/fetch.cpp, the one tool that needs libcurl, is a library of its own.
 set(MOURA_CONFIG_SOURCES config.cpp)                                # the TOML loader
 set(MOURA_COMMON_SOURCES atomic_file.cpp raw_frame_file.cpp rows.cpp)  # what the tools share with the daemon
 set(MOURA_STORE_SOURCES store.cpp)                                  # SQLite
@@ -22,6 +23,8 @@ foreach(src ${MOURA_CONFIG_SOURCES} ${MOURA_COMMON_SOURCES} ${MOURA_STORE_SOURCE
   list(REMOVE_ITEM MOURA_DAEMON_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/${src})
 endforeach()
 file(GLOB MOURA_TOOL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp)
+set(MOURA_FETCH_SOURCES cli/fetch.cpp)                              # fetch (INTERMAGNET, libcurl)
+list(REMOVE_ITEM MOURA_TOOL_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/${MOURA_FETCH_SOURCES})
 file(GLOB MOURA_DAEMON_COMMAND_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/daemon/*.cpp)
 file(GLOB MOURA_DDS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/dds/*.cpp)
 find_package(Threads REQUIRED)
@@ -31,15 +34,18 @@ add_library(moura_service_headers INTERFACE)
 target_include_directories(moura_service_headers INTERFACE ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 
 add_library(moura_config STATIC ${MOURA_CONFIG_SOURCES})
-target_link_libraries(moura_config PUBLIC moura_service_headers moura_fusion moura_intermagnet tomlplusplus::tomlplusplus fmt::fmt)
+target_link_libraries(moura_config PUBLIC moura_service_headers moura_fusion moura_iaga2002 tomlplusplus::tomlplusplus fmt::fmt)
 
 add_library(moura_common STATIC ${MOURA_COMMON_SOURCES})
 target_link_libraries(moura_common PUBLIC moura_service_headers moura_fusion fmt::fmt)
 
-# The offline tools: iaga, filter, storms, compare, config check, simulate, calibrate, fetch.
+# The offline tools: iaga, filter, storms, compare, config check, simulate, calibrate (the front end
+# runs them), and fetch, which needs libcurl (the module runs it).
 add_library(moura_tools STATIC ${MOURA_TOOL_SOURCES})
-target_link_libraries(moura_tools PUBLIC moura_common moura_config moura_intermagnet moura_fusion CLI11::CLI11
+target_link_libraries(moura_tools PUBLIC moura_common moura_config moura_iaga2002 moura_fusion CLI11::CLI11
                                          nlohmann_json::nlohmann_json fmt::fmt)
+add_library(moura_fetch STATIC ${MOURA_FETCH_SOURCES})
+target_link_libraries(moura_fetch PUBLIC moura_tools moura_intermagnet CLI11::CLI11 fmt::fmt)
 
 # The DDS types, compiled from the IDL by idlc (C, designated initialisers: docs/architecture.md §5).
 idlc_generate(TARGET moura_idl FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DEFAULT_EXTENSIBILITY final)
@@ -70,8 +76,28 @@ target_link_libraries(moura_service PUBLIC moura_config moura_common moura_store
                                            moura_intermagnet moura_fusion Threads::Threads spdlog::spdlog fmt::fmt
                                            PkgConfig::SYSTEMD util)
 
-add_executable(moura main.cpp ${MOURA_DAEMON_COMMAND_SOURCES})
-target_link_libraries(moura PRIVATE moura_tools moura_service CLI11::CLI11)
+# The module: today's whole `moura` (every subcommand, and the full help), as one shared object that the
+# front end loads on demand (dlopen) and calls through its one exported function, moura_daemon_main
+# (service/cli/daemon_module.hpp); the version script keeps every other symbol its own, so that its copy of
+# the libraries it shares with the front end never binds to the front end's. Beside build/moura in the
+# build tree, in <prefix>/lib/moura/ when installed: where the front end looks, from its own path.
+add_library(moura_daemon MODULE ${MOURA_DAEMON_COMMAND_SOURCES})
+target_link_libraries(moura_daemon PRIVATE moura_tools moura_fetch moura_service CLI11::CLI11)
+target_link_options(moura_daemon PRIVATE "-Wl,--version-script=${CMAKE_CURRENT_SOURCE_DIR}/cli/daemon/module.map")
+if(NOT MOURA_SANITIZE)
+  target_link_options(moura_daemon PRIVATE -Wl,--no-undefined)  # a missing library fails the link, not the dlopen
+endif()
+set_target_properties(moura_daemon PROPERTIES PREFIX "" OUTPUT_NAME moura-daemon SUFFIX .so
+                                              LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}
+                                              LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/daemon/module.map)
+install(TARGETS moura_daemon LIBRARY DESTINATION lib/moura)
+
+# The executable, the front end: the offline tools and the loader of the module, and no more (no libcurl,
+# DDS, SQLite, systemd, cpp-httplib or OpenSSL: checked below, and by tests/service/front_end_test.cpp).
+add_executable(moura main.cpp)
+target_link_libraries(moura PRIVATE moura_tools CLI11::CLI11 ${CMAKE_DL_LIBS})
+target_link_options(moura PRIVATE -Wl,--as-needed)
+add_dependencies(moura moura_daemon)  # what runs build/moura needs the module beside it
 # The executable sits at build/moura.
 set_target_properties(moura PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 install(TARGETS moura RUNTIME DESTINATION bin)
@@ -104,12 +130,30 @@ function(moura_link_closure target out)
   endwhile()
   set(${out} ${seen} PARENT_SCOPE)
 endfunction()
-moura_link_closure(moura_tools MOURA_TOOLS_LINKS)
-foreach(forbidden CycloneDDS::ddsc SQLite::SQLite3 PkgConfig::SYSTEMD moura_dds_types moura_dds moura_store
-                  moura_report moura_hapi moura_service)
-  if(forbidden IN_LIST MOURA_TOOLS_LINKS)
-    message(FATAL_ERROR "moura_tools (the offline tools) links ${forbidden}: they must need no DDS, SQLite or "
-                        "systemd (service/CMakeLists.txt)")
+# The offline tools and the front end link none of libcurl, Cyclone DDS, SQLite, systemd, cpp-httplib
+# or OpenSSL (nor a library that does), so that `moura iaga info` loads none of them.
+foreach(target moura_tools moura)
+  moura_link_closure(${target} links)
+  foreach(forbidden CURL::libcurl CycloneDDS::ddsc SQLite::SQLite3 PkgConfig::SYSTEMD PkgConfig::HTTPLIB OpenSSL::SSL
+                    moura_intermagnet moura_fetch moura_dds_types moura_dds moura_store moura_report moura_hapi
+                    moura_service moura_daemon)
+    if(forbidden IN_LIST links)
+      message(FATAL_ERROR "${target} (the offline tools, or the `moura` front end) links ${forbidden}: they must "
+                          "need no libcurl, DDS, SQLite, systemd or cpp-httplib (service/CMakeLists.txt)")
+    endif()
+  endforeach()
+endforeach()
+
+# Everything the module links statically is compiled as position-independent code (it is a shared
+# object); the front end and the tests link the same libraries.
+moura_link_closure(moura_daemon MOURA_DAEMON_LINKS)
+foreach(t ${MOURA_DAEMON_LINKS})
+  if(TARGET ${t})
+    get_target_property(type ${t} TYPE)
+    get_target_property(imported ${t} IMPORTED)
+    if(type MATCHES "^(STATIC|OBJECT)_LIBRARY$" AND NOT imported)
+      set_target_properties(${t} PROPERTIES POSITION_INDEPENDENT_CODE ON)
+    endif()
   endif()
 endforeach()
 

@@ -8,15 +8,23 @@ namespace moura::cli {
 
 enum Exit : int { kOk = 0, kFailure = 1, kBadInput = 2 };
 
-// The offline tools (moura_tools: no DDS, SQLite or systemd), all of the following six.
+// The `moura` app before its subcommands: name, description, --version, one subcommand required. The
+// front end (service/main.cpp) and the module (service/cli/daemon/module.cpp) both start so.
+void configure_moura_app(CLI::App& app);
+// Parses argv and runs the subcommand: its exit code, or CLI11's for help and version, or kBadInput.
+int run_moura_app(CLI::App& app, int argc, char** argv, const int& exit_code);
+
+// The offline tools (moura_tools: no network, DDS, SQLite or systemd), all of the following five; the
+// `moura` front end runs them itself.
 void add_tool_commands(CLI::App& app, int& exit_code);
 void add_iaga_commands(CLI::App& app, int& exit_code);
 void add_filter_command(CLI::App& app, int& exit_code);       // filter (one-second to one-minute)
 void add_storms_command(CLI::App& app, int& exit_code);       // storms (storm flags from H)
 void add_compare_command(CLI::App& app, int& exit_code);      // compare (batch comparison)
 void add_instrument_commands(CLI::App& app, int& exit_code);  // config check, simulate, calibrate
-void add_fetch_command(CLI::App& app, int& exit_code);        // fetch (INTERMAGNET)
-// The subcommands that run or read the service (service/cli/daemon/).
+// fetch (INTERMAGNET, libcurl: moura_fetch), listed after the tools; run by the module.
+void add_fetch_command(CLI::App& app, int& exit_code);
+// The subcommands that run or read the service (service/cli/daemon/), run by the module.
 void add_monitor_command(CLI::App& app, int& exit_code);    // monitor (DDS)
 void add_report_command(CLI::App& app, int& exit_code);     // report (the nightly report of one day)
 void add_export_command(CLI::App& app, int& exit_code);     // export (IAGA-2002 day files of the station)
