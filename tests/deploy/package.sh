@@ -45,7 +45,7 @@ diff <(printf '/etc/moura/station.toml\n/etc/moura/dds.xml\n') "$tmp/conffiles" 
 # 3. Its files, at their FHS paths.
 listing=$(dpkg-deb -c "$deb")
 contents=$(awk '{print $6}' <<<"$listing")
-for f in ./usr/bin/moura ./usr/share/moura/idl/moura.idl ./etc/moura/station.toml ./etc/moura/dds.xml \
+for f in ./usr/bin/moura ./usr/lib/moura/moura-daemon.so ./usr/share/moura/idl/moura.idl ./etc/moura/station.toml ./etc/moura/dds.xml \
          ./usr/lib/systemd/system/moura.service ./usr/lib/sysusers.d/moura.conf \
          ./usr/share/doc/moura/README.md ./usr/share/doc/moura/operations.md \
          ./usr/share/doc/moura/examples/station.toml ./usr/share/doc/moura/examples/moura-qm.toml \
@@ -60,11 +60,15 @@ dpkg-deb -x "$deb" "$tmp/x"
 got=$(timeout 10 "$tmp/x/usr/bin/moura" --version) || fail "usr/bin/moura --version"
 [ "$got" = "moura $version" ] || fail "usr/bin/moura --version says '$got'"
 timeout 30 "$tmp/x/usr/bin/moura" config check "$tmp/x/etc/moura/station.toml" > /dev/null || fail "config check of etc/moura/station.toml"
+# The daemon's subcommands are in the module, which the front end finds at ../lib/moura/ from itself.
+timeout 30 "$tmp/x/usr/bin/moura" --help > "$tmp/help.txt" || fail "usr/bin/moura --help (the module, usr/lib/moura/moura-daemon.so)"
+grep -q '^  serve ' "$tmp/help.txt" || fail "usr/bin/moura --help lists no serve: $(cat "$tmp/help.txt")"
+timeout 30 "$tmp/x/usr/bin/moura" store dump --help > /dev/null || fail "usr/bin/moura store dump --help (the module)"
 cmp "$tmp/x/etc/moura/station.toml" "$source_dir/config/station.toml" || fail "etc/moura/station.toml is not config/station.toml"
 cmp "$tmp/x/etc/moura/dds.xml" "$source_dir/deploy/dds/station.xml" || fail "etc/moura/dds.xml is not deploy/dds/station.xml"
 cmp "$tmp/x/usr/lib/systemd/system/moura.service" "$source_dir/deploy/systemd/moura.service" || fail "the unit was rewritten"
 "$here/unit_verify.sh" "$tmp/x/usr/lib/systemd/system/moura.service" "$tmp/x/usr/bin/moura" > /dev/null || fail "the packaged unit does not verify"
-echo "package: contents, moura --version, config check, unit verify: ok"
+echo "package: contents, moura --version, config check, the module, unit verify: ok"
 
 # 5. dpkg: install, upgrade, purge in a throwaway root.
 if [ "$(id -u)" -ne 0 ] || ! command -v dpkg > /dev/null || ! command -v systemd-sysusers > /dev/null; then
@@ -89,6 +93,7 @@ grep -q '^moura:x:[0-9]*:[0-9]*:.*:/var/lib/moura:/usr/sbin/nologin$' "$root/etc
 grep -q '^moura:' "$root/etc/group" || fail "postinst made no moura group in the root"
 grep -q 'not started' "$tmp/dpkg.out" || fail "postinst does not say that the service is not started"
 [ "$(timeout 10 "$root/usr/bin/moura" --version)" = "moura $version" ] || fail "the installed moura --version"
+timeout 30 "$root/usr/bin/moura" store dump --help > /dev/null || fail "the installed moura store dump --help (the module)"
 
 # An upgrade keeps the operator's edit of a conffile.
 echo '# edited by the operator' >> "$root/etc/moura/station.toml"
@@ -100,6 +105,7 @@ rootdpkg -i "$deb2"
 rootdpkg --purge moura
 [ -z "$(status)" ] || [ "$(status)" = "unknown ok not-installed " ] || fail "after purge: '$(status)'"
 [ ! -e "$root/usr/bin/moura" ] || fail "purge left usr/bin/moura"
+[ ! -e "$root/usr/lib/moura/moura-daemon.so" ] || fail "purge left usr/lib/moura/moura-daemon.so"
 [ ! -e "$root/etc/moura/station.toml" ] || fail "purge left the conffile"
 grep -q '^moura:' "$root/etc/passwd" || fail "purge removed the moura user (its files may remain: it must stay)"
 

@@ -268,6 +268,67 @@ TEST(SourceRules, TheLayeringRuleCatchesWhatItLooksFor) {
   EXPECT_TRUE(check("service/x.cpp", text).empty());
 }
 
+// The `moura` front end (service/main.cpp) and the offline tools it runs (service/cli/, but fetch.cpp)
+// include of the project only what moura_tools links: core/, fusion/, intermagnet/'s IAGA-2002 and HAPI
+// CSV, service/cli/ and the files of moura_config and moura_common; never the daemon, DDS, the store or
+// the HTTP client, which are the module's (service/CMakeLists.txt checks the links, this the includes).
+bool is_front_end_source(const std::string& path) {
+  if (path == "service/main.cpp") return true;
+  return path.starts_with("service/cli/") && !path.starts_with("service/cli/daemon/") &&
+         path != "service/cli/fetch.cpp";
+}
+
+std::vector<std::string> front_end_violations(const Source& s) {
+  static const std::vector<std::string> kMay{"core/",
+                                             "fusion/",
+                                             "intermagnet/iaga2002",
+                                             "intermagnet/frame.hpp",
+                                             "intermagnet/hapi_csv.hpp",
+                                             "service/cli/",
+                                             "service/config.hpp",
+                                             "service/atomic_file.hpp",
+                                             "service/raw_frame_file.hpp",
+                                             "service/rows.hpp",
+                                             "service/version.hpp"};
+  std::vector<std::string> out;
+  if (!is_front_end_source(s.path)) return out;
+  for (const auto& inc : project_includes(s.code)) {
+    const bool may =
+        !inc.path.starts_with("service/cli/daemon/") &&
+        std::any_of(kMay.begin(), kMay.end(), [&](const std::string& m) { return inc.path.starts_with(m); });
+    if (!may)
+      out.push_back(s.path + ":" + std::to_string(inc.line) + ": the front end's tools include \"" +
+                    inc.path + "\"");
+  }
+  return out;
+}
+
+TEST(SourceRules, TheFrontEndAndItsToolsIncludeNothingOfTheModule) {
+  std::vector<std::string> found;
+  std::size_t tools = 0;
+  for (const auto& s : sources()) {
+    tools += is_front_end_source(s.path);
+    for (auto& f : front_end_violations(s))
+      found.push_back(f);
+  }
+  EXPECT_GT(tools, 8u);
+  EXPECT_TRUE(found.empty()) << "the front end includes what only the module may (docs/architecture.md §2):\n"
+                             << joined(found);
+  // The rule's own check.
+  Source s{"service/cli/x.cpp", "", ""};
+  strip(
+      "#include \"service/cli/shared.hpp\"\n#include \"intermagnet/iaga2002.hpp\"\n"
+      "#include \"intermagnet/reference_client.hpp\"\n#include \"service/store.hpp\"\n"
+      "#include \"service/cli/daemon/serve.hpp\"\n",
+      s.code, s.bare);
+  const auto caught = front_end_violations(s);
+  ASSERT_EQ(caught.size(), 3u) << joined(caught);
+  EXPECT_EQ(caught[0],
+            "service/cli/x.cpp:3: the front end's tools include \"intermagnet/reference_client.hpp\"");
+  s.path = "service/cli/fetch.cpp";
+  EXPECT_TRUE(front_end_violations(s).empty());
+}
+
 // The design the code relies on travels with it: a source cites the project's own docs (each
 // `docs/NAME.md` it names exists), never a notes file outside the repository.
 TEST(SourceRules, TheCodeCitesOnlyTheProjectsOwnDocs) {
