@@ -49,11 +49,15 @@ int run_in_module(int argc, char** argv) {
   void* module = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL);  // never closed: it runs until the exit
   void* entry = module ? dlsym(module, moura::cli::kDaemonModuleEntry) : nullptr;
   if (!entry) {
-    const char* why = dlerror();
-    std::fprintf(
-        stderr, "moura: cannot load the module of the daemon subcommands, fetch and the help, %s: %s%s%s\n",
-        path.c_str(), why ? why : "no reason given", is_beside ? "" : " (nor is it beside the executable: ",
-        is_beside ? "" : (beside.string() + ")").c_str());
+    // The loader's reason, without the path it often starts with (the line names it once).
+    const char* reason = dlerror();
+    std::string why = reason ? reason : "no reason given";
+    if (why.starts_with(path.string() + ": ")) why.erase(0, path.string().size() + 2);
+    const std::string elsewhere =
+        is_beside ? "" : " (nor is it beside the executable: " + beside.string() + ")";
+    std::fprintf(stderr,
+                 "moura: cannot load the module of the daemon subcommands, fetch and the help, %s: %s%s\n",
+                 path.c_str(), why.c_str(), elsewhere.c_str());
     return moura::cli::kFailure;
   }
   return reinterpret_cast<moura::cli::DaemonModuleEntry>(entry)(argc, argv);
