@@ -51,7 +51,7 @@ if(MOURA_SANITIZE)
   target_compile_definitions(moura_test_support INTERFACE MOURA_SANITIZED=1)
 endif()
 
-# The offline tools linked to moura_tools alone: a tool that came to call the store, DDS or systemd
+# The offline tools linked to moura_tools alone: a tool that came to call the store, DDS, systemd or libcurl
 # fails this link (the configure check in service/CMakeLists.txt sees only the declared links), and
 # the test runs one of them.
 add_executable(moura_tools_alone tools_alone.cpp)
