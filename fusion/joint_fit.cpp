@@ -1145,6 +1145,56 @@ void covariance(SensorWork& w) {
   w.v = v;
 }
 
+// With a thermal lag fitted (|τ̂| > 3σ and > lag_gain_min_s) and JointFitOptions::lag_keeps_lab_gain,
+// ΔGAIN stays the lab's with the lab's σ, and ΔOFFSET is read from the axis's total thermal coefficient
+// κ = OFFSET·δO/GAIN − δG·q̄ alone: θ moves along a = e_δG + (q̄·GAIN/OFFSET)·e_δO (κ fixed) to δG = 0,
+// θ' = θ − θ_δG·a, so V' = P·V·Pᵀ with P = I − a·e_δGᵀ, and the lab's ΔGAIN variance along a goes into the
+// systematic part. What tells ΔGAIN from ΔOFFSET is the product of the temperature cycle and the field's
+// variation, (T_s − T̄)·δq·GAIN·δG, ≈ 10⁻³ nT for δG = 10⁻⁵, beside the axis's whole thermal response through
+// the lagged T_s (≈ 140 nT/°C on X and Z, a lag signature of ≈ 25 nT for τ = 600 s). Measured through the
+// frame-level simulator and Comparison (docs/joint_fit.md, "Coverage"): with a lag of 300–900 s the data's
+// δG was no closer to the truth than the lab's (rms 5·10⁻⁵ either way; on Z2 7·10⁻⁵ against the lab's
+// 5·10⁻⁵, and with the true ΔGAIN equal to the lab's, smooth temperatures, no TMP noise and no clouds Z2's δG
+// came out +0.3…1.8·10⁻⁴ in every campaign) while its σ said 2.5–4·10⁻⁵, and ΔOFFSET, which carries δG
+// × |q̄|·GAIN/OFFSET (≈ 20–30), had 3σ 0.960 over 600 axis × campaign; the same campaigns without a lag are
+// covered. Something in the lagged thermal response is mis-modelled at 10⁻³ of it (κ itself is off by
+// ≈ 0.2 nT/°C, 3σ, on Z2 there), not found; the separation it drives is not used.
+void keep_lab_gain_under_lag(SensorWork& w) {
+  if (!w.o.lag_keeps_lab_gain || !w.active[kTau]) return;
+  const double tau = w.theta(kTau);
+  if (!(std::abs(tau) > 3 * std::sqrt(std::max(w.v(kTau, kTau), 0.0))) ||
+      !(std::abs(tau) > w.o.lag_gain_min_s))
+    return;
+  bool moved = false;
+  for (int c = 0; c < 3; ++c) {
+    const JointFitAxisModel& m = w.ax[c];
+    if (!w.active[static_cast<std::size_t>(kO + c)] || !w.active[static_cast<std::size_t>(kG + c)] ||
+        m.offset_nt == 0)
+      continue;
+    Eigen::VectorXd a = Eigen::VectorXd::Zero(kK);
+    a(kG + c) = 1;
+    a(kO + c) = w.qbar[static_cast<std::size_t>(c)] * m.gain / m.offset_nt;
+    Eigen::MatrixXd p = Eigen::MatrixXd::Identity(kK, kK);
+    p.col(kG + c) -= a;
+    w.theta -= w.theta(kG + c) * a;
+    const double lab = w.lab.gain_drift_per_c[static_cast<std::size_t>(3 * w.s + c)];
+    w.vstat = p * w.vstat * p.transpose();
+    w.vsys = p * w.vsys * p.transpose() + lab * lab * a * a.transpose();
+    moved = true;
+  }
+  if (!moved) return;
+  w.v = w.vstat + w.vsys;
+  w.out.covariance = w.v;
+  w.out.covariance_statistical = w.vstat;
+  w.out.covariance_systematic = w.vsys;
+  w.out.notes.push_back(fmt::format(
+      "a thermal lag is fitted (τ {:.0f} s): ΔGAIN stays the lab's and ΔOFFSET is read from each axis's "
+      "total "
+      "thermal coefficient, the lab's ΔGAIN σ in its systematic part (the data's separation of the two "
+      "through a lagged sensor temperature is not trusted, docs/joint_fit.md)",
+      tau));
+}
+
 // Robust span of T_s at τ̂ (2–98 %).
 void final_span(SensorWork& w) {
   std::vector<double> tv;
@@ -1468,6 +1518,7 @@ void fit_sensor(SensorWork& w, std::size_t gravity_spikes) {
   gravity_constraint(w);
   gauss_newton(w);
   covariance(w);
+  keep_lab_gain_under_lag(w);
   final_span(w);
   axis_results(w);
   rotation_results(w);

@@ -125,6 +125,12 @@ struct JointFitOptions {
   // A minute whose T_s the minute series cannot resolve (the lag of the straight line and of the cubic
   // between minutes differ by more than this through the axes' thermal sensitivity) is left out.
   double lag_resolution_nt = 0.005;
+  // With a fitted lag (|τ̂| > 3σ and > lag_gain_min_s), ΔGAIN stays the lab's (lab σ) and ΔOFFSET is read
+  // from the axis's total thermal coefficient alone (keep_lab_gain_under_lag in joint_fit.cpp). Comparison
+  // sets it: through the frame-level simulator the data's separation of the two under a lag is biased. The
+  // minute-level forward model of the tests (exact point minutes) does not show it and keeps the default.
+  bool lag_keeps_lab_gain = false;
+  double lag_gain_min_s = 30;
   double separability_correlation = 0.95;  // |ρ(δO, δG)| above this: not separable
   std::size_t long_run_lags = 360;         // minutes of the residuals' long-run variance (Bartlett)
 };

@@ -64,7 +64,28 @@ struct Outcome {
   bool valid = false;
 };
 
-Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
+// What a campaign holds beyond the defaults, for bisecting a miss (docs/joint_fit.md, "Coverage"); the
+// environment sets them for a manual run: MOURA_JOINT_FIT_LAG_SCALE (τ × this), MOURA_JOINT_FIT_CLOUDS
+// (events per day), MOURA_JOINT_FIT_ONSET_S, MOURA_JOINT_FIT_TMP_NOISE (°C), MOURA_JOINT_FIT_GAIN_EXACT (the
+// true ΔGAIN = the lab's), MOURA_JOINT_FIT_DAYS.
+struct Knobs {
+  double lag_scale = 1, clouds_per_day = 2, cloud_onset_s = 600, tmp_noise_c = 0.01;
+  bool gain_exact = false;
+  static Knobs from_environment() {
+    Knobs k;
+    const auto num = [](const char* name, double& v) {
+      if (const char* e = std::getenv(name)) v = std::atof(e);
+    };
+    num("MOURA_JOINT_FIT_LAG_SCALE", k.lag_scale);
+    num("MOURA_JOINT_FIT_CLOUDS", k.clouds_per_day);
+    num("MOURA_JOINT_FIT_ONSET_S", k.cloud_onset_s);
+    num("MOURA_JOINT_FIT_TMP_NOISE", k.tmp_noise_c);
+    k.gain_exact = std::getenv("MOURA_JOINT_FIT_GAIN_EXACT") != nullptr;
+    return k;
+  }
+};
+
+Outcome run_campaign(std::uint64_t seed, int days, bool lag, const Knobs& knobs) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> uni(-1, 1);
   std::normal_distribution<double> normal(0, 1);
@@ -78,13 +99,18 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
     const double off = (0.05 + 0.25 * std::abs(uni(rng))) * (uni(rng) < 0 ? -1 : 1);
     t.offset_drift_per_c = l.offset_drift_per_c * (1 + off);                           // lab off by 5–30 %
     t.gain_drift_per_c = l.gain_drift_per_c + l.gain_drift_sigma_per_c * normal(rng);  // within the lab's σ
+    if (knobs.gain_exact) t.gain_drift_per_c = l.gain_drift_per_c;
   }
   SimulatorConfig sim;
   sim.seed = seed;
   sim.start = 1361404800LL * kNsPerSecond;
   sim.thermal_lag_s = {300 + 600 * std::abs(uni(rng)), 300 + 600 * std::abs(uni(rng))};
   if (!lag) sim.thermal_lag_s = {0, 0};
-  sim.cloud_events_per_day = 2;
+  for (double& tau : sim.thermal_lag_s)
+    tau *= knobs.lag_scale;
+  sim.cloud_events_per_day = knobs.clouds_per_day;
+  sim.cloud_onset_s = knobs.cloud_onset_s;
+  sim.temperature.noise_c = knobs.tmp_noise_c;
   sim.temperature.amplitude_c = 4;
   const double clock_s = 5 * uni(rng);  // MOURA's clock ahead by this
 
@@ -147,6 +173,14 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
           a.axis.c_str(), t, a.applied_per_c, a.new_per_c, a.new_sigma_per_c, a.new_sigma_statistical_per_c,
           a.new_sigma_systematic_per_c, truth.sensor[i / 3].axis[i % 3].gain_drift_per_c,
           ja.gain_drift_per_c.value, ja.gain_drift_per_c.sigma, ja.offset_gain_correlation);
+    if (std::getenv("MOURA_JOINT_FIT_VERBOSE") != nullptr) {
+      // κ = OFFSET·δO/GAIN − δG·q̄, what the data determine best.
+      const double kappa =
+          kTable5[i].offset * (t - a.applied_per_c) / kTable5[i].gain -
+          (truth.sensor[i / 3].axis[i % 3].gain_drift_per_c - kTable5[i].dgain) * ja.mean_projection_nt;
+      std::printf("    κ %+.4f ± %.4f nT/°C (truth %+.4f)\n", ja.thermal_nt_per_c.value,
+                  ja.thermal_nt_per_c.sigma, kappa);
+    }
     EXPECT_EQ(a.new_source, "joint_fit") << seed << " " << a.axis;
   }
   for (std::size_t s = 0; s < 2; ++s) {
@@ -160,8 +194,8 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
     out.tau_error_s[s] = js.tau_s.value - sim.thermal_lag_s[s];
     out.tau_sigma_s[s] = js.tau_s.sigma;
     if (std::getenv("MOURA_JOINT_FIT_VERBOSE") != nullptr)
-      std::printf("  sensor %zu: %zu rows, %zu gated, %zu lag-unresolved\n", s + 1, js.n, js.gated_minutes,
-                  js.lag_unresolved_minutes);
+      std::printf("  sensor %zu: %zu rows, %zu gated, %zu lag-unresolved, τ %.1f s\n", s + 1, js.n,
+                  js.gated_minutes, js.lag_unresolved_minutes, sim.thermal_lag_s[s]);
   }
   out.clock_error_s = jf.clock_s.value - clock_s;
   std::printf("  clock: truth %+.3f s, joint fit %+.3f ± %.3f s, correlation %+.3f s (valid %d)\n", clock_s,
@@ -174,17 +208,19 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag) {
 // errors, and the clock's z.
 struct Table {
   int within2 = 0, within3 = 0, total = 0;
-  double zz = 0, max_rotation = 0, max_clock = 0, max_clock_z = 0;
+  double zz = 0, max_rotation = 0, max_clock = 0, max_clock_z = 0, max_abs_z = 0;
   double rms() const { return total > 0 ? std::sqrt(zz / total) : 0; }
   double f2() const { return total > 0 ? static_cast<double>(within2) / total : 0; }
   double f3() const { return total > 0 ? static_cast<double>(within3) / total : 0; }
 };
 
-Table run_table(bool lag, int campaigns, std::uint64_t first_seed, int days = 5) {
+Table run_table(bool lag, int campaigns, std::uint64_t first_seed, int days = 5,
+                const Knobs& knobs = Knobs::from_environment()) {
+  if (const char* e = std::getenv("MOURA_JOINT_FIT_DAYS")) days = std::max(1, std::atoi(e));
   Table t;
   for (int c = 0; c < campaigns; ++c) {
     const std::uint64_t seed = first_seed + static_cast<std::uint64_t>(c);
-    const Outcome o = run_campaign(seed, days, lag);
+    const Outcome o = run_campaign(seed, days, lag, knobs);
     EXPECT_TRUE(o.valid) << "campaign " << seed;
     if (!o.valid) continue;
     std::printf("campaign %llu%s: z(ΔOFFSET) X1..Z2 =", static_cast<unsigned long long>(seed),
@@ -197,6 +233,7 @@ Table run_table(bool lag, int campaigns, std::uint64_t first_seed, int days = 5)
       t.within2 += std::abs(o.z[i]) < 2 ? 1 : 0;
       t.within3 += std::abs(o.z[i]) < 3 ? 1 : 0;
       t.zz += o.z[i] * o.z[i];
+      t.max_abs_z = std::max(t.max_abs_z, std::abs(o.z[i]));
       ++t.total;
     }
     std::printf(
@@ -238,10 +275,32 @@ TEST(JointFitCampaign, CoverageThroughTheSimulator) {
   EXPECT_LT(t.max_clock_z, 3.5);
 }
 
-// The table with a thermal lag of 300–900 s: measured, not asserted beyond finiteness (docs/joint_fit.md
-// says what is not met). Run it with --gtest_also_run_disabled_tests.
+// A thermal lag of 300–900 s with the true ΔGAIN equal to the lab's, smooth temperatures (no clouds) and no
+// TMP noise: 4 campaigns of 4 days (24 axis × campaign), what CI runs. ΔOFFSET's σ carries the lab's ΔGAIN σ
+// (× |q̄|·GAIN/OFFSET), an error these campaigns do not have, so its z must stay small: the adopted ΔOFFSET
+// is the axis's total thermal coefficient κ, well determined. Without keep_lab_gain_under_lag
+// (JointFitOptions::lag_keeps_lab_gain) the data's separation of ΔGAIN from ΔOFFSET through the lagged
+// sensor temperature pulls ΔGAIN (Z2 by +0.3…1.8·10⁻⁴ in every campaign): these 24 gave |z| up to 2.00, six
+// above 1 (X2 and Z2 of 102, Z1 and Z2 of 101…104); with it, |z| ≤ 0.10 (docs/joint_fit.md, "Coverage").
+TEST(JointFitCampaign, ThermalLagWithTheLabGainThroughTheSimulator) {
+  Knobs knobs;
+  knobs.clouds_per_day = 0;
+  knobs.tmp_noise_c = 0;
+  knobs.gain_exact = true;
+  const Table t = run_table(true, campaign_count(4), 101, 4, knobs);
+  EXPECT_EQ(t.total, 6 * campaign_count(4));
+  EXPECT_LT(t.max_abs_z, 1.0);
+  EXPECT_LT(t.max_rotation, 0.1);
+}
+
+// The table with a thermal lag of 300–900 s and every confounder (docs/comparison.md, "Coverage of the σs"):
+// 100 campaigns of 5 days (600 axis × campaign, ≈ 2–3 min CPU plain), so not in CI. Run it with
+// --gtest_also_run_disabled_tests; MOURA_JOINT_FIT_CAMPAIGNS=N for another count (the goals are for ≥ 50).
 TEST(JointFitCampaign, DISABLED_CoverageWithAThermalLagThroughTheSimulator) {
-  run_table(true, campaign_count(6), 101);
+  const Table t = run_table(true, campaign_count(100), 101);
+  EXPECT_GE(t.f2(), 0.90);
+  EXPECT_GE(t.f3(), 0.99);
+  EXPECT_GE(t.rms(), 0.5);
 }
 
 }  // namespace
