@@ -231,7 +231,7 @@ Comparison::Comparison(const InstrumentConfig& instrument, const ComparisonConfi
     // live service's estimates wait for the 3 days of daily clusters.
     if (!outputs_.joint_fit_estimates) o.short_min_days = 1;
     // Under a fitted thermal lag the minutes of 1 Hz frames do not separate ΔGAIN from ΔOFFSET honestly
-    // (docs/joint_fit.md, "Coverage"): ΔGAIN stays the lab's.
+    // (docs/joint_fit.md, "A thermal lag"): ΔGAIN stays the lab's.
     o.lag_keeps_lab_gain = true;
     joint_.emplace(joint_fit_model(instrument_, axes_), lab_uncertainty(instrument_, config_), o);
   }

@@ -1152,12 +1152,12 @@ void covariance(SensorWork& w) {
 // systematic part. What tells ΔGAIN from ΔOFFSET is the product of the temperature cycle and the field's
 // variation, (T_s − T̄)·δq·GAIN·δG, ≈ 10⁻³ nT for δG = 10⁻⁵, beside the axis's whole thermal response through
 // the lagged T_s (≈ 140 nT/°C on X and Z, a lag signature of ≈ 25 nT for τ = 600 s). Measured through the
-// frame-level simulator and Comparison (docs/joint_fit.md, "Coverage"): with a lag of 300–900 s the data's
-// δG was no closer to the truth than the lab's (rms 5·10⁻⁵ either way; on Z2 7·10⁻⁵ against the lab's
+// frame-level simulator and Comparison (docs/joint_fit.md, "A thermal lag"): with a lag of 300–900 s the
+// data's δG was no closer to the truth than the lab's (rms 5·10⁻⁵ either way; on Z2 7·10⁻⁵ against the lab's
 // 5·10⁻⁵, and with the true ΔGAIN equal to the lab's, smooth temperatures, no TMP noise and no clouds Z2's δG
-// came out +0.3…1.8·10⁻⁴ in every campaign) while its σ said 2.5–4·10⁻⁵, and ΔOFFSET, which carries δG
-// × |q̄|·GAIN/OFFSET (≈ 20–30), had 3σ 0.960 over 600 axis × campaign; the same campaigns without a lag are
-// covered. Something in the lagged thermal response is mis-modelled at 10⁻³ of it (κ itself is off by
+// came out −0.7…+1.8·10⁻⁴ over 12 campaigns (rms 8·10⁻⁵)) while its σ said 2.5–4·10⁻⁵, and ΔOFFSET, which
+// carries δG × |q̄|·GAIN/OFFSET (≈ 20–30), had 3σ 0.960 over 600 axis × campaign; the same campaigns without a
+// lag are covered. Something in the lagged thermal response is mis-modelled at 10⁻³ of it (κ itself is off by
 // ≈ 0.2 nT/°C, 3σ, on Z2 there), not found; the separation it drives is not used.
 void keep_lab_gain_under_lag(SensorWork& w) {
   if (!w.o.lag_keeps_lab_gain || !w.active[kTau]) return;

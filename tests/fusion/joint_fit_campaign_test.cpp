@@ -280,8 +280,9 @@ TEST(JointFitCampaign, CoverageThroughTheSimulator) {
 // (× |q̄|·GAIN/OFFSET), an error these campaigns do not have, so its z must stay small: the adopted ΔOFFSET
 // is the axis's total thermal coefficient κ, well determined. Without keep_lab_gain_under_lag
 // (JointFitOptions::lag_keeps_lab_gain) the data's separation of ΔGAIN from ΔOFFSET through the lagged
-// sensor temperature pulls ΔGAIN (Z2 by +0.3…1.8·10⁻⁴ in every campaign): these 24 gave |z| up to 2.00, six
-// above 1 (X2 and Z2 of 102, Z1 and Z2 of 101…104); with it, |z| ≤ 0.10 (docs/joint_fit.md, "Coverage").
+// sensor temperature pulls ΔGAIN (Z2 by −0.7…+1.8·10⁻⁴, rms 8·10⁻⁵, over 12 campaigns): these 24 gave |z| up
+// to 2.00, six above 1 (Z1 of 101 and 102, X2 of 102, Z2 of 102–104); with it, |z| ≤ 0.10 (docs/joint_fit.md,
+// "A thermal lag").
 TEST(JointFitCampaign, ThermalLagWithTheLabGainThroughTheSimulator) {
   Knobs knobs;
   knobs.clouds_per_day = 0;
