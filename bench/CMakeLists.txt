@@ -11,6 +11,13 @@ function(moura_add_bench name source)
   if(B_SPAWNS_MOURA)
     add_dependencies(${name} moura)
   endif()
+  if(MOURA_SANITIZE)
+    # A benchmark under ASan measures the sanitizers, and no test runs one: in the sanitized build (CI's)
+    # they are compiled only to prove that they compile and link, at -O0 -g0 without the sanitizers'
+    # instrumentation (less than half the compile time; linked, as everything there, with their runtimes).
+    # Run them from a plain build.
+    target_compile_options(${name} PRIVATE -O0 -g0 -fno-sanitize=all)
+  endif()
 endfunction()
 
 # IAGA-2002 (issue 2): a year of one-minute data into X Y Z F, against `wc -l`; and (issue 17) `moura iaga
