@@ -77,9 +77,11 @@ set(MOURA_TEST_TIMEOUT_clock_step_fault_test 120)
 set(MOURA_TEST_LABEL_load_test load)
 set(MOURA_TEST_TIMEOUT_load_test 300)
 # A network's reprocessing through deploy/reprocess/ under GNU parallel and a one-node Slurm of its own.
+# Not RUN_SERIAL: it asserts that the stores and reports equal the single passes, byte for byte, and
+# only prints its times; beside another test it takes longer (55 s alone under the sanitizers, against
+# its jobs' 120 s and this 300 s). Its Slurm's ports are its own (reprocess_scheduler_test.cpp).
 set(MOURA_TEST_LABEL_reprocess_scheduler_test load)
 set(MOURA_TEST_TIMEOUT_reprocess_scheduler_test 300)
-set(MOURA_TEST_SERIAL_reprocess_scheduler_test TRUE)
 if(MOURA_SANITIZE)
   # Under the sanitizers the service has less headroom at the load tests' pace (25x): they run alone,
   # not beside a fuzzer or another service, so that their latency figures are the service's own.

@@ -82,7 +82,9 @@ rc=0
 # The same stations as a Slurm job array on a one-node Slurm of this script's own (its watcher stops it
 # should this script be killed; the trap stops it otherwise).
 if command -v sbatch >/dev/null 2>&1 && [ -x /usr/sbin/slurmctld ] && [ -x /usr/sbin/munged ]; then
-  port=$((20000 + 2 * ($$ % 4000) + 1))
+  # slurmctld on port, slurmd on port + 1: service_reprocess_scheduler_test takes 20000 + 4k and + 1, this
+  # script + 2 and + 3, so that the two never meet when ctest runs them side by side.
+  port=$((20000 + 4 * ($$ % 2000) + 2))
   trap '"$scripts/local-slurm.sh" stop "$tmp/slurm" >/dev/null 2>&1; rm -rf "$tmp"' EXIT
   "$scripts/local-slurm.sh" start "$tmp/slurm" "$port" $$ 120 >"$tmp/slurm.log" 2>&1 ||
     fail "a one-node Slurm does not start: $(cat "$tmp/slurm.log")"

@@ -249,7 +249,9 @@ TEST_F(ReprocessScheduler, ThreeStationsTwoMonthsEqualTheirSinglePassesUnderPara
   // Slurm: a job array of three tasks on a one-node Slurm of the test's own.
   if (have("slurmctld") && have("slurmd") && have("munged") && have("sbatch")) {
     LocalSlurm slurm{scripts_, dir_ / "slurm"};
-    const int port = 20000 + 2 * static_cast<int>(getpid() % 4000);
+    // slurmctld on port, slurmd on port + 1; tests/deploy/reprocess_scripts.sh takes port + 2 and + 3 of
+    // the same form, so that the two never meet when ctest runs them side by side.
+    const int port = 20000 + 4 * static_cast<int>(getpid() % 2000);
     const auto t0 = Clock::now();
     const int up = run(q(scripts_ / "local-slurm.sh") + " start " + q(slurm.dir) + " " +
                            std::to_string(port) + " " + std::to_string(getpid()) + " 300",
