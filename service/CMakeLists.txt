@@ -40,6 +40,14 @@ target_link_libraries(moura_common PUBLIC moura_service_headers moura_fusion fmt
 add_library(moura_tools STATIC ${MOURA_TOOL_SOURCES})
 target_link_libraries(moura_tools PUBLIC moura_common moura_config moura_intermagnet moura_fusion CLI11::CLI11
                                          nlohmann_json::nlohmann_json fmt::fmt)
+if(MOURA_SANITIZE)
+  # Under the sanitizers most of a tool's compile time is the instrumented code of what it instantiates
+  # (nlohmann::json, fmt, CLI11, the containers), the same in every file: compiled as two unity files of
+  # five, that code is generated once per batch (the ten files: 223 CPU-s apart, 91 as two unity files;
+  # docs/benchmarks.md, CI time). The other builds keep one object per file (ccache, and the
+  # includes each file must have).
+  set_target_properties(moura_tools PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 5)
+endif()
 
 # The DDS types, compiled from the IDL by idlc (C, designated initialisers: docs/architecture.md §5).
 idlc_generate(TARGET moura_idl FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DEFAULT_EXTENSIBILITY final)
