@@ -80,6 +80,10 @@ target_link_libraries(moura_service PUBLIC moura_config moura_common moura_store
 
 add_executable(moura main.cpp ${MOURA_DAEMON_COMMAND_SOURCES})
 target_link_libraries(moura PRIVATE moura_tools moura_service CLI11::CLI11)
+if(MOURA_SANITIZE)
+  # The subcommands that run or read the service, as the tools above: two unity files of five.
+  set_target_properties(moura PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 5)
+endif()
 # The executable sits at build/moura.
 set_target_properties(moura PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 install(TARGETS moura RUNTIME DESTINATION bin)
