@@ -32,6 +32,12 @@ function(moura_add_test_dir dir label)
       list(APPEND extra ENVIRONMENT "MOURA_BINARY=$<TARGET_FILE:moura>")
     endif()
     add_executable(${target} ${src})
+    if(MOURA_SANITIZE AND dir STREQUAL "service" AND NOT name IN_LIST MOURA_SANITIZED_O1_TESTS)
+      # The service's test programs run `moura` (-O1, as the libraries) and read what it wrote: their own
+      # code is gtest's and the test's, and at -O0 it compiles in about 40 % less CPU under the sanitizers
+      # (docs/benchmarks.md, CI time), still instrumented. Those in MOURA_SANITIZED_O1_TESTS keep -O1.
+      target_compile_options(${target} PRIVATE -O0)
+    endif()
     set_property(GLOBAL APPEND PROPERTY MOURA_GTEST_TARGETS ${target})
     target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest GTest::gtest_main moura_test_support)
     gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60
@@ -87,6 +93,10 @@ if(MOURA_SANITIZE)
   # not beside a fuzzer or another service, so that their latency figures are the service's own.
   set(MOURA_TEST_SERIAL_load_test TRUE)
 endif()
+# Under the sanitizers, the service's tests whose own code must keep pace with `moura` (DDS readers and
+# the serve fixtures of serve_support.hpp in the test program) keep -O1; the others compile at -O0.
+set(MOURA_SANITIZED_O1_TESTS clock_step_fault_test dds_security_test dds_test fault_test load_test
+                             reprocess_test restart_fault_test serve_test stations_test)
 moura_add_test_dir(service integration moura_service)
 # The power-cut shim (tests/support/powercut.c), LD_PRELOADed into `moura` by fault_test. Built without
 # the sanitizers' flags: it is preloaded before ASan's runtime (ASAN_OPTIONS=verify_asan_link_order=0),
