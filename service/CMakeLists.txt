@@ -46,6 +46,14 @@ target_link_libraries(moura_tools PUBLIC moura_common moura_config moura_iaga200
                                          nlohmann_json::nlohmann_json fmt::fmt)
 add_library(moura_fetch STATIC ${MOURA_FETCH_SOURCES})
 target_link_libraries(moura_fetch PUBLIC moura_tools moura_intermagnet CLI11::CLI11 fmt::fmt)
+if(MOURA_SANITIZE)
+  # Under the sanitizers most of a tool's compile time is the instrumented code of what it instantiates
+  # (nlohmann::json, fmt, CLI11, the containers), the same in every file: compiled as two unity files of
+  # five, that code is generated once per batch (the ten files: 223 CPU-s apart, 91 as two unity files;
+  # docs/benchmarks.md, CI time). The other builds keep one object per file (ccache, and the
+  # includes each file must have).
+  set_target_properties(moura_tools PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 5)
+endif()
 
 # The DDS types, compiled from the IDL by idlc (C, designated initialisers: docs/architecture.md §5).
 idlc_generate(TARGET moura_idl FILES ${CMAKE_CURRENT_SOURCE_DIR}/dds/moura.idl DEFAULT_EXTENSIBILITY final)
@@ -91,6 +99,10 @@ set_target_properties(moura_daemon PROPERTIES PREFIX "" OUTPUT_NAME moura-daemon
                                               LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}
                                               LINK_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli/daemon/module.map)
 install(TARGETS moura_daemon LIBRARY DESTINATION lib/moura)
+if(MOURA_SANITIZE)
+  # The subcommands that run or read the service, as the tools above: unity files of five.
+  set_target_properties(moura_daemon PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 5)
+endif()
 
 # The executable, the front end: the offline tools and the loader of the module, and no more (no libcurl,
 # DDS, SQLite, systemd, cpp-httplib or OpenSSL: checked below, and by tests/service/front_end_test.cpp).
