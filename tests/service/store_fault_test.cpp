@@ -439,6 +439,18 @@ void make_store(const std::filesystem::path& db) {
   ASSERT_TRUE(Store::open(db.string(), error)) << error;
 }
 
+// A new store at `db` and its writer (retrying every 10 ms), both through the fault VFS; null when the
+// store does not open.
+std::unique_ptr<StoreWriter> writer_on_fault_vfs(const std::filesystem::path& db, std::size_t max_queue) {
+  install_fault_vfs();
+  make_store(db);
+  std::string error;
+  auto store = Store::open(db.string(), error);
+  EXPECT_TRUE(store) << error;
+  if (!store) return nullptr;
+  return std::make_unique<StoreWriter>(std::move(store), max_queue, 0.01);
+}
+
 struct Outcome {
   bool flushed = true;              // every batch committed in the end
   std::vector<std::string> states;  // the writer's state when a batch did not commit in time
@@ -655,13 +667,10 @@ TEST(StoreFault, AStoreThatCannotBeOpenedIsAnError) {
 // logged and counted, and the rows around it are stored.
 TEST(StoreFault, AStatementThatCannotBePreparedIsRefusedAndTheRestStored) {
   TempDir dir;
-  install_fault_vfs();
   const auto db = dir / "moura.db";
-  make_store(db);
-  std::string error;
-  auto store = Store::open(db.string(), error);
-  ASSERT_TRUE(store) << error;
-  StoreWriter w(std::move(store), 1'000'000, 0.01);
+  const auto writer = writer_on_fault_vfs(db, 1'000'000);
+  ASSERT_TRUE(writer);
+  StoreWriter& w = *writer;
   w.push(store_work(minute(0)));
   ASSERT_TRUE(w.flush(10));
   Direct(db).exec("DROP TABLE storm_events");
@@ -674,6 +683,7 @@ TEST(StoreFault, AStatementThatCannotBePreparedIsRefusedAndTheRestStored) {
   EXPECT_NE(w.last_refused().find("no such table: storm_events"), std::string::npos) << w.last_refused();
   EXPECT_EQ(Direct(db).rows("SELECT count(*) FROM minutes"), std::vector<std::string>{"3"});
   // A read of it is empty, not a crash.
+  std::string error;
   auto reader = Store::open(db.string(), error, true);
   ASSERT_TRUE(reader) << error;
   EXPECT_TRUE(reader->storms("TOLEDO", 0, INT64_MAX).empty());
@@ -708,13 +718,10 @@ TEST(StoreFault, AFailedPruneIsAnError) {
 // over them and they were lost for good.)
 TEST(StoreFault, AFullQueueHoldsCheckpointsBack) {
   TempDir dir;
-  install_fault_vfs();
   const auto db = dir / "moura.db";
-  make_store(db);
-  std::string error;
-  auto store = Store::open(db.string(), error);
-  ASSERT_TRUE(store) << error;
-  StoreWriter w(std::move(store), 50, 0.01);
+  const auto writer = writer_on_fault_vfs(db, 50);
+  ASSERT_TRUE(writer);
+  StoreWriter& w = *writer;
   const auto checkpoint = [](int n) {
     return [n](Store& s) { return s.put_state("checkpoint.meta", std::to_string(n)); };
   };
@@ -752,13 +759,10 @@ TEST(StoreFault, AFullQueueHoldsCheckpointsBack) {
 // committed after every row queued before it.
 TEST(StoreFault, ANewerCheckpointReplacesTheOneWaitingAndCarriesItsIncrements) {
   TempDir dir;
-  install_fault_vfs();
   const auto db = dir / "moura.db";
-  make_store(db);
-  std::string error;
-  auto store = Store::open(db.string(), error);
-  ASSERT_TRUE(store) << error;
-  StoreWriter w(std::move(store), 1'000'000, 0.01);
+  const auto writer = writer_on_fault_vfs(db, 1'000'000);
+  ASSERT_TRUE(writer);
+  StoreWriter& w = *writer;
   std::vector<std::weak_ptr<std::string>> states;  // each checkpoint's state, 1 MB
   std::mutex seen_mu;
   std::vector<std::pair<int, std::size_t>> seen;  // (checkpoint, minutes stored when it ran)
