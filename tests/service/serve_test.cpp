@@ -638,7 +638,9 @@ TEST(Serve, TheJointFitsEstimatesReachALateJoinerWithTheirSigmas) {
     ASSERT_TRUE(store) << error;
     StoreWriter::CheckpointWork work = checkpoints.take(c, at, RawJournal::Position{}, at.last_frame_time);
     ASSERT_EQ(store->begin(), SQLITE_OK);
-    if (work.increments) ASSERT_EQ(work.increments(*store), SQLITE_OK);
+    if (work.increments) {
+      ASSERT_EQ(work.increments(*store), SQLITE_OK);
+    }
     ASSERT_EQ(work.state(*store), SQLITE_OK);
     ASSERT_EQ(store->commit(), SQLITE_OK);
   }
