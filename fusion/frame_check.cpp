@@ -18,31 +18,66 @@ std::uint64_t FrameCheckStats::transmission_errors(int a) const {
 RollingMedian::RollingMedian(int capacity)
     : capacity_(static_cast<std::size_t>(std::clamp(capacity, 1, kMaxCapacity))) {}
 
-void RollingMedian::push(double v) {
-  std::size_t pos;  // where the sorted copy has room for v
-  if (size_ == capacity_) {
-    const double old = ring_[next_];
-    // The first of the equal values is as good as any: binary search, the copy is sorted.
-    auto k = static_cast<std::size_t>(std::lower_bound(sorted_.begin(), sorted_.begin() + size_, old) -
-                                      sorted_.begin());
-    // Close the gap left by `old` while moving towards v's place.
-    while (k > 0 && sorted_[k - 1] > v) {
-      sorted_[k] = sorted_[k - 1];
-      --k;
-    }
-    while (k + 1 < size_ && sorted_[k + 1] < v) {
-      sorted_[k] = sorted_[k + 1];
-      ++k;
-    }
-    pos = k;
-  } else {
-    pos = size_++;
-    while (pos > 0 && sorted_[pos - 1] > v) {
-      sorted_[pos] = sorted_[pos - 1];
-      --pos;
-    }
+namespace {
+
+// The full window's step: `sorted` (n values, ascending) loses its first value equal to `old` and takes
+// v. Branch-free: the values are noise, so a loop that stops at v's place (or a binary search) costs a
+// mispredicted branch or two a push, more than comparing every value. With N a constant (the default
+// window) the loops unroll.
+//   v goes where the insertion after the removal put it (the implementation this replaced): after the
+// values equal to it when it is below `old`, before them otherwise. Only +0 and -0 compare equal
+// without being the same double (NaN is never pushed), and a median may be either: so the arrangement
+// is kept exactly, checked against the old implementation in frame_check_test.cpp.
+template <std::size_t N>
+void replace_sorted(double* sorted, std::size_t n, double old, double v) {
+  if constexpr (N != 0) n = N;
+  std::size_t k = 0, less = 0, not_above = 0;  // k: where `old` is (the first of its equals)
+#pragma GCC unroll 16
+  for (std::size_t i = 0; i < n; ++i) {
+    const double s = sorted[i];
+    k += static_cast<std::size_t>(s < old);
+    less += static_cast<std::size_t>(s < v);
+    not_above += static_cast<std::size_t>(s <= v);
   }
-  sorted_[pos] = v;
+  std::size_t equal = not_above - less;
+  // Among the n − 1 values left once sorted[k] (== old) is out.
+  less -= static_cast<std::size_t>(old < v);
+  equal -= static_cast<std::size_t>(old == v);
+  const std::size_t pos = less + (v < old ? equal : 0);
+  // sorted[j] = the left values' j-th for j < pos, v at pos, their (j − 1)-th after; the left values'
+  // i-th is sorted[i] below k, sorted[i + 1] from k on. From a copy u (u[i + 1] = sorted[i]) by an
+  // index made of comparisons: a load a slot, no branch on the values.
+  std::array<double, RollingMedian::kMaxCapacity + 1> u;
+  u[0] = 0;
+#pragma GCC unroll 16
+  for (std::size_t i = 0; i < n; ++i)
+    u[i + 1] = sorted[i];
+#pragma GCC unroll 16
+  for (std::size_t j = 0; j < n; ++j) {
+    const auto below = static_cast<std::size_t>(j < pos);
+    // j < pos: j + 1 + (j >= k); j >= pos: j + (j > k) (at j == pos, overwritten by v below).
+    sorted[j] = u[j + below + static_cast<std::size_t>(j + below > k)];
+  }
+  sorted[pos] = v;
+}
+
+}  // namespace
+
+void RollingMedian::push(double v) {
+  const std::size_t n = size_;
+  if (n < capacity_) {  // filling: v after every value <= v
+    std::size_t pos = 0;
+    for (std::size_t i = 0; i < n; ++i)
+      pos += static_cast<std::size_t>(sorted_[i] <= v);
+    for (std::size_t j = n; j > pos; --j)  // predictable: only while the window fills
+      sorted_[j] = sorted_[j - 1];
+    sorted_[pos] = v;
+    ++size_;
+  } else if (n == 9) {  // the configuration's default window
+    replace_sorted<9>(sorted_.data(), n, ring_[next_], v);
+  } else {
+    replace_sorted<0>(sorted_.data(), n, ring_[next_], v);
+  }
   ring_[next_] = v;
   next_ = next_ + 1 == capacity_ ? 0 : next_ + 1;  // not %: a division a push
 }

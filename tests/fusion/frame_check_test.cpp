@@ -3,10 +3,12 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <bit>
 #include <cmath>
 #include <cstdio>
 #include <functional>
+#include <random>
 #include <vector>
 
 #include "fusion/calibrated_sample.hpp"
@@ -425,6 +427,94 @@ TEST(RollingMedian, MedianAndMadOfTheWindow) {
   EXPECT_EQ(m.median(), 3.0);
   m.push(100);  // 1 leaves: {4 2 3 100 100}
   EXPECT_EQ(m.median(), 4.0);
+}
+
+// The implementation RollingMedian::push replaced (insertion into the sorted copy, stopping at v's
+// place), kept as the reference for the arrangement of values that compare equal (+0 and -0).
+class InsertionMedian {
+ public:
+  explicit InsertionMedian(std::size_t capacity) : capacity_(capacity) {}
+  void push(double v) {
+    std::size_t pos;
+    if (sorted_.size() == capacity_) {
+      const double old = ring_[next_];
+      auto k =
+          static_cast<std::size_t>(std::lower_bound(sorted_.begin(), sorted_.end(), old) - sorted_.begin());
+      while (k > 0 && sorted_[k - 1] > v) {
+        sorted_[k] = sorted_[k - 1];
+        --k;
+      }
+      while (k + 1 < sorted_.size() && sorted_[k + 1] < v) {
+        sorted_[k] = sorted_[k + 1];
+        ++k;
+      }
+      pos = k;
+      ring_[next_] = v;
+    } else {
+      sorted_.push_back(v);
+      ring_.push_back(v);
+      pos = sorted_.size() - 1;
+      while (pos > 0 && sorted_[pos - 1] > v) {
+        sorted_[pos] = sorted_[pos - 1];
+        --pos;
+      }
+    }
+    sorted_[pos] = v;
+    next_ = (next_ + 1) % capacity_;
+  }
+  void clear() {
+    sorted_.clear();
+    ring_.clear();
+    next_ = 0;
+  }
+  double median() const {
+    const std::size_t n = sorted_.size();
+    return n % 2 ? sorted_[n / 2] : 0.5 * (sorted_[n / 2 - 1] + sorted_[n / 2]);
+  }
+  const std::vector<double>& ring() const { return ring_; }
+
+ private:
+  std::size_t capacity_, next_ = 0;
+  std::vector<double> sorted_, ring_;
+};
+
+// The branch-free push against a naive median (sort the window's values) and, bit for bit (the sign of
+// a zero included), against the insertion it replaced: seeded values with many ties and both zeros,
+// every capacity, windows cleared now and then.
+TEST(RollingMedian, EqualsANaiveMedianAndTheInsertionOnSeededInput) {
+  std::mt19937_64 rng(20261222);
+  for (int capacity = 1; capacity <= RollingMedian::kMaxCapacity; ++capacity) {
+    RollingMedian m(capacity);
+    InsertionMedian ref(static_cast<std::size_t>(capacity));
+    std::uniform_int_distribution<int> small(-3, 3), kind(0, 9);
+    std::normal_distribution<double> noise(0, 10);
+    for (int step = 0; step < 3000; ++step) {
+      if (kind(rng) == 0 && step % 97 == 0) {
+        m.clear();
+        ref.clear();
+      }
+      const int k = kind(rng);
+      const double v = k < 2   ? 0.0 * small(rng)  // +0 and -0
+                       : k < 6 ? static_cast<double>(small(rng))
+                               : noise(rng);
+      m.push(v);
+      ref.push(v);
+      ASSERT_EQ(m.size(), static_cast<int>(ref.ring().size()));
+      std::vector<double> window = ref.ring();
+      std::sort(window.begin(), window.end());
+      const std::size_t n = window.size();
+      const double naive = n % 2 ? window[n / 2] : 0.5 * (window[n / 2 - 1] + window[n / 2]);
+      std::vector<double> dev(n);
+      for (std::size_t i = 0; i < n; ++i)
+        dev[i] = std::abs(window[i] - naive);
+      std::sort(dev.begin(), dev.end());
+      const double naive_mad = n % 2 ? dev[n / 2] : 0.5 * (dev[n / 2 - 1] + dev[n / 2]);
+      ASSERT_EQ(m.median(), naive) << "capacity " << capacity << " step " << step;
+      ASSERT_EQ(m.mad(), naive_mad) << "capacity " << capacity << " step " << step;
+      ASSERT_EQ(std::bit_cast<std::uint64_t>(m.median()), std::bit_cast<std::uint64_t>(ref.median()))
+          << "capacity " << capacity << " step " << step;
+    }
+  }
 }
 
 }  // namespace
