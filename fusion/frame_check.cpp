@@ -269,21 +269,27 @@ FrameVerdict FrameChecker::push(const RawFrame& f) {
   // An axis without the history to judge it by (the first frames of a file, or after a long gap) is judged
   // against the other axes of the same frame: a transmission error replaces SET or RESET alone, so it moves
   // that axis's common mode (SET + RESET)/2 far from the bridge offsets the other axes share.
+  // Only an axis in its warm-up needs it: made on the first such axis of the frame (most frames have none).
   std::array<double, kAxisCount> common_now{};
+  for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
+    common_now[i] = 0.5 * (f.set[i] + f.reset[i]);
+  bool have_cm = false;
   double cm_median = 0, cm_limit = 0;
-  {
-    std::array<double, kAxisCount> cm{}, dev{};
-    for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
-      cm[i] = common_now[i] = 0.5 * (f.set[i] + f.reset[i]);
-    const auto median = [](std::array<double, kAxisCount> a) {
-      std::sort(a.begin(), a.end());
-      return 0.5 * (a[kAxisCount / 2 - 1] + a[kAxisCount / 2]);
-    };
-    cm_median = median(cm);
-    for (std::size_t i = 0; i < static_cast<std::size_t>(kAxisCount); ++i)
-      dev[i] = std::abs(cm[i] - cm_median);
-    cm_limit = std::max(fc.symmetry_floor_counts, fc.spike_threshold_mad * 1.4826 * median(dev));
-  }
+  const auto off_the_other_axes = [&](std::size_t i) {
+    if (!have_cm) {
+      const auto median = [](std::array<double, kAxisCount> a) {
+        std::sort(a.begin(), a.end());
+        return 0.5 * (a[kAxisCount / 2 - 1] + a[kAxisCount / 2]);
+      };
+      std::array<double, kAxisCount> dev{};
+      cm_median = median(common_now);
+      for (std::size_t j = 0; j < static_cast<std::size_t>(kAxisCount); ++j)
+        dev[j] = std::abs(common_now[j] - cm_median);
+      cm_limit = std::max(fc.symmetry_floor_counts, fc.spike_threshold_mad * 1.4826 * median(dev));
+      have_cm = true;
+    }
+    return !(std::abs(common_now[i] - cm_median) <= cm_limit);
+  };
   for (int a = 0; a < kAxisCount; ++a) {
     const auto i = static_cast<std::size_t>(a);
     AxisState& s = axes_[i];
@@ -310,7 +316,7 @@ FrameVerdict FrameChecker::push(const RawFrame& f) {
       const double common = 0.5 * (set + reset);
       if (!std::isfinite(output)) {  // a temperature reading so wild that Eq. 18's gain term vanishes
         reason = AxisReason::spike;
-      } else if (s.common_mode.size() < fc.warmup && !(std::abs(common_now[i] - cm_median) <= cm_limit)) {
+      } else if (s.common_mode.size() < fc.warmup && off_the_other_axes(i)) {
         reason = AxisReason::symmetry;  // in the warm-up: off the frame's other axes (above)
       } else if (off_median(s.common_mode, common, fc.symmetry_floor_counts)) {
         reason = AxisReason::symmetry;

@@ -37,13 +37,6 @@ double gravity_divisor(const TiltConfig& t, double alpha_deg, double beta_deg) {
 
 }  // namespace
 
-AxisTerms axis_terms(const SensorConfig& s, int component, double t) {
-  const AxisCalibration& a = s.axis[static_cast<std::size_t>(component)];
-  return {a.gain * (1 - a.gain_drift_per_c * (t - s.gain_reference_temperature_c)),
-          a.coil_constant + a.coil_constant_per_c * (t - s.coil_reference_temperature_c),
-          a.offset_nt * (1 - a.offset_drift_per_c * (t - s.offset_reference_temperature_c))};
-}
-
 Eigen::Vector3d axis_signs(const AxisGeometry& g) {
   // P_xy = s_x·s_y, P_xz = s_x·s_z, P_yz = s_y·s_z; with s_z = +1: s_x = sign P_xz, s_y = sign P_yz.
   // A P_xy inconsistent with the other two cannot come from reversed axes; the loader rejects it.

@@ -35,7 +35,13 @@ struct AxisTerms {
   double coil_constant;  // C_i(T)
   double offset_nt;      // OFFSET_i · (1 − ΔOFFSET_i · (T − T_OFFSET,s))
 };
-AxisTerms axis_terms(const SensorConfig& sensor, int component, double temperature_c);
+// Inline: the frame check and the calibrator take it for six axes of every frame.
+inline AxisTerms axis_terms(const SensorConfig& s, int component, double t) {
+  const AxisCalibration& a = s.axis[static_cast<std::size_t>(component)];
+  return {a.gain * (1 - a.gain_drift_per_c * (t - s.gain_reference_temperature_c)),
+          a.coil_constant + a.coil_constant_per_c * (t - s.coil_reference_temperature_c),
+          a.offset_nt * (1 - a.offset_drift_per_c * (t - s.offset_reference_temperature_c))};
+}
 
 // Unit directions of a sensor's axes in the box frame, one row each (u_x, u_y, u_z).
 //  table7: each axis is tilted by the δ of the two planes it belongs to (Eq. 4, "direct composition"
