@@ -61,6 +61,33 @@ inline char* write_fixed(char* p, double v, bool trim) {
   char tmp[48];
   char* const end = tmp + 24;
   char* q = end;
+  if (!trim) {
+    // Fixed width after the point (the calibrated CSV): the fraction and an integer part below 10^8
+    // as two independent short chains of divisions, the integer part's eight digits written whole
+    // (two by two from a split in halves) and its length by comparisons, not a loop a digit pair.
+    const std::uint64_t whole = u / kScale;
+    if (whole < 100000000) {
+      std::uint64_t f = u - whole * kScale;
+      for (int i = 1; i <= D; ++i) {
+        end[-i] = static_cast<char>('0' + f % 10);
+        f /= 10;
+      }
+      char* const point = end - D - (D > 0 ? 1 : 0);
+      if (D > 0) *point = '.';
+      const auto x = static_cast<std::uint32_t>(whole);
+      const std::uint32_t hi = x / 10000, lo = x % 10000;
+      char* const d = point - 8;
+      std::memcpy(d, kPairs + 2 * (hi / 100), 2);
+      std::memcpy(d + 2, kPairs + 2 * (hi % 100), 2);
+      std::memcpy(d + 4, kPairs + 2 * (lo / 100), 2);
+      std::memcpy(d + 6, kPairs + 2 * (lo % 100), 2);
+      const int digits = 1 + (x >= 10) + (x >= 100) + (x >= 1000) + (x >= 10000) + (x >= 100000) +
+                         (x >= 1000000) + (x >= 10000000);
+      q = point - digits;
+      std::memcpy(p, q, 24);
+      return p + (end - q);
+    }
+  }
   int frac = D;
   int width = D;
   if (trim)

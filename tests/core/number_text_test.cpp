@@ -3,6 +3,7 @@
 // and at the edges (negative zero, the sentinels, the bound of the fast path).
 #include <gtest/gtest.h>
 
+#include <charconv>
 #include <cmath>
 #include <cstdint>
 #include <random>
@@ -98,6 +99,55 @@ TEST(NumberText, FixedAsFmtAtTheEdges) {
       EXPECT_EQ(ours(v, d), theirs(v, d)) << fmt::format("{:.17g} d={}", v, d);
   EXPECT_EQ(ours(-0.0, 2), "-0.00");  // fmt's sign of negative zero, kept
   EXPECT_EQ(ours(12.5, 0), "12");     // no point with no decimals; a tie rounds to even, as fmt does
+}
+
+// write_fixed before its fixed-width fast path (one digit pair a loop step), the reference for the
+// text it must keep: the calibrated CSV's bytes.
+std::string loop_fixed(double v, int decimals) {
+  const double scaled = v * kPow10[decimals];
+  if (!(std::abs(scaled) < 9.0e15)) {
+    char b[48];
+    return std::string(b, std::to_chars(b, b + 40, v).ptr);
+  }
+  const auto n = static_cast<std::int64_t>(scaled < 0 ? scaled - 0.5 : scaled + 0.5);
+  auto u = static_cast<std::uint64_t>(n < 0 ? -n : n);
+  std::string digits;
+  for (int i = 0; i < decimals; ++i) {
+    digits.insert(digits.begin(), static_cast<char>('0' + u % 10));
+    u /= 10;
+  }
+  if (decimals > 0) digits.insert(digits.begin(), '.');
+  do {
+    digits.insert(digits.begin(), static_cast<char>('0' + u % 10));
+    u /= 10;
+  } while (u > 0);
+  return (n < 0 ? "-" : "") + digits;
+}
+
+std::string fixed(double v, int decimals) {
+  std::string s;
+  moura::append_fixed(s, v, decimals);
+  return s;
+}
+
+// Every width of the integer part (the fast path below 10^8, the loop above), both signs, -0, values
+// that round up to one more digit (9.9995 at 3 decimals), and the bound where to_chars takes over.
+TEST(NumberText, FixedWidthEqualsTheDigitLoop) {
+  std::mt19937_64 rng(1222);
+  std::uniform_real_distribution<double> mantissa(1, 10);
+  std::uniform_int_distribution<int> exponent(-6, 16), sign(0, 1);
+  for (int d = 0; d <= 9; ++d) {
+    for (int i = 0; i < 20000; ++i) {
+      const double v = (sign(rng) ? -1 : 1) * mantissa(rng) * std::pow(10.0, exponent(rng));
+      ASSERT_EQ(fixed(v, d), loop_fixed(v, d)) << v << " at " << d;
+    }
+    for (double e = 1; e < 1e17; e *= 10)
+      for (double v : {e, e - 0.5 / kPow10[d], e - 0.4 / kPow10[d], -e, 0.0, -0.0, 1e8 - 1, 99999999.9999})
+        ASSERT_EQ(fixed(v, d), loop_fixed(v, d)) << v << " at " << d;
+  }
+  EXPECT_EQ(fixed(-0.0, 3), "0.000");  // no "-0"
+  EXPECT_EQ(fixed(-12.3456, 3), "-12.346");
+  EXPECT_EQ(fixed(123456789.5, 1), "123456789.5");  // above 10^8: the loop
 }
 
 }  // namespace
