@@ -82,12 +82,6 @@ void RollingMedian::push(double v) {
   next_ = next_ + 1 == capacity_ ? 0 : next_ + 1;  // not %: a division a push
 }
 
-double RollingMedian::median() const {
-  assert(size_ > 0);
-  const std::size_t n = size_;
-  return n % 2 ? sorted_[n / 2] : 0.5 * (sorted_[n / 2 - 1] + sorted_[n / 2]);
-}
-
 double RollingMedian::mad() const {
   const double med = median();
   std::array<double, kMaxCapacity> dev{};

@@ -16,6 +16,7 @@
 #pragma once
 
 #include <array>
+#include <cassert>
 #include <cstdint>
 #include <string_view>
 #include <vector>
@@ -108,7 +109,11 @@ class RollingMedian {
   void push(double v);
   void clear() { size_ = next_ = 0; }
   int size() const { return static_cast<int>(size_); }
-  double median() const;
+  double median() const {  // inline: asked before every push
+    assert(size_ > 0);
+    const std::size_t n = size_;
+    return n % 2 ? sorted_[n / 2] : 0.5 * (sorted_[n / 2 - 1] + sorted_[n / 2]);
+  }
   double mad() const;  // median absolute deviation from the median
 
  private:
