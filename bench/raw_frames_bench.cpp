@@ -8,8 +8,9 @@
 //   - `moura compare` (the same two ways) against the same field's minutes as an IAGA-2002 reference;
 // and the ratios of the walls to `wc -l`'s. The machine is shared: the load average is printed, and
 // the CPU times say what the work cost whatever the neighbours did.
-//   bench_raw_frames [DAYS] [REPEATS] [MOURA]   (MOURA: another build's binary for the two commands, e.g.
-//   the tree before a change, measured in the same run; the in-process rows are this build's)
+//   bench_raw_frames [DAYS] [REPEATS] [MOURA]   (MOURA: another build's binary, e.g. the tree before a
+//   change: its four command rows ("other:") beside this build's, each command run with both binaries
+//   before the next; the in-process rows are this build's)
 // Not a test: figures go to docs/benchmarks.md ("Raw frames at disk speed").
 #include <fcntl.h>
 #include <spawn.h>
@@ -123,7 +124,9 @@ int main(int argc, char** argv) {
   using namespace moura;
   const int days = argc > 1 ? std::atoi(argv[1]) : 20;
   const int repeats = argc > 2 ? std::max(1, std::atoi(argv[2])) : 3;
-  const std::string moura_exe = argc > 3 ? std::string(argv[3]) : std::string(MOURA_BINARY_DIR) + "/moura";
+  const std::string this_moura = std::string(MOURA_BINARY_DIR) + "/moura";
+  const bool other = argc > 3;
+  const std::string moura_exe = other ? std::string(argv[3]) : this_moura;
   const std::string config_path = std::string(MOURA_SOURCE_DIR) + "/config/moura-qm.toml";
   Config cfg;
   if (!load_config(config_path, cfg)) return 1;
@@ -135,7 +138,7 @@ int main(int argc, char** argv) {
   const std::string result = (dir / "result.json").string();
   write_reference(ref, cfg, cfg.simulator.start, days);
   if (!std::filesystem::exists(raw)) {
-    const Timing sim = run({moura_exe, "simulate", "--config", config_path, "--out", raw, "--duration",
+    const Timing sim = run({this_moura, "simulate", "--config", config_path, "--out", raw, "--duration",
                             std::to_string(days * 86400 - 1)});
     std::printf("moura simulate: %.1f s (generation, not timed below)\n", sim.wall_s);
     if (sim.code != 0) return 1;
@@ -161,23 +164,43 @@ int main(int argc, char** argv) {
   const Timing parse1 = parse_with(0);
   const int workers = default_parse_workers();
   const Timing parse_n = parse_with(workers);
-  const Timing calibrate = best_of(repeats, [&] {
-    return run({moura_exe, "calibrate", "--config", config_path, "--in", raw, "--out", cal}, "/dev/null");
-  });
-  const Timing calibrate1 = best_of(repeats, [&] {
-    return run({moura_exe, "calibrate", "--config", config_path, "--in", raw, "--out", cal, "--threads", "1"},
-               "/dev/null");
-  });
-  const Timing compare1 = best_of(repeats, [&] {
-    return run({moura_exe, "compare", "--config", config_path, "--raw", raw, "--reference", ref, "--out",
-                result, "--threads", "1"},
-               "/dev/null");
-  });
-  const Timing compare = best_of(repeats, [&] {
-    return run(
-        {moura_exe, "compare", "--config", config_path, "--raw", raw, "--reference", ref, "--out", result},
-        "/dev/null");
-  });
+  // The four commands of one binary; with a third argument, of this build's and of that one, each
+  // command with both before the next, so that both see the same minute of the machine.
+  struct Commands {
+    Timing calibrate, calibrate1, compare1, compare;
+  };
+  const auto command = [&](const std::string& exe, int which) {
+    switch (which) {
+      case 0:
+        return best_of(repeats, [&] {
+          return run({exe, "calibrate", "--config", config_path, "--in", raw, "--out", cal}, "/dev/null");
+        });
+      case 1:
+        return best_of(repeats, [&] {
+          return run({exe, "calibrate", "--config", config_path, "--in", raw, "--out", cal, "--threads", "1"},
+                     "/dev/null");
+        });
+      case 2:
+        return best_of(repeats, [&] {
+          return run({exe, "compare", "--config", config_path, "--raw", raw, "--reference", ref, "--out",
+                      result, "--threads", "1"},
+                     "/dev/null");
+        });
+      default:
+        return best_of(repeats, [&] {
+          return run(
+              {exe, "compare", "--config", config_path, "--raw", raw, "--reference", ref, "--out", result},
+              "/dev/null");
+        });
+    }
+  };
+  Commands ours, theirs;
+  Timing* const ours_of[] = {&ours.calibrate, &ours.calibrate1, &ours.compare1, &ours.compare};
+  Timing* const theirs_of[] = {&theirs.calibrate, &theirs.calibrate1, &theirs.compare1, &theirs.compare};
+  for (int which = 0; which < 4; ++which) {
+    *ours_of[which] = command(this_moura, which);
+    if (other) *theirs_of[which] = command(moura_exe, which);
+  }
   std::filesystem::remove(cal);
 
   std::printf(
@@ -185,26 +208,30 @@ int main(int argc, char** argv) {
       "%.1f after\n",
       days, static_cast<unsigned long long>(frames), static_cast<unsigned long long>(bad), mb, repeats,
       load_before, load_average());
-  std::printf("moura: %s\n", moura_exe.c_str());
-  std::printf("%-44s %8s %8s %8s %10s\n", "", "wall s", "CPU s", "MB/s", "× wc -l");
+  std::printf("moura: %s%s%s\n", this_moura.c_str(), other ? "; other: " : "",
+              other ? moura_exe.c_str() : "");
+  std::printf("%-52s %8s %8s %8s %10s\n", "", "wall s", "CPU s", "MB/s", "× wc -l");
   const auto row = [&](const std::string& what, const Timing& t) {
-    std::printf("%-44s %8.3f %8.3f %8.0f %10.2f%s\n", what.c_str(), t.wall_s, t.cpu_s, mb / t.wall_s,
+    std::printf("%-52s %8.3f %8.3f %8.0f %10.2f%s\n", what.c_str(), t.wall_s, t.cpu_s, mb / t.wall_s,
                 t.wall_s / wc.wall_s, t.code == 0 ? "" : "  (FAILED)");
   };
   row("wc -l", wc);
   row("read + parse + CRC, 1 thread", parse1);
   row(fmt::format("read + parse + CRC, {} parsing threads", workers), parse_n);
-  row(fmt::format("moura calibrate (max RSS {:.0f} MB)", static_cast<double>(calibrate.max_rss_kb) / 1024),
-      calibrate);
-  row(fmt::format("moura compare (max RSS {:.0f} MB)", static_cast<double>(compare.max_rss_kb) / 1024),
-      compare);
-  row(fmt::format("moura calibrate --threads 1 (max RSS {:.0f} MB)",
-                  static_cast<double>(calibrate1.max_rss_kb) / 1024),
-      calibrate1);
-  row(fmt::format("moura compare --threads 1 (max RSS {:.0f} MB)",
-                  static_cast<double>(compare1.max_rss_kb) / 1024),
-      compare1);
-  const bool ok = wc.code == 0 && parse1.code == 0 && parse_n.code == 0 && calibrate.code == 0 &&
-                  compare.code == 0 && calibrate1.code == 0 && compare1.code == 0;
+  const auto rows = [&](const Commands& c, const std::string& who) {
+    const auto rss = [](const Timing& t) { return static_cast<double>(t.max_rss_kb) / 1024; };
+    row(fmt::format("{}moura calibrate (max RSS {:.0f} MB)", who, rss(c.calibrate)), c.calibrate);
+    row(fmt::format("{}moura compare (max RSS {:.0f} MB)", who, rss(c.compare)), c.compare);
+    row(fmt::format("{}moura calibrate --threads 1 (max RSS {:.0f} MB)", who, rss(c.calibrate1)),
+        c.calibrate1);
+    row(fmt::format("{}moura compare --threads 1 (max RSS {:.0f} MB)", who, rss(c.compare1)), c.compare1);
+  };
+  rows(ours, "");
+  if (other) rows(theirs, "other: ");
+  const auto all_ok = [](const Commands& c) {
+    return c.calibrate.code == 0 && c.compare.code == 0 && c.calibrate1.code == 0 && c.compare1.code == 0;
+  };
+  const bool ok =
+      wc.code == 0 && parse1.code == 0 && parse_n.code == 0 && all_ok(ours) && (!other || all_ok(theirs));
   return ok ? 0 : 1;
 }
