@@ -100,8 +100,8 @@ struct FrameVerdict {
   void repair(RawFrame& frame) const;
 };
 
-// A window of the last n (≤ 63) values with its median kept by insertion into a sorted copy: a few ns
-// a push, no allocation.
+// A window of the last n (≤ 63) values with its median kept in a sorted copy, updated by a branch-free
+// step a push (fusion/frame_check.cpp): a few ns a push, no allocation.
 class RollingMedian {
  public:
   static constexpr int kMaxCapacity = 63;
