@@ -36,7 +36,7 @@ moura_add_bench(bench_serve serve_bench.cpp LIBS moura_service moura_test_suppor
 # Geomagnetic activity (issue 14): `moura storms` scored per year against SYM-H and Ebro's SC list
 # (ESK hourly means, ../shared/data/activity; SYM-H decompressed by the bzip2 command at run time), and its
 # sudden commencements on a minute development series (activity_dev_series.hpp).
-moura_add_bench(bench_activity_score activity_score.cpp LIBS moura_intermagnet nlohmann_json::nlohmann_json
+moura_add_bench(bench_activity_score activity_score.cpp LIBS moura_fusion moura_intermagnet nlohmann_json::nlohmann_json
                 SPAWNS_MOURA)
 # A year of minutes through the storm detector and the K index (issue 14), against parsing the same year,
 # and `moura storms --kindex` on it, in one run.

@@ -3,7 +3,7 @@
 // esk{YEAR}dhor.hor) against Kyoto's SYM-H of that year (bzip2, decompressed here at run time by
 // Debian's `bzip2 -dc`: no libbz2 dependency) and Ebro's list of sudden commencements (SSC and SI).
 //   build/bench/bench_activity_score [--moura PATH] [--data DIR] [--input minutes|hourly] [--years 2012,...]
-//                                    [--storms-args "ARGS"]
+//                                    [--storms-args "ARGS"] [--diagnose]
 // --storms-args: more arguments of `moura storms`, given to the shell as they are (e.g. "--recovery-hold 3").
 // --input minutes (the default): the hourly means as one-minute values on the line between hour
 // centres (written to a temporary file); hourly: the .hor file as it is (the detector's warm-up
@@ -52,6 +52,7 @@
 
 #include "bench/activity_dev_series.hpp"
 #include "core/time.hpp"
+#include "fusion/storm_detector.hpp"
 #include "intermagnet/iaga2002.hpp"
 
 namespace {
@@ -371,6 +372,122 @@ bool score_commencements(const std::string& binary, const std::filesystem::path&
   return true;
 }
 
+// --diagnose: the detector's own index beside SYM-H. The minute series of the year goes through a
+// StormDetector of the default options (the --storms-args are not applied here), in this process; the
+// UT-hour means of its Dst-equivalent ΔH (last_delta_h_nt × latitude_scale, once warmed up) against
+// SYM-H's UT-hour means: correlation, the regression slope of ΔH on SYM-H (1 for an index that follows
+// SYM-H; the observed ΔH's slope is 1/latitude_scale of it), the mean offset. The ceiling: the SYM-H
+// storms whose own hourly mean reaches −50 nT within 3 h of the minute minimum (what a perfect hourly
+// index classed at −50 nT could find). Then each missed storm: SYM-H's minimum, the index's lowest hour
+// within 12 h, and the nearest flag of any class.
+struct HourMeans {
+  std::vector<double> sum, n;
+  TimeNs start = 0;
+  void add(TimeNs t, double v) {
+    if (!std::isfinite(v)) return;
+    const auto i = static_cast<std::size_t>((t - start) / kHour);
+    if (i >= sum.size()) {
+      sum.resize(i + 1, 0);
+      n.resize(i + 1, 0);
+    }
+    sum[i] += v;
+    n[i] += 1;
+  }
+  double at(std::size_t i) const { return i < n.size() && n[i] >= 30 ? sum[i] / n[i] : std::nan(""); }
+};
+
+struct AllFlag {
+  TimeNs onset, minimum_time;
+  std::optional<TimeNs> end;
+  std::string storm_class;
+  double scaled;
+};
+
+void diagnose(int year, const std::filesystem::path& minutes, const std::vector<Minute>& sym,
+              const std::vector<AllFlag>& flags, std::optional<double> expectile) {
+  moura::iaga::File f;
+  if (const auto r = moura::iaga::read_file(minutes.string(), f); !r) {
+    fmt::print(stderr, "{}\n", r.error->to_string());
+    return;
+  }
+  const TimeNs start = moura::floor_div(sym.front().t, moura::kNsPerDay) * moura::kNsPerDay;
+  HourMeans index{{}, {}, start}, symh{{}, {}, start};
+  moura::StormDetectorOptions options{.source = "ESK"};
+  if (expectile) options.baseline_expectile = *expectile;
+  moura::StormDetector det(options);
+  for (const auto& r : f.records) {
+    det.push(r.time, r.value[0], r.value[1], r.value[2]);
+    // The detector's sample is its median's centre, 2 minutes back.
+    if (det.warmed_up()) index.add(r.time - 2 * kNsPerMinute, det.last_delta_h_nt() * det.latitude_scale());
+  }
+  for (const Minute& m : sym)
+    symh.add(m.t, m.v);
+  double sx = 0, sy = 0, sxx = 0, sxy = 0, syy = 0, n = 0;
+  for (std::size_t i = 0; i < symh.n.size(); ++i) {
+    const double x = symh.at(i), y = index.at(i);
+    if (!std::isfinite(x) || !std::isfinite(y)) continue;
+    sx += x, sy += y, sxx += x * x, sxy += x * y, syy += y * y, n += 1;
+  }
+  const double cxx = sxx - sx * sx / n, cxy = sxy - sx * sy / n, cyy = syy - sy * sy / n;
+  const auto storms = sym_h_storms(sym);
+  int ceiling = 0;
+  for (const Storm& st : storms) {
+    const auto h = static_cast<std::size_t>((st.minimum_time - start) / kHour);
+    double lo = std::numeric_limits<double>::infinity();
+    for (std::size_t k = h >= 3 ? h - 3 : 0; k <= h + 3; ++k)
+      if (std::isfinite(symh.at(k))) lo = std::min(lo, symh.at(k));
+    ceiling += lo <= -50;
+  }
+  fmt::print(
+      "{} diagnosis: the detector's hourly Dst-equivalent ΔH (× {:.3f}) against SYM-H's hourly mean: r = "
+      "{:.3f}, slope {:.3f}, mean ΔH − SYM-H {:+.1f} nT ({} hours); SYM-H's own hourly mean ≤ −50 nT within "
+      "3 h for {}/{} storms\n",
+      year, det.latitude_scale(), cxy / std::sqrt(cxx * cyy), cxy / cxx, (sy - sx) / n, static_cast<long>(n),
+      ceiling, storms.size());
+  for (const Storm& st : storms) {
+    const AllFlag* best = nullptr;
+    for (const AllFlag& fl : flags)
+      if (fl.storm_class != "weak" && std::llabs(fl.minimum_time - st.minimum_time) <= 12 * kHour &&
+          (!best ||
+           std::llabs(fl.minimum_time - st.minimum_time) < std::llabs(best->minimum_time - st.minimum_time)))
+        best = &fl;
+    const bool intense = st.minimum <= -100;
+    if (best && (!intense || std::llabs(best->minimum_time - st.minimum_time) <= 3 * kHour)) continue;
+    // The index's lowest hour within 12 h, SYM-H's lowest hourly mean.
+    const auto h = static_cast<std::size_t>((st.minimum_time - start) / kHour);
+    double lo = std::numeric_limits<double>::infinity(), sym_lo = lo;
+    std::size_t at = h;
+    for (std::size_t k = h >= 12 ? h - 12 : 0; k <= h + 12; ++k) {
+      if (std::isfinite(index.at(k)) && index.at(k) < lo) lo = index.at(k), at = k;
+      if (std::isfinite(symh.at(k))) sym_lo = std::min(sym_lo, symh.at(k));
+    }
+    // The nearest flag of any class: by its span (onset … end) holding the minimum, else by its minimum.
+    const AllFlag* near = nullptr;
+    std::string why = "no flag within 12 h";
+    for (const AllFlag& fl : flags) {
+      const bool holds = fl.onset <= st.minimum_time && st.minimum_time <= fl.end.value_or(INT64_MAX);
+      if (holds || std::llabs(fl.minimum_time - st.minimum_time) <= 12 * kHour) {
+        if (!near || holds) near = &fl;
+      }
+    }
+    if (best) {
+      why = fmt::format("found, minimum {:+.1f} h off",
+                        static_cast<double>(best->minimum_time - st.minimum_time) / kHour);
+    } else if (near) {
+      why = fmt::format("nearest flag {} ({:.0f} nT) minimum {:+.1f} h off{}", near->storm_class,
+                        near->scaled, static_cast<double>(near->minimum_time - st.minimum_time) / kHour,
+                        near->onset <= st.minimum_time && st.minimum_time <= near->end.value_or(INT64_MAX)
+                            ? ", inside it"
+                            : "");
+    }
+    fmt::print(
+        "  miss {} SYM-H {:.0f} nT (hourly {:.0f}); index lowest hour {:.0f} nT at {:+.0f} h; {}\n",
+        moura::format_iso8601(st.minimum_time).substr(0, 16), st.minimum, sym_lo, lo,
+        static_cast<double>(static_cast<TimeNs>(at) * kHour + start + kHour / 2 - st.minimum_time) / kHour,
+        why);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -381,6 +498,8 @@ int main(int argc, char** argv) {
   std::vector<int> tuned{2012, 2013};
   moura::bench::DevSeriesOptions dev;
   bool storms = true;
+  bool diagnosis = false;
+  std::optional<double> expectile;
   const auto year_list = [](const std::string& v) {
     std::vector<int> out;
     std::istringstream s(v);
@@ -394,6 +513,10 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--no-sc-noise") {
       dev.noise = false;
+      continue;
+    }
+    if (a == "--diagnose") {
+      diagnosis = true;
       continue;
     }
     if (a == "--no-storms") {
@@ -419,16 +542,19 @@ int main(int argc, char** argv) {
         return 2;
       }
       minutes_from_hours = v == "minutes";
+    } else if (a == "--baseline-expectile") {
+      expectile = std::stod(v);
+      storms_args += " --baseline-expectile " + v;
     } else if (a == "--storms-args") {
-      storms_args = v;
+      storms_args += " " + v;
     } else if (a == "--years") {
       years = year_list(v);
     } else {
-      fmt::print(
-          stderr,
-          "usage: {} [--moura PATH] [--data DIR] [--input minutes|hourly] [--years 2012,...] "
-          "[--tuned 2012,2013] [--sc-sym-scale S] [--no-sc-noise] [--no-storms] [--storms-args \"ARGS\"]\n",
-          argv[0]);
+      fmt::print(stderr,
+                 "usage: {} [--moura PATH] [--data DIR] [--input minutes|hourly] [--years 2012,...] "
+                 "[--tuned 2012,2013] [--sc-sym-scale S] [--no-sc-noise] [--no-storms] [--diagnose] "
+                 "[--storms-args \"ARGS\"]\n",
+                 argv[0]);
       return 2;
     }
   }
@@ -462,8 +588,14 @@ int main(int argc, char** argv) {
       return 1;
     }
     std::vector<Flag> flags;
+    std::vector<AllFlag> all_flags;
     const auto doc = nlohmann::json::parse(*json);
     for (const auto& e : doc.is_array() ? doc : doc["storms"]) {
+      all_flags.push_back(
+          {*moura::parse_iso8601(e["onset"].get<std::string>()),
+           *moura::parse_iso8601(e["minimum_time"].get<std::string>()),
+           e["end"].is_null() ? std::nullopt : moura::parse_iso8601(e["end"].get<std::string>()),
+           e["class"].get<std::string>(), e["delta_h_scaled_nt"].get<double>()});
       Flag f{*moura::parse_iso8601(e["minimum_time"].get<std::string>()), e["class"].get<std::string>(), {}};
       if (!e["sudden_commencement"].is_null())
         f.sc = moura::parse_iso8601(e["sudden_commencement"]["time"].get<std::string>());
@@ -505,6 +637,7 @@ int main(int argc, char** argv) {
       s.sc_found_60min += best && *best <= 60 * kNsPerMinute;
     }
     print(std::to_string(year), s);
+    if (diagnosis && minutes_from_hours) diagnose(year, input, *sym, all_flags, expectile);
     total.intense += s.intense;
     total.intense_found += s.intense_found;
     total.intense_minimum_3h += s.intense_minimum_3h;

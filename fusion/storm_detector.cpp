@@ -72,7 +72,12 @@ double StormDetector::sq_at(TimeNs t) const {
 
 void StormDetector::learn(TimeNs t, double h, double dt_s) {
   const double a_level = 1 - std::exp(-dt_s / (o_.level_tau_days * kSecPerDay));
-  level_ += a_level * (h - sq_at(t) - level_);
+  // The expectile's weight: residuals above the baseline count 2e, below it 2(1 − e).
+  const auto weight = [&](double r) {
+    return 2 * (r > 0 ? o_.baseline_expectile : 1 - o_.baseline_expectile);
+  };
+  const double r_level = h - sq_at(t) - level_;
+  level_ += a_level * weight(r_level) * r_level;
   // Each bin is visited 1/48 of the day: its time constant in visited time is tau/48.
   const double a_sq = 1 - std::exp(-dt_s / (o_.sq_tau_days * kSecPerDay / kBins));
   const double pos = seconds_from_ns(t - floor_div(t, kNsPerDay) * kNsPerDay) / (kSecPerDay / kBins) - 0.5;
@@ -88,7 +93,7 @@ void StormDetector::learn(TimeNs t, double h, double dt_s) {
         sq_known_[b] = true;
       }
     } else {
-      sq_[b] += a_sq * w * (target - sq_[b]);
+      sq_[b] += a_sq * w * weight(target - sq_[b]) * (target - sq_[b]);
     }
   }
   held_sq_ = target;

@@ -3,10 +3,12 @@
 //
 // ΔH = H − (quiet level + quiet daily variation). The baseline is causal and learnt only from quiet
 // samples: a slow level (time constant 2 days) plus a quiet-day curve of 48 half-hour bins (time
-// constant 3 days), re-centred daily. Warm-up: the level starts as the median H of the first hour
-// (no flags before); the daily curve is learnt during the first quiet day from its own samples, and
-// a bin not yet learnt takes the value of the last learnt bin, so a storm on the first day still
-// stands out against the held value. A stream that starts inside a storm gets a wrong level.
+// constant 3 days), re-centred daily; both the mean of those samples, or an upper expectile of them
+// (baseline_expectile: the quiet-day level, which the ring current only lowers). Warm-up: the level
+// starts as the median H of the first hour (no flags before); the daily curve is learnt during the first
+// quiet day from its own samples, and a bin not yet learnt takes the value of the last learnt bin, so a storm
+// on the first day still stands out against the held value. A stream that starts inside a storm gets a wrong
+// level.
 //
 // Classes follow Dst (Loewe & Prölss 1997 style thresholds), applied to the trailing one-hour mean
 // of ΔH — Dst is an hourly index — and only once it has stayed below the weak threshold for
@@ -92,6 +94,10 @@ struct StormDetectorOptions {
   double sc_max_lead_h = 24;     // an SC this long before the onset belongs to the storm
   double warmup_min = 60;
   double level_tau_days = 2, sq_tau_days = 3;
+  // The baseline (level and daily curve) is the expectile of the quiet samples at this fraction: a
+  // residual above it pulls with weight 2·e, one below with 2·(1 − e) (0.5: their mean). The ring
+  // current only lowers H, so the quiet-day level is the top of the distribution, not its middle.
+  double baseline_expectile = 0.5;
   double max_event_days = 4;
 };
 

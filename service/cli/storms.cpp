@@ -45,6 +45,8 @@ struct StormsOptions {
   double latitude = std::nan("");
   // The detector's recovery_hold_h (docs/activity.md: measured, not the default).
   std::optional<double> recovery_hold_h;
+  // The detector's baseline_expectile (docs/activity.md).
+  std::optional<double> baseline_expectile;
   // The K index (docs/activity.md): --kindex, its K9 (--k9, else each file's own, else the
   // config's [activity] k9_nt).
   bool kindex = false;
@@ -104,6 +106,7 @@ int run_storms(const StormsOptions& opt) {
     so.latitude_scaling = !opt.no_latitude_scaling;
     if (std::isfinite(opt.latitude)) so.geomagnetic_latitude_deg = opt.latitude;
     if (opt.recovery_hold_h) so.recovery_hold_h = *opt.recovery_hold_h;
+    if (opt.baseline_expectile) so.baseline_expectile = *opt.baseline_expectile;
     StormDetector detector(so);
     // Sudden commencements beside the storm flags (fusion/commencement.hpp): H, and the detector's
     // Dst-equivalent ΔH as the storm index that tells an SSC from an SI.
@@ -251,6 +254,10 @@ void add_storms_command(CLI::App& app, int& exit_code) {
                    "hours the hourly mean must stay above half the weak threshold to end a storm "
                    "(default 6; docs/activity.md)")
       ->check(CLI::Range(0.25, 48.0));
+  storms
+      ->add_option("--baseline-expectile", so->baseline_expectile,
+                   "the quiet baseline's expectile of the quiet samples (0.5: their mean; docs/activity.md)")
+      ->check(CLI::Range(0.05, 0.95));
   storms->add_flag("--kindex", so->kindex,
                    "also the K index per 3-hour UT interval (FMI method), the daily sum, Ak and NOAA G "
                    "(docs/activity.md)");

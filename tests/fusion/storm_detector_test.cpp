@@ -246,6 +246,33 @@ TEST(StormDetector, ASubstormBayIsNotAStorm) {
   EXPECT_TRUE(run(d, field).empty());
 }
 
+// The baseline's expectile (docs/activity.md): a field depressed by 10 nT every other day (a ring current
+// too weak for a storm, within quiet_nt, so every sample teaches the baseline). At 0.5 the baseline
+// learns the middle (−5 nT: a depressed day would read −5 nT); at 0.8 the quiet days' top (the expectile
+// of {0, −10} at 0.8 is −2 nT: −8 nT). With the 2-day level and 3-day curve lagging the alternation, the
+// last depressed day reads −3.6 nT at 0.5 and −6.4 nT at 0.8 (seed 21).
+TEST(StormDetector, AnUpperExpectileBaselineKeepsTheQuietDaysLevel) {
+  auto field = simulate(21, 14);
+  for (FieldSample& s : field)
+    if ((s.time - kStart) / kDay % 2 == 1) s.x -= 10;
+  const auto last_depressed_day_mean = [&](double expectile) {
+    StormDetector d({.source = "SIM", .latitude_scaling = false, .baseline_expectile = expectile});
+    double sum = 0;
+    int n = 0;
+    for (const FieldSample& s : field) {
+      d.push(s.time, s.x, s.y, s.z);
+      if (s.time >= kStart + 13 * kDay + 2 * kNsPerMinute) sum += d.last_delta_h_nt(), ++n;
+    }
+    EXPECT_TRUE(d.pop() == std::nullopt && !d.open_event());
+    return sum / n;
+  };
+  const double mean_05 = last_depressed_day_mean(0.5), mean_08 = last_depressed_day_mean(0.8);
+  EXPECT_GT(mean_05, -5.0) << "the mean baseline";
+  EXPECT_LT(mean_08, -5.5) << "the upper expectile";
+  EXPECT_LT(mean_08, mean_05 - 2.0);
+  EXPECT_GT(mean_08, -10.5);
+}
+
 TEST(StormDetector, AgreementPairsTheSameStormInTwoStreams) {
   const TimeNs onset = kStart + 3 * kDay;
   const auto a_field = simulate(21, 7, {{.onset = onset, .delta_h_min_nt = -150}});

@@ -11,6 +11,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "core/time.hpp"
 #include "test_support.hpp"
 
 namespace moura {
@@ -207,6 +208,31 @@ TEST(StormsCommand, RecoveryHoldReachesTheDetector) {
   const auto r = test::run_moura("storms --recovery-hold 0 --reference" + esk_files(), dir);
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.err.find("--recovery-hold"), std::string::npos) << r.err;
+}
+
+// --baseline-expectile (docs/activity.md: measured on ESK 2012–2016, not adopted) reaches the detector:
+// an upper baseline learnt from the quiet hours of 29 October 2003 puts the first storm's onset (ΔH
+// leaving −10 nT) earlier than the mean baseline does (05:37 against 06:02 UT), the three storms stay
+// three; an expectile outside 0.05–0.95 is refused.
+TEST(StormsCommand, BaselineExpectileReachesTheDetector) {
+  MOURA_REQUIRE_SHARED();
+  test::TempDir dir;
+  const auto events = [&](const std::string& extra) {
+    const auto r = test::run_moura("storms --json" + extra + " --reference" + esk_files(), dir);
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    return nlohmann::json::parse(r.out).at("storms");
+  };
+  const auto by_default = events("");
+  const auto same = events(" --baseline-expectile 0.5");
+  const auto upper = events(" --baseline-expectile 0.9");
+  ASSERT_EQ(by_default.size(), 3u);
+  ASSERT_EQ(upper.size(), 3u);
+  EXPECT_EQ(same, by_default);
+  const auto onset = [](const nlohmann::json& e) { return *parse_iso8601(e["onset"].get<std::string>()); };
+  EXPECT_LT(onset(upper[0]), onset(by_default[0]) - 10 * kNsPerMinute);
+  const auto r = test::run_moura("storms --baseline-expectile 1 --reference" + esk_files(), dir);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.err.find("--baseline-expectile"), std::string::npos) << r.err;
 }
 
 }  // namespace
