@@ -9,6 +9,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <span>
 #include <string>
@@ -116,6 +117,49 @@ ReadResult parse_text(std::string_view text, const std::string& name, const Sink
 
 // Whole-file convenience.
 ReadResult read_file(const std::string& path, File& out, const ReadOptions& options = {});
+
+// Reading one text in parts, one core each (a year in one file). parse_head reads the header block and the
+// first data record as parse_text would, and gives them to `sink`; parse_part then reads any later run of
+// whole lines (the text after the head, cut anywhere after a line end) on its own, from the state the head
+// left. A part is clean when parse_text would have taken each of its lines without a message given the
+// records before them, which the caller completes by checking that each part's first record comes after the
+// last record before it (the head's, or the previous part's). Anything else (an error, a line --skip-bad
+// would pass over, a header line, a head without a record) is unclean, with no message: the caller then reads
+// the text with parse_text, which says what it is. Clean parts in order give the sinks the same records as
+// parse_text, and the same Header (final_newline aside: the text's last character says it).
+namespace detail {
+struct HeadState;
+}
+struct TextHead {
+  bool clean = false;
+  std::size_t end = 0;    // where the lines after the first record start
+  TimeNs first_time = 0;  // the first record's
+  std::shared_ptr<const detail::HeadState> state;
+};
+TextHead parse_head(std::string_view text, const std::string& name, const Sink& sink,
+                    const ReadOptions& options = {});
+
+struct PartResult {
+  bool clean = false;
+  std::size_t records = 0;
+  TimeNs first = 0, last = 0;  // of its records, when it has any
+};
+// A part is given in pieces of whole lines, in order: each piece ends with a line end, but the part's last
+// piece may end with an unfinished line (the text's last). Its Sink's calls come from the thread that feeds
+// it.
+class PartParser {
+ public:
+  PartParser(const TextHead& head, const Sink& sink);
+  ~PartParser();
+  PartParser(const PartParser&) = delete;
+  PartParser& operator=(const PartParser&) = delete;
+  void feed(std::string_view lines);
+  PartResult finish();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // Which IAGA-2002 gap sentinel the value is, or Gap::present. Inline: the reader calls it per value.
 inline Gap classify_sentinel(double v) {

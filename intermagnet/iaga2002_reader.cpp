@@ -124,7 +124,7 @@ std::vector<std::string> split_reported(std::string_view reported) {
 constexpr std::size_t kChunk = 128 << 10;  // a read(2) of this size: the buffer stays in the core's cache
 
 struct Scratch {
-  std::vector<Record> batch;
+  std::vector<Record> batch;  // kBatch records once lent (filled once per thread, then reused)
   std::unique_ptr<char[]> buf;
   bool lent = false;
 };
@@ -133,8 +133,7 @@ class ScratchLease {
  public:
   ScratchLease() : s_(thread_scratch().lent ? own_ : thread_scratch()) {
     s_.lent = true;
-    s_.batch.clear();
-    s_.batch.reserve(kBatch);  // reserved, not filled
+    if (s_.batch.size() != kBatch) s_.batch.resize(kBatch);
     if (!s_.buf) s_.buf = std::make_unique_for_overwrite<char[]>(kChunk + 4096);
   }
   ~ScratchLease() { s_.lent = false; }
@@ -151,10 +150,46 @@ class ScratchLease {
   Scratch& s_;
 };
 
+}  // namespace
+
+// What a part of a text needs of its head (parse_head): the header and how its records are laid out.
+struct detail::HeadState {
+  std::string name;
+  Header header;
+  int element_count = 4;
+  bool standard_layout = false;
+  std::size_t lines = 0;
+};
+
+namespace {
+
 class Parser {
  public:
   Parser(const std::string& name, const Sink& sink, const ReadOptions& options, std::vector<Record>& batch)
-      : name_(name), sink_(sink), options_(options), batch_(batch) {}
+      : name_(name), sink_(sink), options_(options), batch_(batch.data()) {}
+
+  // A parser for a part of a text after its head: in the data records, any time after the first.
+  Parser(const detail::HeadState& head, const Sink& sink, const ReadOptions& options,
+         std::vector<Record>& batch)
+      : name_(head.name),
+        sink_(sink),
+        options_(options),
+        header_(head.header),
+        in_header_(false),
+        element_count_(head.element_count),
+        lines_(head.lines),
+        batch_(batch.data()),
+        have_last_(true),
+        standard_layout_(head.standard_layout),
+        last_time_(std::numeric_limits<TimeNs>::min()) {}
+
+  detail::HeadState head_state() const { return {name_, header_, element_count_, standard_layout_, lines_}; }
+  bool have_record() const { return have_last_; }
+  bool clean() const { return !result_.error && result_.skipped.empty(); }
+  std::size_t records() const { return records_; }
+  TimeNs first_time() const { return first_time_; }
+  TimeNs last_time() const { return last_time_; }
+  void flush_records() { flush(); }
 
   // Returns false to stop (a fatal error).
   bool line(std::string_view raw, std::size_t lineno) {
@@ -345,14 +380,14 @@ class Parser {
   }
 
   void flush() {
-    if (!batch_.empty() && sink_.on_records)
-      sink_.on_records(std::span<const Record>(batch_.data(), batch_.size()));
-    batch_.clear();
+    if (batched_ != 0 && sink_.on_records) sink_.on_records(std::span<const Record>(batch_, batched_));
+    batched_ = 0;
   }
 
   [[gnu::always_inline]] void push(const Record& r) {
-    batch_.push_back(r);
-    if (batch_.size() == kBatch) flush();
+    if (records_++ == 0) first_time_ = r.time;
+    batch_[batched_++] = r;
+    if (batched_ == kBatch) flush();
   }
 
   // The conformant record, 70 characters at fixed columns, each value "%10.2f": parsed without
@@ -576,7 +611,10 @@ class Parser {
   bool in_header_ = true;
   int element_count_ = 4;
   std::size_t lines_ = 0;
-  std::vector<Record>& batch_;  // up to kBatch records, handed over when full (the lent Scratch's)
+  Record* batch_;  // kBatch records, handed over when full (the lent Scratch's)
+  std::size_t batched_ = 0;
+  std::size_t records_ = 0;
+  TimeNs first_time_ = 0;
   bool have_last_ = false;
   bool standard_layout_ = false;  // the first record was laid out as IAGA-2002 says: use record_fixed
   TimeNs last_time_ = 0;
@@ -627,6 +665,64 @@ ReadResult parse_text(std::string_view text, const std::string& name, const Sink
   if (ok && pos < text.size()) parser.line(text.substr(pos), ++lineno);
   parser.announce_header_if_needed();
   return parser.finish(final_newline);
+}
+
+TextHead parse_head(std::string_view text, const std::string& name, const Sink& sink,
+                    const ReadOptions& options) {
+  ScratchLease scratch;
+  Parser parser(name, sink, options, (*scratch).batch);
+  TextHead head;
+  std::size_t pos = 0, lineno = 0;
+  while (pos < text.size() && !parser.have_record()) {
+    const void* nl = std::memchr(text.data() + pos, '\n', text.size() - pos);
+    const std::size_t end =
+        nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - text.data()) : text.size();
+    if (!parser.line(text.substr(pos, end - pos), ++lineno) || !parser.clean()) return head;
+    pos = end + 1;
+  }
+  if (!parser.have_record() || pos > text.size()) return head;  // no record, or the text ended with it
+  parser.flush_records();
+  head.clean = true;
+  head.end = pos;
+  head.first_time = parser.first_time();
+  head.state = std::make_shared<const detail::HeadState>(parser.head_state());
+  return head;
+}
+
+struct PartParser::Impl {
+  Impl(const detail::HeadState& head, const Sink& sink)
+      : parser(head, sink, strict, (*scratch).batch), lineno(head.lines) {}
+  ScratchLease scratch;      // this thread's
+  const ReadOptions strict;  // a line --skip-bad would pass over makes the part unclean
+  Parser parser;
+  std::size_t lineno;
+  bool ok = true;
+};
+
+PartParser::PartParser(const TextHead& head, const Sink& sink) {
+  if (head.clean && head.state) impl_ = std::make_unique<Impl>(*head.state, sink);
+}
+
+PartParser::~PartParser() = default;
+
+void PartParser::feed(std::string_view lines) {
+  if (!impl_ || !impl_->ok) return;
+  Impl& m = *impl_;
+  const std::size_t pos = feed_lines(m.parser, lines.data(), 0, lines.size(), m.lineno, m.ok);
+  if (m.ok && pos < lines.size()) m.ok = m.parser.line(lines.substr(pos), ++m.lineno);
+  m.ok = m.ok && m.parser.clean();
+}
+
+PartResult PartParser::finish() {
+  PartResult out;
+  if (!impl_ || !impl_->ok) return out;
+  Parser& p = impl_->parser;
+  p.flush_records();
+  out.clean = true;
+  out.records = p.records();
+  out.first = p.first_time();
+  out.last = out.records ? p.last_time() : 0;
+  return out;
 }
 
 ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOptions& options) {

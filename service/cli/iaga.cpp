@@ -1,12 +1,22 @@
 // `moura iaga info | dump | convert`: the IAGA-2002 tools.
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
 #include <atomic>
+#include <cerrno>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <fstream>
+#include <memory>
+#include <mutex>
+#include <optional>
 #include <span>
 #include <string>
 #include <system_error>
@@ -22,6 +32,7 @@
 #include "intermagnet/iaga2002.hpp"
 #include "service/atomic_file.hpp"
 #include "service/cli/command.hpp"
+#include "service/cli/iaga_dump_text.hpp"
 #include "service/cli/shared.hpp"
 
 namespace moura::cli {
@@ -79,6 +90,247 @@ Loaded load_on_every_core(const std::vector<std::string>& paths, bool skip_bad) 
     }
   }
   return l;
+}
+
+// What `info` says of a file's records, gathered as they stream by: nothing is kept of them, so that a
+// file costs its parse alone (a year as one file or as 365 day files alike).
+struct RecordSummary {
+  std::size_t records = 0;
+  TimeNs first = 0, last = 0;
+  TimeNs smallest_step = 0;  // the smallest positive step between consecutive records (File::interval_s)
+  std::array<std::size_t, 4> missing{}, not_recorded{};
+
+  void add(std::span<const iaga::Record> batch) {
+    for (const iaga::Record& rec : batch) {
+      if (records == 0) {
+        first = rec.time;
+      } else {
+        const TimeNs d = rec.time - last;
+        if (d > 0 && (smallest_step == 0 || d < smallest_step)) smallest_step = d;
+      }
+      last = rec.time;
+      ++records;
+      for (std::size_t k = 0; k < 4; ++k) {
+        if (rec.gap[k] == iaga::Gap::present) continue;
+        ++missing[k];
+        if (rec.gap[k] == iaga::Gap::not_recorded || rec.gap[k] == iaga::Gap::not_recorded_tenths)
+          ++not_recorded[k];
+      }
+    }
+  }
+
+  // The summary of these records followed by b's (a later part of the same series).
+  void merge(const RecordSummary& b) {
+    if (b.records == 0) return;
+    if (records == 0) {
+      *this = b;
+      return;
+    }
+    for (const TimeNs d : {b.first - last, b.smallest_step})
+      if (d > 0 && (smallest_step == 0 || d < smallest_step)) smallest_step = d;
+    last = b.last;
+    records += b.records;
+    for (std::size_t k = 0; k < 4; ++k) {
+      missing[k] += b.missing[k];
+      not_recorded[k] += b.not_recorded[k];
+    }
+  }
+};
+
+// ---- Reading files in parts on every core (issue 17: a year in one file is one parse otherwise) ----
+
+constexpr std::size_t kPiece = 128 << 10;  // a pread(2) of this size: the buffer stays in the core's cache
+
+// An open file descriptor, closed at the end of its scope.
+struct Fd {
+  int fd = -1;
+  explicit Fd(const std::string& path) : fd(::open(path.c_str(), O_RDONLY | O_CLOEXEC)) {}
+  ~Fd() {
+    if (fd >= 0) ::close(fd);
+  }
+  Fd(const Fd&) = delete;
+  Fd& operator=(const Fd&) = delete;
+};
+
+// This thread's read buffer, kept from read to read: fresh pages are costly on this machine
+// (docs/benchmarks.md), a year of day files is 365 reads and a year in one file 300 pieces.
+struct PieceBuffer {
+  std::unique_ptr<char[]> data;
+  std::size_t capacity = 0;
+  void reserve(std::size_t n) {
+    if (n <= capacity) return;
+    auto bigger = std::make_unique_for_overwrite<char[]>(n);
+    // (the caller copies what it keeps)
+    data = std::move(bigger);
+    capacity = n;
+  }
+};
+
+PieceBuffer& thread_buffer() {
+  thread_local PieceBuffer b;
+  b.reserve(kPiece + 4096);
+  return b;
+}
+
+ssize_t pread_full(int fd, char* into, std::size_t n, std::size_t offset) {
+  std::size_t got = 0;
+  while (got < n) {
+    const ssize_t r = ::pread(fd, into + got, n - got, static_cast<off_t>(offset + got));
+    if (r < 0 && errno == EINTR) continue;
+    if (r < 0) return -1;
+    if (r == 0) break;
+    got += static_cast<std::size_t>(r);
+  }
+  return static_cast<ssize_t>(got);
+}
+
+// Calls fn with the bytes [begin, end) of fd in pieces of whole lines (`end` is a line start or the file's
+// end, whose last line may be unfinished); false when the bytes could not all be read.
+template <class Fn>
+bool for_each_piece(int fd, std::size_t begin, std::size_t end, Fn&& fn) {
+  PieceBuffer& pb = thread_buffer();
+  std::unique_ptr<char[]> own;  // a line longer than a piece (no IAGA-2002 line is): a buffer of its own
+  char* buf = pb.data.get();
+  std::size_t capacity = pb.capacity, have = 0, off = begin;
+  while (off < end) {
+    if (capacity - have < kPiece / 2) {
+      auto bigger = std::make_unique_for_overwrite<char[]>(2 * capacity);
+      std::memcpy(bigger.get(), buf, have);
+      own = std::move(bigger);
+      buf = own.get();
+      capacity *= 2;
+    }
+    const ssize_t got = pread_full(fd, buf + have, std::min(capacity - have, end - off), off);
+    if (got <= 0) return false;
+    off += static_cast<std::size_t>(got);
+    const std::size_t total = have + static_cast<std::size_t>(got);
+    if (off == end) {
+      fn(std::string_view(buf, total));
+      return true;
+    }
+    const void* nl = ::memrchr(buf, '\n', total);
+    if (!nl) {
+      have = total;
+      continue;
+    }
+    const std::size_t whole = static_cast<std::size_t>(static_cast<const char*>(nl) - buf) + 1;
+    fn(std::string_view(buf, whole));
+    have = total - whole;
+    std::memmove(buf, buf + whole, have);
+  }
+  return true;
+}
+
+// Line starts of fd in [from, size), about `parts` runs apart: from, ..., size (at least {from, size}).
+std::vector<std::size_t> line_cuts(int fd, std::size_t from, std::size_t size, std::size_t parts) {
+  std::vector<std::size_t> cuts{from};
+  for (std::size_t k = 1; k < parts; ++k) {
+    const std::size_t c = from + (size - from) / parts * k;
+    if (c <= cuts.back()) continue;
+    // The first line start at or after c: just after the first line end at or after c - 1.
+    std::size_t start = 0;
+    char buf[4096];
+    for (std::size_t off = c - 1; off < size && start == 0;) {
+      const ssize_t got = pread_full(fd, buf, std::min(sizeof buf, size - off), off);
+      if (got <= 0) break;
+      if (const void* nl = std::memchr(buf, '\n', static_cast<std::size_t>(got)))
+        start = off + static_cast<std::size_t>(static_cast<const char*>(nl) - buf) + 1;
+      off += static_cast<std::size_t>(got);
+    }
+    if (start == 0 || start >= size) break;  // the rest is one line
+    if (start > cuts.back()) cuts.push_back(start);
+  }
+  cuts.push_back(size);
+  return cuts;
+}
+
+// What a first reading of a file gives: its header and the summary of its records, and either the reader's
+// messages (`parted` false: read as one stream) or, when it was read in parts without one, where its records
+// start and its first record (`parted` true).
+struct Scan {
+  bool parted = false;
+  iaga::ReadResult result;  // the reader's errors and skipped lines; final_newline
+  iaga::Header header;
+  RecordSummary sum;
+  iaga::TextHead head;
+  iaga::Record first_record;
+  std::size_t size = 0;
+};
+
+constexpr std::size_t kPartBytes = 4 << 20;  // a file of more is read in parts, on every core
+
+// The file read as its head and parts (on every core when it has several); false when that was not clean
+// (a message to give, or the head not in the first piece): the caller reads it as one stream instead.
+bool scan_in_parts(const std::string& path, std::size_t part_bytes, Scan& s) {
+  const Fd fd(path);
+  struct stat st {};
+  if (fd.fd < 0 || ::fstat(fd.fd, &st) != 0 || st.st_size <= 0) return false;
+  s.size = static_cast<std::size_t>(st.st_size);
+  PieceBuffer& pb = thread_buffer();
+  const ssize_t n = pread_full(fd.fd, pb.data.get(), std::min(kPiece, s.size), 0);
+  if (n <= 0) return false;
+  const std::string_view first(pb.data.get(), static_cast<std::size_t>(n));
+  iaga::Sink hs;
+  hs.on_header = [&s](const iaga::Header& h) { s.header = h; };
+  hs.on_records = [&s](std::span<const iaga::Record> b) {
+    s.sum.add(b);
+    s.first_record = b.front();
+  };
+  s.head = iaga::parse_head(first, path, hs);
+  if (!s.head.clean) return false;
+  bool final_newline = true;
+  const std::size_t rest = s.size - s.head.end;
+  const std::size_t nparts = std::clamp<std::size_t>(rest / part_bytes, 1, 64);
+  TimeNs last = s.head.first_time;
+  if (static_cast<std::size_t>(n) == s.size && nparts == 1) {  // the whole file is in the first piece
+    RecordSummary part;
+    iaga::Sink ps;
+    ps.on_records = [&part](std::span<const iaga::Record> b) { part.add(b); };
+    iaga::PartParser pp(s.head, ps);
+    pp.feed(first.substr(s.head.end));
+    const iaga::PartResult r = pp.finish();
+    if (!r.clean || (r.records && r.first <= last)) return false;
+    s.sum.merge(part);
+    final_newline = first.back() == '\n';
+  } else {
+    const std::vector<std::size_t> cuts = line_cuts(fd.fd, s.head.end, s.size, nparts);
+    const std::size_t m = cuts.size() - 1;
+    std::vector<RecordSummary> sums(m);
+    std::vector<iaga::PartResult> results(m);
+    std::vector<char> read_ok(m, 0);
+    on_every_core(m, [&](std::size_t i) {
+      iaga::Sink ps;
+      ps.on_records = [&sums, i](std::span<const iaga::Record> b) { sums[i].add(b); };
+      iaga::PartParser pp(s.head, ps);
+      read_ok[i] = for_each_piece(fd.fd, cuts[i], cuts[i + 1], [&pp](std::string_view l) { pp.feed(l); });
+      results[i] = pp.finish();
+    });
+    for (std::size_t i = 0; i < m; ++i) {
+      const iaga::PartResult& r = results[i];
+      if (!read_ok[i] || !r.clean || (r.records && r.first <= last)) return false;
+      if (r.records) last = r.last;
+      s.sum.merge(sums[i]);
+    }
+    char c = 0;
+    if (pread_full(fd.fd, &c, 1, s.size - 1) != 1) return false;
+    final_newline = c == '\n';
+  }
+  s.header.final_newline = final_newline;
+  s.result.final_newline = final_newline;
+  s.parted = true;
+  return true;
+}
+
+Scan scan_file(const std::string& path, bool skip_bad, std::size_t part_bytes = kPartBytes) {
+  Scan s;
+  if (scan_in_parts(path, part_bytes, s)) return s;
+  s = Scan{};
+  iaga::Sink sink;
+  sink.on_header = [&s](const iaga::Header& h) { s.header = h; };
+  sink.on_records = [&s](std::span<const iaga::Record> b) { s.sum.add(b); };
+  s.result = iaga::read_stream(path, sink, {.skip_bad = skip_bad});
+  s.header.final_newline = s.result.final_newline;
+  return s;
 }
 
 void put_value(std::string& out, double v, int decimals, bool json) {
@@ -164,10 +416,246 @@ bool write_out(const std::string& text) {
   return std::fwrite(text.data(), 1, text.size(), stdout) == text.size();
 }
 
+std::string detail_upper(std::string_view s) {
+  std::string out(s);
+  for (char& c : out)
+    if (c >= 'a' && c <= 'z') c = static_cast<char>(c - 'a' + 'A');
+  return out;
+}
+
+// A growable output buffer whose pages are kept from use to use (no zero-filling, no shrinking).
+struct TextBuffer {
+  std::unique_ptr<char[]> data;
+  std::size_t size = 0, capacity = 0;
+  char* room(std::size_t n) {  // at least n bytes free at the end
+    if (capacity - size < n) {
+      const std::size_t c = std::max(2 * capacity, size + n);
+      auto bigger = std::make_unique_for_overwrite<char[]>(c);
+      if (size) std::memcpy(bigger.get(), data.get(), size);
+      data = std::move(bigger);
+      capacity = c;
+    }
+    return data.get() + size;
+  }
+  void append(std::string_view t) {
+    std::memcpy(room(t.size()), t.data(), t.size());
+    size += t.size();
+  }
+};
+
+// dump's second reading: a run of lines of one file, [begin, end), as dump's text; first_record: the file's
+// first record (the head's) goes before them.
+struct DumpUnit {
+  std::size_t file = 0;  // in time order
+  std::size_t begin = 0, end = 0;
+  bool first_of_file = false;
+};
+
+constexpr std::size_t kUnitBytes = 256 << 10;  // input bytes of a unit: about 190 kB of CSV
+
+// `moura iaga dump` in native elements of files that read cleanly and follow each other in time (no
+// overlap, the same elements): each file is read twice and kept in memory never (a year's records or its
+// text, tens of MB, cost more in fresh pages than their making: docs/benchmarks.md). First every file is
+// read for its summary (scan_file: no message, its time range); then, in time order, its lines are turned
+// into text in units of kUnitBytes on every core, each unit written in order as soon as it and those before
+// it are done. Conformant record lines are written from their text (RecordText), others from the reader's
+// Record by DumpFormat. The same output as run_dump's general path, which takes every other case (nullopt).
+std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool json, bool skip_bad) {
+  std::vector<Scan> scans(paths.size());
+  on_every_core(paths.size(), [&](std::size_t i) { scans[i] = scan_file(paths[i], skip_bad); });
+  for (const Scan& sc : scans)
+    if (!sc.parted || sc.sum.records == 0) return std::nullopt;
+  std::vector<std::size_t> order(paths.size());
+  for (std::size_t i = 0; i < order.size(); ++i)
+    order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](std::size_t a, std::size_t b) { return scans[a].sum.first < scans[b].sum.first; });
+  const iaga::Header& h = scans[order.front()].header;
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    const Scan& sc = scans[order[k]];
+    if (sc.header.layout.columns != h.layout.columns || sc.header.elements != h.elements ||
+        detail_upper(sc.header.iaga_code()) != detail_upper(h.iaga_code()))
+      return std::nullopt;  // the general path says why they cannot be joined
+    if (k > 0 && sc.sum.first <= scans[order[k - 1]].sum.last) return std::nullopt;  // an overlap: notes
+  }
+  const int n = h.layout.columns;
+  const DumpFormat f{h, json, max_decimals(h), nullptr, {}};
+  bool from_text = n == 4;
+  for (int i = 0; i < n; ++i)
+    from_text = from_text && h.layout.decimals[static_cast<std::size_t>(i)] == 2;
+  RecordText rt;
+  rt.json = json;
+  for (std::size_t k = 0; k < 4; ++k)
+    rt.keys[k] = ",\"" + h.elements[k] + "\":";
+
+  std::string head;
+  if (!json) {
+    head += "time";
+    for (int i = 0; i < n; ++i)
+      head += "," + h.elements[static_cast<std::size_t>(i)];
+    head += '\n';
+  }
+  if (!write_out(head)) return kFailure;
+
+  std::vector<DumpUnit> units;
+  for (std::size_t k = 0; k < order.size(); ++k) {
+    const Scan& sc = scans[order[k]];
+    const std::size_t rest = sc.size - sc.head.end;
+    std::vector<std::size_t> cuts{sc.head.end, sc.size};
+    if (rest > kUnitBytes) {
+      const Fd fd(paths[order[k]]);
+      if (fd.fd < 0) return std::nullopt;
+      cuts = line_cuts(fd.fd, sc.head.end, sc.size, (rest + kUnitBytes - 1) / kUnitBytes);
+    }
+    for (std::size_t c = 0; c + 1 < cuts.size(); ++c)
+      units.push_back({k, cuts[c], cuts[c + 1], c == 0});
+  }
+
+  struct Slot {
+    TextBuffer text;
+    std::size_t unit = SIZE_MAX;  // the unit it holds, ready to write
+    std::size_t records = 0;
+    bool failed = false;
+  };
+  // Formats unit u into `slot`: false when the file could not be read as it was at first.
+  const auto format_unit = [&](const DumpUnit& u, Slot& slot, std::string& scratch) {
+    const Scan& sc = scans[order[u.file]];
+    slot.text.size = 0;
+    slot.records = 0;
+    slot.failed = false;
+    scratch.clear();
+    if (u.first_of_file) {
+      f.append(scratch, std::span<const iaga::Record>(&sc.first_record, 1));
+      slot.text.append(scratch);
+      slot.records = 1;
+    }
+    const Fd fd(paths[order[u.file]]);
+    if (fd.fd < 0) return false;
+    bool text_ok = from_text;
+    std::size_t records = 0;
+    if (text_ok) {
+      const bool read = for_each_piece(fd.fd, u.begin, u.end, [&](std::string_view lines) {
+        if (!text_ok) return;
+        char* o = slot.text.room((lines.size() / 64 + 1) * rt.room());
+        char* const o0 = o;
+        for (std::size_t pos = 0; pos < lines.size();) {
+          const void* nl = std::memchr(lines.data() + pos, '\n', lines.size() - pos);
+          const std::size_t e =
+              nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - lines.data()) : lines.size();
+          std::string_view line = lines.substr(pos, e - pos);
+          pos = e + 1;
+          if (!line.empty() && line.back() == '\r') line.remove_suffix(1);
+          if (char* next = rt.line(line, o)) {
+            o = next;
+            ++records;
+            continue;
+          }
+          if (line.find_first_not_of(std::string_view(" \t\0", 3)) == std::string_view::npos) continue;
+          text_ok = false;  // not a conformant record: this unit from the reader's records
+          return;
+        }
+        slot.text.size += static_cast<std::size_t>(o - o0);
+      });
+      if (!read) return false;
+    }
+    if (!text_ok) {
+      slot.text.size = 0;
+      slot.records = 0;
+      if (u.first_of_file) {
+        slot.text.append(scratch);
+        slot.records = 1;
+      }
+      records = 0;
+      iaga::Sink sink;
+      sink.on_records = [&](std::span<const iaga::Record> b) {
+        scratch.clear();
+        f.append(scratch, b);
+        slot.text.append(scratch);
+        records += b.size();
+      };
+      iaga::PartParser pp(sc.head, sink);
+      if (!for_each_piece(fd.fd, u.begin, u.end, [&pp](std::string_view l) { pp.feed(l); })) return false;
+      if (!pp.finish().clean) return false;
+    }
+    slot.records += records;
+    return true;
+  };
+
+  // The units on every core, written in order by this thread: a slot is reused once written.
+  const std::size_t workers =
+      std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, units.size()});
+  std::vector<Slot> slots(2 * workers);
+  std::mutex m;
+  std::condition_variable cv;
+  std::size_t written = 0;
+  bool stop = false;
+  std::atomic<std::size_t> next{0};
+  const auto work = [&] {
+    std::string scratch;
+    for (std::size_t u; (u = next.fetch_add(1)) < units.size();) {
+      Slot& slot = slots[u % slots.size()];
+      {
+        std::unique_lock lock(m);
+        cv.wait(lock, [&] { return stop || written + slots.size() > u; });
+        if (stop) return;
+      }
+      const bool ok = format_unit(units[u], slot, scratch);
+      {
+        std::lock_guard lock(m);
+        slot.failed = !ok;
+        slot.unit = u;
+      }
+      cv.notify_all();
+    }
+  };
+  std::vector<std::jthread> pool;
+  try {
+    for (std::size_t t = 0; t < workers; ++t)
+      pool.emplace_back(work);
+  } catch (const std::system_error&) {
+    // No more threads: the ones started do the work (none: this one, below).
+  }
+  int rc = kOk;
+  std::size_t file_records = 0;
+  for (std::size_t u = 0; u < units.size(); ++u) {
+    Slot& slot = slots[u % slots.size()];
+    if (pool.empty()) {
+      std::string scratch;
+      slot.failed = !format_unit(units[u], slot, scratch);
+      slot.unit = u;
+    }
+    {
+      std::unique_lock lock(m);
+      cv.wait(lock, [&] { return slot.unit == u; });
+    }
+    const Scan& sc = scans[order[units[u].file]];
+    file_records = units[u].first_of_file ? slot.records : file_records + slot.records;
+    const bool last_of_file = u + 1 == units.size() || units[u + 1].first_of_file;
+    if (slot.failed || (last_of_file && file_records != sc.sum.records)) {
+      fmt::print(stderr, "{}: changed while it was read\n", paths[order[units[u].file]]);
+      rc = kFailure;
+    } else if (std::fwrite(slot.text.data.get(), 1, slot.text.size, stdout) != slot.text.size) {
+      rc = kFailure;
+    }
+    {
+      std::lock_guard lock(m);
+      written = u + 1;
+      if (rc != kOk) stop = true;
+    }
+    cv.notify_all();
+    if (rc != kOk) break;
+  }
+  pool.clear();
+  if (rc != kOk) return rc;
+  return std::fflush(stdout) == 0 ? kOk : kFailure;
+}
+
 // The files are read on every core, and their records formatted on every core, in slices of at most
 // kSlice records, a window of slices at a time, each window written in order: the output of one thread.
 int run_dump(const std::vector<std::string>& paths, const std::string& frame, const std::string& format,
              bool skip_bad) {
+  if (frame == "native")
+    if (const std::optional<int> rc = dump_streamed(paths, format == "json", skip_bad)) return *rc;
   Loaded l = load_on_every_core(paths, skip_bad);
   if (!l.ok) return kBadInput;
   iaga::JoinedParts joined;  // the files' records in place, not copied into one series
@@ -221,34 +709,6 @@ nlohmann::json number_or_null(const std::optional<double>& v) {
   return v ? nlohmann::json(*v) : nlohmann::json(nullptr);
 }
 
-// What `info` says of a file's records, gathered as they stream by: nothing is kept of them, so that a
-// file costs its parse alone (a year as one file or as 365 day files alike).
-struct RecordSummary {
-  std::size_t records = 0;
-  TimeNs first = 0, last = 0;
-  TimeNs smallest_step = 0;  // the smallest positive step between consecutive records (File::interval_s)
-  std::array<std::size_t, 4> missing{}, not_recorded{};
-
-  void add(std::span<const iaga::Record> batch) {
-    for (const iaga::Record& rec : batch) {
-      if (records == 0) {
-        first = rec.time;
-      } else {
-        const TimeNs d = rec.time - last;
-        if (d > 0 && (smallest_step == 0 || d < smallest_step)) smallest_step = d;
-      }
-      last = rec.time;
-      ++records;
-      for (std::size_t k = 0; k < 4; ++k) {
-        if (rec.gap[k] == iaga::Gap::present) continue;
-        ++missing[k];
-        if (rec.gap[k] == iaga::Gap::not_recorded || rec.gap[k] == iaga::Gap::not_recorded_tenths)
-          ++not_recorded[k];
-      }
-    }
-  }
-};
-
 // What `info` says of one file: its JSON line, or its error; the lines it skipped (--skip-bad).
 struct InfoResult {
   std::vector<std::string> skipped;
@@ -259,20 +719,18 @@ struct InfoResult {
 
 InfoResult info_of(const std::string& path, bool skip_bad) {
   InfoResult out;
-  File f;  // the header and the path; the records are summarised, not kept
-  f.path = path;
-  RecordSummary sum;
-  iaga::Sink sink;
-  sink.on_header = [&f](const iaga::Header& h) { f.header = h; };
-  sink.on_records = [&sum](std::span<const iaga::Record> b) { sum.add(b); };
-  const iaga::ReadResult r = iaga::read_stream(path, sink, {.skip_bad = skip_bad});
+  Scan scan = scan_file(path, skip_bad);  // a large file in parts, on every core
+  const iaga::ReadResult& r = scan.result;
   for (const Error& e : r.skipped)
     out.skipped.push_back(e.to_string());
   if (!r) {
     out.error = r.error->to_string();
     return out;
   }
-  f.header.final_newline = r.final_newline;
+  File f;  // the header and the path; the records are summarised, not kept
+  f.path = path;
+  f.header = std::move(scan.header);
+  const RecordSummary& sum = scan.sum;
   const iaga::Header& h = f.header;
   nlohmann::json j;
   j["file"] = path;
