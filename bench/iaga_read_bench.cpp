@@ -3,7 +3,8 @@
 // Goals (issue 2): ≥ 300 MB/s on one core, and within 3× of `wc -l`.
 // Then the same year as 365 day files (issue 17: the cost was per file): `moura iaga info` and `moura iaga
 // dump` as a user runs them, on the one file and on the 365, each against `wc -l` on the same files.
-// Goal: ≤ 2.5× `wc -l` for `info` over the 365 files and over the one file alike; `dump` at least as fast.
+// Goal: ≤ 2.5× `wc -l` for `info` over the 365 files and over the one file alike; `dump` "at least as fast",
+// read as the same bound.
 //   build/bench/bench_iaga_read [--repeat N] [--keep FILE] [--moura PATH]
 // --keep FILE keeps the year file and, beside it, the day files (moura-bench-days/).
 #include <fcntl.h>
@@ -177,7 +178,7 @@ int main(int argc, char** argv) {
     fmt::print("\nmany files: {} day files ({:.1f} MB) and the one file, `{}` as a user runs it\n",
                days.size(), static_cast<double>(bytes) / 1e6, moura);
     fmt::print("{:<34} {:>11} {:>11} {:>7}\n", "", "wc -l ms", "moura ms", "ratio");
-    bool met = true;
+    bool met = true, dump_met = true;
     for (const char* what : {"info", "dump"})
       for (const auto* files : {&days, &one}) {
         const auto wc_args = with({"wc", "-l"}, *files);
@@ -187,13 +188,15 @@ int main(int argc, char** argv) {
         const Medians m = interleaved(
             repeat, [&] { return time_spawn(wc_args); }, [&] { return time_spawn(moura_args); });
         const double r = m.b / m.a;
-        if (std::string(what) == "info") met = met && r <= 2.5;
+        (std::string(what) == "info" ? met : dump_met) &= r <= 2.5;
         fmt::print("{:<34} {:>11.2f} {:>11.2f} {:>7.2f}\n",
                    fmt::format("moura iaga {} ({})", what, files == &days ? "365 day files" : "one file"),
                    m.a * 1e3, m.b * 1e3, r);
       }
     fmt::print("goal: info <= 2.5x wc -l over the day files and the one file alike: {}\n",
                met ? "met" : "NOT met");
+    fmt::print("goal: dump <= 2.5x wc -l over the day files and the one file alike: {}\n",
+               dump_met ? "met" : "NOT met");
     if (keep.empty()) std::filesystem::remove_all(dir);  // with --keep FILE, the day files stay beside it
   }
   if (keep.empty()) std::filesystem::remove(path);

@@ -1,10 +1,12 @@
 // IAGA-2002 reader: the streaming parser (header block, column line, data records) and its
 // entry points read_stream, parse_text and read_file.
+#include <emmintrin.h>
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -393,52 +395,104 @@ class Parser {
   // The conformant record, 70 characters at fixed columns, each value "%10.2f": parsed without
   // scanning. Anything else (and every error) goes to `record`, which gives the same values for
   // the lines this accepts; this only makes the common case fast.
-  static bool fixed_value(const char* f, double& value, Gap& gap) {
-    // f: 10 characters, right-aligned, two decimals.
+  // Eight bytes as a little-endian word, and the test that every byte of `w` is a decimal digit: its high
+  // nibble 3, and still 3 with 6 added (no carry leaves a byte whose high nibble is 3).
+  static_assert(std::endian::native == std::endian::little, "the words below are little-endian");
+  static std::uint64_t word(const char* p) {
+    std::uint64_t w;
+    std::memcpy(&w, p, 8);
+    return w;
+  }
+  static bool all_digits(std::uint64_t w) {
+    return (w & 0xF0F0F0F0F0F0F0F0u) == 0x3030303030303030u &&
+           ((w + 0x0606060606060606u) & 0xF0F0F0F0F0F0F0F0u) == 0x3030303030303030u;
+  }
+  // The number of eight digit characters, the first the most significant (SWAR: pairs, fours, eight).
+  static std::uint64_t eight_digits(std::uint64_t w) {
+    w -= 0x3030303030303030u;
+    w = (w * 10 + (w >> 8)) & 0x00FF00FF00FF00FFu;
+    w = (w * 100 + (w >> 16)) & 0x0000FFFF0000FFFFu;
+    return (w * 10000 + (w >> 32)) & 0xFFFFFFFFu;
+  }
+
+  // What a word of eight characters must be: `layout` says, per character, 'd' a digit, '?' anything, else
+  // that character.
+  struct WordLayout {
+    std::uint64_t exact = 0, value = 0, digits = 0;
+    bool matches(std::uint64_t w) const {
+      return (w & exact) == value && all_digits((w & digits) | (0x3030303030303030u & ~digits));
+    }
+  };
+  static constexpr WordLayout word_layout(std::string_view layout) {
+    WordLayout l;
+    for (std::size_t j = 0; j < 8; ++j) {
+      const std::uint64_t byte = std::uint64_t{0xFF} << (8 * j);
+      if (layout[j] == 'd') {
+        l.digits |= byte;
+      } else if (layout[j] != '?') {
+        l.exact |= byte;
+        l.value |= std::uint64_t{static_cast<unsigned char>(layout[j])} << (8 * j);
+      }
+    }
+    return l;
+  }
+
+  static bool fixed_mantissa(const char* f, std::int64_t& mantissa, bool& negative) {
+    // f: 10 characters, right-aligned, two decimals: blanks, an optional '-', at least one digit, '.', two
+    // digits. Bytes 0..7 as one word: the blanks and the sign become '0's, the point is shifted out.
     if (f[7] != '.') return false;
     const unsigned d8 = static_cast<unsigned>(f[8] - '0'), d9 = static_cast<unsigned>(f[9] - '0');
     if (d8 > 9 || d9 > 9) return false;
-    std::int64_t whole = 0;
-    int k = 0;
-    while (k < 7 && f[k] == ' ')
-      ++k;
-    bool neg = false;
-    if (k < 7 && f[k] == '-') {
-      neg = true;
-      ++k;
-    }
-    if (k == 7) return false;  // no digit before the point
-    for (; k < 7; ++k) {
-      const unsigned d = static_cast<unsigned>(f[k] - '0');
-      if (d > 9) return false;
-      whole = whole * 10 + d;
-    }
-    const std::int64_t m = whole * 100 + d8 * 10 + d9;
-    const double v = static_cast<double>(m) / 100.0;  // exact division: correctly rounded
+    const std::uint64_t w = word(f);
+    const std::uint64_t nonblank = (w ^ 0x2020202020202020u) & 0x00FFFFFFFFFFFFFFu;  // bytes 0..6
+    if (nonblank == 0) return false;                                                 // no digit
+    unsigned k = static_cast<unsigned>(std::countr_zero(nonblank)) / 8;
+    const bool neg = f[k] == '-';
+    k += neg;
+    if (k == 7) return false;                                       // no digit before the point
+    const std::uint64_t below = (std::uint64_t{1} << (8 * k)) - 1;  // the bytes before the first digit
+    // The whole part's seven characters in bytes 1..7 and a '0' in byte 0 (the point is shifted out).
+    const std::uint64_t digits = ((w & ~below) | (0x3030303030303030u & below)) << 8 | 0x30u;
+    if (!all_digits(digits)) return false;
+    mantissa = static_cast<std::int64_t>(eight_digits(digits) * 100 + d8 * 10 + d9);
+    negative = neg;
+    return true;
+  }
+
+  // The value of a mantissa of hundredths: m / 100 correctly rounded (an exact division), NaN for a gap.
+  static void fixed_value(std::int64_t m, bool neg, double v, double& value, Gap& gap) {
     gap = m >= 8888800 ? classify_sentinel(neg ? -v : v) : Gap::present;
     value = gap == Gap::present ? (neg ? -v : v) : kNaN;
-    return true;
   }
 
   bool record_fixed(std::string_view line) {
     if (line.size() != 70) return false;
     const char* p = line.data();
     if (std::memcmp(p, cached_date_, 10) != 0) return false;  // a new day: the general path caches it
-    if (p[10] != ' ' || p[13] != ':' || p[16] != ':' || p[19] != '.' || p[23] != ' ' || p[27] != ' ' ||
-        p[28] != ' ' || p[29] != ' ')
-      return false;
-    int hh, mm, ss, ms1, ms2;
-    if (!two_digits(p + 11, hh) || !two_digits(p + 14, mm) || !two_digits(p + 17, ss) ||
-        !two_digits(p + 20, ms1) || !is_digit(p[22]) || !two_digits(p + 24, ms2) || !is_digit(p[26]))
-      return false;
-    const int doy = ms2 * 10 + (p[26] - '0');
-    const int ms = ms1 * 10 + (p[22] - '0');
+    // " HH:MM:SS.mmm DDD   " in bytes 10..29, as three words: the punctuation, then the digits.
+    static constexpr WordLayout kA = word_layout("?? dd:dd"), kB = word_layout(":dd.ddd "),
+                                kC = word_layout("??ddd   ");
+    if (!kA.matches(word(p + 8)) || !kB.matches(word(p + 16)) || !kC.matches(word(p + 22))) return false;
+    const int hh = (p[11] - '0') * 10 + (p[12] - '0'), mm = (p[14] - '0') * 10 + (p[15] - '0'),
+              ss = (p[17] - '0') * 10 + (p[18] - '0');
+    const int ms = (p[20] - '0') * 100 + (p[21] - '0') * 10 + (p[22] - '0');
+    const int doy = (p[24] - '0') * 100 + (p[25] - '0') * 10 + (p[26] - '0');
     if (hh > 23 || mm > 59 || ss > 59 || doy != cached_doy_) return false;
+    std::array<std::int64_t, 4> m;
+    std::array<bool, 4> neg;
+    for (std::size_t i = 0; i < 4; ++i)
+      if (!fixed_mantissa(p + 30 + 10 * i, m[i], neg[i])) return false;
+    // The four divisions by 100 two at a time (SSE2: each lane an IEEE division, correctly rounded as one
+    // divsd): the division was the parse's largest cost.
+    const __m128d hundred = _mm_set1_pd(100.0);
+    alignas(16) std::array<double, 4> v;
+    _mm_store_pd(v.data(),
+                 _mm_div_pd(_mm_set_pd(static_cast<double>(m[1]), static_cast<double>(m[0])), hundred));
+    _mm_store_pd(v.data() + 2,
+                 _mm_div_pd(_mm_set_pd(static_cast<double>(m[3]), static_cast<double>(m[2])), hundred));
     Record r;
-    for (int i = 0; i < 4; ++i)
-      if (!fixed_value(p + 30 + 10 * i, r.value[static_cast<std::size_t>(i)],
-                       r.gap[static_cast<std::size_t>(i)]))
-        return false;
+    for (std::size_t i = 0; i < 4; ++i)
+      fixed_value(m[i], neg[i], v[i], r.value[i], r.gap[i]);
     r.time = cached_days_ * kNsPerDay + (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond +
              static_cast<TimeNs>(ms) * 1'000'000;
     if (r.time <= last_time_) return false;  // the general path says why

@@ -539,6 +539,22 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
         char* o = slot.text.room((lines.size() / 64 + 1) * rt.room());
         char* const o0 = o;
         for (std::size_t pos = 0; pos < lines.size();) {
+          // The guess that the line ends at column 70 (71 with CR), taken when the 70 characters are a
+          // conformant record: RecordText checks each of them, so no line end lies among them.
+          if (pos + 71 < lines.size()) {
+            const char c70 = lines[pos + 70];
+            const std::size_t e = c70 == '\n'                                ? pos + 70
+                                  : (c70 == '\r' && lines[pos + 71] == '\n') ? pos + 71
+                                                                             : 0;
+            if (e != 0) {
+              if (char* next = rt.line(lines.substr(pos, 70), o)) {
+                o = next;
+                ++records;
+                pos = e + 1;
+                continue;
+              }
+            }
+          }
           const void* nl = std::memchr(lines.data() + pos, '\n', lines.size() - pos);
           const std::size_t e =
               nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - lines.data()) : lines.size();

@@ -6,13 +6,51 @@
 #pragma once
 
 #include <array>
+#include <bit>
+#include <cstdint>
 #include <cstring>
 #include <string>
 #include <string_view>
 
 namespace moura::cli {
 
+namespace detail {
+
+static_assert(std::endian::native == std::endian::little, "the masks below are little-endian");
+
+struct Masks {
+  std::uint64_t exact = 0, value = 0, digits = 0;
+};
+
+// The 32 bytes of a conformant record's start, 8 a word (little-endian): which are exactly what, which
+// digits.
+constexpr std::array<Masks, 4> record_masks() {
+  constexpr std::string_view kLayout = "dddd-dd-dd dd:dd:dd.ddd ddd   ??";
+  std::array<Masks, 4> m{};
+  for (std::size_t j = 0; j < 32; ++j) {
+    const std::uint64_t shift = 8 * (j % 8);
+    const char c = kLayout[j];
+    if (c == 'd') {
+      m[j / 8].digits |= std::uint64_t{0xFF} << shift;
+    } else if (c != '?') {
+      m[j / 8].exact |= std::uint64_t{0xFF} << shift;
+      m[j / 8].value |= std::uint64_t{static_cast<unsigned char>(c)} << shift;
+    }
+  }
+  return m;
+}
+
+}  // namespace detail
+
 struct RecordText {
+  using Masks = detail::Masks;
+  static constexpr std::array<Masks, 4> kMasks = detail::record_masks();
+  static bool digit(char c) { return static_cast<unsigned>(c - '0') < 10; }
+  static constexpr std::uint64_t kZeros = 0x3030303030303030u;
+  static bool all_digits(std::uint64_t w) {  // high nibble 3, and still 3 with 6 added
+    return (w & 0xF0F0F0F0F0F0F0F0u) == kZeros && ((w + 0x0606060606060606u) & 0xF0F0F0F0F0F0F0F0u) == kZeros;
+  }
+
   bool json = false;
   std::array<std::string, 4> keys;  // JSON: `,"X":` for each element
 
@@ -32,12 +70,15 @@ struct RecordText {
   char* line(std::string_view line, char* out) const {
     if (line.size() != 70) return nullptr;
     const char* p = line.data();
-    const auto digit = [](char c) { return static_cast<unsigned>(c - '0') < 10; };
-    if (p[4] != '-' || p[7] != '-' || p[10] != ' ' || p[13] != ':' || p[16] != ':' || p[19] != '.' ||
-        p[23] != ' ' || p[27] != ' ' || p[28] != ' ' || p[29] != ' ')
-      return nullptr;
-    for (int i : {0, 1, 2, 3, 5, 6, 8, 9, 11, 12, 14, 15, 17, 18, 20, 21, 22, 24, 25, 26})
-      if (!digit(p[i])) return nullptr;
+    // DATE TIME DOY and the blanks before the values, 8 bytes at a time: the exact characters, then the
+    // digits (high nibble 3, and still so with 6 added: no carry leaves a byte whose high nibble was 3).
+    for (std::size_t i = 0; i < 4; ++i) {
+      std::uint64_t w;
+      std::memcpy(&w, p + 8 * i, 8);
+      const Masks& m = kMasks[i];
+      if ((w & m.exact) != m.value) return nullptr;
+      if (!all_digits((w & m.digits) | (kZeros & ~m.digits))) return nullptr;
+    }
     if (p[11] > '2' || (p[11] == '2' && p[12] > '3') || p[14] > '5' || p[17] > '5') return nullptr;
     // Check the four values before writing anything.
     std::array<int, 4> start{};  // where each value's text starts (its sign, or its first digit)
@@ -45,21 +86,26 @@ struct RecordText {
     for (std::size_t i = 0; i < 4; ++i) {
       const char* f = p + 30 + 10 * i;
       if (f[7] != '.' || !digit(f[8]) || !digit(f[9])) return nullptr;
-      int k = 0;
-      while (k < 7 && f[k] == ' ')
-        ++k;
-      const bool neg = k < 7 && f[k] == '-';
-      if (neg) ++k;
+      std::uint64_t w;
+      std::memcpy(&w, f, 8);
+      const std::uint64_t nonblank = (w ^ 0x2020202020202020u) & 0x00FFFFFFFFFFFFFFu;  // bytes 0..6
+      if (nonblank == 0) return nullptr;  // no digit before the point
+      unsigned k = static_cast<unsigned>(std::countr_zero(nonblank)) / 8;
+      const bool neg = f[k] == '-';
+      k += neg;
       if (k == 7) return nullptr;
-      for (int j = k; j < 7; ++j)
-        if (!digit(f[j])) return nullptr;
-      while (k < 6 && f[k] == '0')  // leading zeros: "-0003.50" is -3.50
-        ++k;
-      start[i] = neg ? -k : k;
+      // Bytes 0..7 with the blanks, the sign and the point as '0's: all digits, or not a value.
+      const std::uint64_t below = (std::uint64_t{1} << (8 * k)) - 1;
+      const std::uint64_t x = (((w & ~below) | (kZeros & below)) & 0x00FFFFFFFFFFFFFFu) | 0x3000000000000000u;
+      if (!all_digits(x)) return nullptr;
+      // Leading zeros ("-0003.50" is -3.50): the first byte of 0..5 that is not '0', else the units' digit.
+      const std::uint64_t nonzero = (x ^ kZeros) & 0x0000FFFFFFFFFFFFu;
+      k = nonzero ? static_cast<unsigned>(std::countr_zero(nonzero)) / 8 : 6;
+      start[i] = neg ? -static_cast<int>(k) : static_cast<int>(k);
       // IAGA-2002's sentinels: 99999.00, 88888.00, and 99999.90, 88888.80 (Gap).
-      gap[i] = !neg && k == 2 &&
-               ((std::memcmp(f + 2, "99999.", 6) == 0 && f[9] == '0' && (f[8] == '0' || f[8] == '9')) ||
-                (std::memcmp(f + 2, "88888.", 6) == 0 && f[9] == '0' && (f[8] == '0' || f[8] == '8')));
+      gap[i] = !neg && k == 2 && f[2] >= '8' && f[9] == '0' &&
+               ((std::memcmp(f + 2, "99999", 5) == 0 && (f[8] == '0' || f[8] == '9')) ||
+                (std::memcmp(f + 2, "88888", 5) == 0 && (f[8] == '0' || f[8] == '8')));
     }
     char* o = out;
     if (json) {
@@ -96,8 +142,16 @@ struct RecordText {
         *o++ = '-';
         k = -k;
       }
-      std::memcpy(o, f + k, static_cast<std::size_t>(10 - k));
-      o += 10 - k;
+      // f[k..10): 4 to 10 characters, as two fixed copies that overlap (no read outside the field).
+      const std::size_t len = static_cast<std::size_t>(10 - k);
+      if (len <= 8) {
+        std::memcpy(o, f + k, 4);
+        std::memcpy(o + len - 4, f + 6, 4);
+      } else {
+        std::memcpy(o, f + k, 8);
+        std::memcpy(o + len - 8, f + 2, 8);
+      }
+      o += len;
     }
     if (json) *o++ = '}';
     *o++ = '\n';

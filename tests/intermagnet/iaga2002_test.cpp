@@ -5,7 +5,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <optional>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
@@ -644,6 +646,225 @@ TEST(Iaga2002Reader, DatesBeyondTheTimeTypeAreRejected) {
   const Parsed p = parse(text);
   ASSERT_FALSE(p.result);
   EXPECT_NE(p.result.error->reason.find("outside the years"), std::string::npos);
+}
+
+// parse_head and PartParser: a text read as its head and parts cut at any line ends gives the records and
+// header of parse_text; a part with anything parse_text would say something of is unclean.
+struct PartsRead {
+  bool clean = true;
+  bool ordered = true;  // each part's first record after the last before it (the caller's check)
+  Header header;
+  std::vector<Record> records;
+};
+
+PartsRead read_in_parts(std::string_view text, const std::vector<std::size_t>& cuts_after_head,
+                        std::size_t pieces = 1) {
+  PartsRead out;
+  Sink hs;
+  hs.on_header = [&](const Header& h) { out.header = h; };
+  hs.on_records = [&](std::span<const Record> b) {
+    out.records.insert(out.records.end(), b.begin(), b.end());
+  };
+  const TextHead head = parse_head(text, "test.min", hs);
+  if (!head.clean) {
+    out.clean = false;
+    return out;
+  }
+  EXPECT_EQ(out.records.size(), 1u);
+  EXPECT_EQ(head.first_time, out.records.front().time);
+  std::vector<std::size_t> cuts{head.end};
+  for (std::size_t c : cuts_after_head) {
+    // the first line start at or after head.end + c
+    std::size_t at = std::min(text.size(), head.end + c);
+    while (at < text.size() && at > head.end && text[at - 1] != '\n')
+      ++at;
+    if (at > cuts.back()) cuts.push_back(at);
+  }
+  if (cuts.back() != text.size()) cuts.push_back(text.size());
+  TimeNs last = head.first_time;
+  for (std::size_t i = 0; i + 1 < cuts.size(); ++i) {
+    std::vector<Record> part;
+    Sink ps;
+    ps.on_records = [&](std::span<const Record> b) { part.insert(part.end(), b.begin(), b.end()); };
+    PartParser pp(head, ps);
+    // fed in `pieces` runs of whole lines
+    std::string_view rest = text.substr(cuts[i], cuts[i + 1] - cuts[i]);
+    for (std::size_t k = 1; k < pieces && !rest.empty(); ++k) {
+      const std::size_t nl = rest.find('\n', rest.size() / 2);
+      if (nl == std::string_view::npos) break;
+      pp.feed(rest.substr(0, nl + 1));
+      rest.remove_prefix(nl + 1);
+    }
+    if (!rest.empty()) pp.feed(rest);
+    const PartResult r = pp.finish();
+    if (!r.clean) {
+      out.clean = false;
+      return out;
+    }
+    EXPECT_EQ(r.records, part.size());
+    if (!part.empty()) {
+      EXPECT_EQ(r.first, part.front().time);
+      EXPECT_EQ(r.last, part.back().time);
+      if (r.first <= last) out.ordered = false;
+      last = r.last;
+    }
+    out.records.insert(out.records.end(), part.begin(), part.end());
+  }
+  return out;
+}
+
+bool same_records(const std::vector<Record>& a, const std::vector<Record>& b) {
+  if (a.size() != b.size()) return false;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (a[i].time != b[i].time || a[i].gap != b[i].gap) return false;
+    for (std::size_t k = 0; k < 4; ++k)
+      if (std::memcmp(&a[i].value[k], &b[i].value[k], sizeof(double)) != 0) return false;
+  }
+  return true;
+}
+
+TEST(Iaga2002Reader, FixedColumnFastPathAgreesWithTheGeneralReaderOnSeededValues) {
+  // Records of every kind of value field (blanks, signs, leading zeros, the sentinels, damaged ones), read
+  // as they are (the fast path takes the conformant ones) and with a trailing blank (the general path).
+  // Each field keeps a leading blank: ten characters glued to the next field are read by their columns on
+  // the fast path and refused by the general one, as before.
+  std::mt19937_64 rng(2026);
+  const auto field = [&rng]() -> std::string {
+    switch (rng() % 10) {
+      case 0:
+        return std::array<const char*, 4>{"  99999.00", "  88888.00", "  99999.90", "  88888.80"}[rng() % 4];
+      case 1:
+        return "     -0.00";
+      case 2:
+        return fmt::format("{:>10}", fmt::format("{}{:0{}}.{:02}", rng() % 2 ? "-" : "", rng() % 1000,
+                                                 1 + rng() % 5, rng() % 100));
+      case 3: {
+        std::string f = fmt::format("{:>10.2f}", static_cast<double>(rng() % 100000) / 100.0);
+        f[1 + rng() % 9] = " -.+x0|9"[rng() % 8];  // damaged
+        return f;
+      }
+      default:
+        return fmt::format("{:>10.2f}",
+                           static_cast<double>(static_cast<std::int64_t>(rng() % 2000000000) - 1000000000) /
+                               std::pow(10.0, static_cast<double>(5 + rng() % 4)));
+    }
+  };
+  for (int round = 0; round < 40; ++round) {
+    std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
+    std::string padded = text;
+    for (int i = 0; i < 1000; ++i) {
+      const std::string line =
+          fmt::format("2013-02-21 {:02d}:{:02d}:{:02d}.{:03d} 052   {}{}{}{}", i / 60 % 24, i % 60, round,
+                      round % 3 ? 0 : 7, field(), field(), field(), field());
+      text += line + "\n";
+      padded += line + " \n";
+    }
+    const Parsed fast = parse(text, {.skip_bad = true}), general = parse(padded, {.skip_bad = true});
+    ASSERT_TRUE(fast.result);
+    ASSERT_TRUE(general.result);
+    ASSERT_EQ(fast.result.skipped.size(), general.result.skipped.size());
+    for (std::size_t i = 0; i < fast.result.skipped.size(); ++i)
+      EXPECT_EQ(fast.result.skipped[i].line, general.result.skipped[i].line);  // (a column at the end moves)
+    ASSERT_EQ(fast.file.records.size(), general.file.records.size());
+    EXPECT_GT(fast.file.records.size(), 500u);
+    EXPECT_TRUE(same_records(fast.file.records, general.file.records)) << round;
+  }
+}
+
+TEST(Iaga2002Parts, HeadAndPartsCutAnywhereGiveTheRecordsOfTheWholeText) {
+  std::mt19937_64 rng(20261222);
+  std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
+  for (int i = 0; i < 3000; ++i) {
+    const TimeNs t = at("2013-12-31T22:00:00Z") + static_cast<TimeNs>(i) * 60 * kNsPerSecond;
+    const std::string iso = format_iso8601(t);
+    const CivilDate d = civil_from_days(floor_div(t, kNsPerDay));
+    const int doy = static_cast<int>(day_of_year(d));
+    const double v = static_cast<double>(rng() % 2000000) / 100.0 - 10000.0;
+    if (i % 997 == 5) {
+      text += fmt::format("{} {}.000 {:03d}      {}\n", iso.substr(0, 10), iso.substr(11, 8), doy,
+                          "1.5 2.25 -3 4");  // not the fixed columns
+    } else {
+      text += rec(iso.substr(0, 10), iso.substr(11, 8) + ".000", doy, v, i % 401 == 0 ? 99999.0 : -v, 3.0,
+                  i % 503 == 0 ? 88888.0 : 44000.0);
+    }
+    if (i % 1201 == 7) text += "   \n";  // a blank line
+  }
+  for (const bool crlf : {false, true}) {
+    std::string t = text;
+    if (crlf)
+      for (std::size_t p = 0; (p = t.find('\n', p)) != std::string::npos; p += 2)
+        t.insert(p, 1, '\r');
+    const Parsed whole = parse(t);
+    ASSERT_TRUE(whole.result);
+    ASSERT_EQ(whole.file.records.size(), 3000u);
+    for (int round = 0; round < 40; ++round) {
+      std::vector<std::size_t> cuts;
+      const std::size_t n = rng() % 6;
+      for (std::size_t k = 0; k < n; ++k)
+        cuts.push_back(rng() % t.size());
+      std::sort(cuts.begin(), cuts.end());
+      const PartsRead p = read_in_parts(t, cuts, 1 + round % 3);
+      ASSERT_TRUE(p.clean) << round;
+      EXPECT_TRUE(p.ordered);
+      EXPECT_TRUE(same_records(p.records, whole.file.records)) << round;
+      EXPECT_EQ(p.header.column_line, whole.file.header.column_line);
+      EXPECT_EQ(p.header.elements, whole.file.header.elements);
+      EXPECT_EQ(p.header.layout.width, whole.file.header.layout.width);
+      EXPECT_EQ(p.header.layout.decimals, whole.file.header.layout.decimals);
+      EXPECT_EQ(p.header.lines.size(), whole.file.header.lines.size());
+      EXPECT_EQ(p.header.line_ending, whole.file.header.line_ending);
+    }
+  }
+  // A file of the shared data, cut at every 1000th byte.
+  MOURA_REQUIRE_SHARED();
+  const std::string esk = test::read_all(test::iaga_data("esk20031029dmin.min"));
+  const Parsed whole = parse(esk);
+  ASSERT_TRUE(whole.result);
+  std::vector<std::size_t> cuts;
+  for (std::size_t c = 0; c < esk.size(); c += 1000)
+    cuts.push_back(c);
+  const PartsRead p = read_in_parts(esk, cuts);
+  ASSERT_TRUE(p.clean);
+  EXPECT_TRUE(same_records(p.records, whole.file.records));
+}
+
+TEST(Iaga2002Parts, WhatTheReaderWouldSaySomethingOfIsUnclean) {
+  std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
+  for (int i = 0; i < 600; ++i)
+    text +=
+        rec("2013-02-21", fmt::format("{:02d}:{:02d}:00.000", i / 60, i % 60), 52, 1.0 + i, 2.0, 3.0, 4.0);
+  const std::vector<std::size_t> cuts{10000, 20000, 30000};
+  ASSERT_TRUE(read_in_parts(text, cuts).clean);
+  const auto damaged = [&](std::size_t line, const std::string& with) {
+    std::string t = text;
+    std::size_t p = 0;
+    for (std::size_t i = 0; i < line; ++i)
+      p = t.find('\n', p) + 1;
+    t.replace(p, t.find('\n', p) - p, with);
+    return t;
+  };
+  const std::size_t first_record = 13;  // lines before it: 12 header lines and the column line
+  // In a part: a bad value, a bad date, a comment among the records, a repeated time.
+  for (const std::string& bad :
+       {std::string("2013-02-21 05:00:00.000 052        1.00      x.00      3.00      4.00"),
+        std::string("2013-02-30 05:00:00.000 052        1.00      2.00      3.00      4.00"),
+        std::string(" # a comment"),
+        std::string("2013-02-21 04:59:00.000 052        1.00      2.00      3.00      4.00")})
+    EXPECT_FALSE(read_in_parts(damaged(first_record + 300, bad), cuts).clean) << bad;
+  // The reader with --skip-bad would pass the bad value over: still unclean in a part.
+  // In the head: an error, or no record at all.
+  EXPECT_FALSE(read_in_parts(damaged(2, "not a header line at all"), cuts).clean);
+  EXPECT_FALSE(
+      read_in_parts(standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF"), cuts).clean);
+  // A time that goes back across a cut: each part clean, their order not (the caller's check).
+  std::string back = text;
+  const std::size_t at_cut = back.find('\n', back.size() / 2) + 1;  // the line after it goes back an hour
+  const std::string earlier = rec("2013-02-21", "00:30:30.000", 52, 1.0, 2.0, 3.0, 4.0);
+  back.insert(at_cut, earlier);
+  const PartsRead p = read_in_parts(back, {at_cut - parse_head(back, "t", {}).end});
+  EXPECT_TRUE(p.clean);
+  EXPECT_FALSE(p.ordered);
+  EXPECT_FALSE(parse(back).result);  // the reader says so
 }
 
 }  // namespace
