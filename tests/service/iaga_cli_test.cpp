@@ -1,11 +1,16 @@
 // `moura iaga ...` as an operator runs it: exit codes, located errors, values to the last digit.
 #include <gtest/gtest.h>
 
+#include <fmt/format.h>
 #include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "support/iaga_minutes.hpp"
 #include "test_support.hpp"
 
 namespace moura::test {
@@ -218,6 +223,82 @@ TEST(MouraCli, ConvertWritesBackIdenticalAndToXyz) {
   const RunResult b = run_moura("iaga dump --frame xyz '" + (dir / "xyz.min").string() + "'", dir);
   ASSERT_EQ(b.exit_code, 0) << b.err;
   EXPECT_EQ(a.out, b.out);
+}
+
+// A year in one file is read in parts on every core and dump streams clean files from their text
+// (docs/benchmarks.md, issue 17): the same output as the general path, which dump takes when a file has no
+// records (here a header alone, which adds nothing to the output), and the same located errors.
+TEST(MouraCli, LargeFilesAndDayFilesGiveWhatTheGeneralPathGives) {
+  TempDir dir;
+  const std::string header = xyzf_minutes_header("test");
+  std::string year = header;
+  std::vector<std::string> days;
+  const TimeNs t0 = *parse_iso8601("2013-01-01T00:00:00Z");
+  const int n_days = 120;  // 12 MB: three parts of 4 MiB
+  std::size_t gaps = 0;
+  for (int d = 0; d < n_days; ++d) {
+    std::string day = header;
+    for (int m = 0; m < 1440; ++m) {
+      const int i = d * 1440 + m;
+      const TimeNs t = t0 + static_cast<TimeNs>(i) * 60 * kNsPerSecond;
+      std::string rec;
+      append_xyzf_minute(rec, t, 27000.0 + std::sin(i * 1e-3) * 300.0, -1200.0 + (i % 977) * 0.37,
+                         -0.004 * (i % 7));
+      if (i % 10007 == 3) {
+        rec.replace(30, 10, "  99999.00");  // a gap in X
+        ++gaps;
+      }
+      if (i % 50021 == 11) rec.replace(30, 10, " 000027.25");  // leading zeros: read, written as 27.25
+      if (i % 70001 == 5) rec.insert(30, " ");                 // not the fixed columns: the reader's path
+      day += rec;
+    }
+    year += day.substr(header.size());
+    days.push_back((dir / fmt::format("spt2013{:03d}.min", d + 1)).string());
+    write_all(days.back(), day);
+  }
+  const std::string big = (dir / "year.min").string(), alone = (dir / "alone.min").string();
+  write_all(big, year);
+  write_all(alone, header);
+  std::string day_args;
+  for (const std::string& d : days)
+    day_args += " '" + d + "'";
+  for (const std::string& format : {std::string("csv"), std::string("json")}) {
+    for (const std::string& files : {"'" + big + "'", day_args}) {
+      const RunResult fast = run_moura("iaga dump --format " + format + " " + files, dir);
+      const RunResult general =
+          run_moura("iaga dump --format " + format + " " + files + " '" + alone + "'", dir);
+      ASSERT_EQ(fast.exit_code, 0) << fast.err;
+      ASSERT_EQ(general.exit_code, 0) << general.err;
+      EXPECT_EQ(fast.err, general.err);
+      EXPECT_EQ(lines_of(fast.out).size(), static_cast<std::size_t>(n_days) * 1440 + (format == "csv"));
+      EXPECT_TRUE(fast.out == general.out) << format << " " << files.substr(0, 60);
+    }
+  }
+  const RunResult csv = run_moura("iaga dump '" + big + "'", dir);
+  EXPECT_NE(csv.out.find(",27.25,"), std::string::npos);
+  const RunResult info = run_moura("iaga info '" + big + "'", dir);
+  ASSERT_EQ(info.exit_code, 0) << info.err;
+  const auto j = nlohmann::json::parse(info.out);
+  EXPECT_EQ(j["records"], n_days * 1440);
+  EXPECT_EQ(j["first"], "2013-01-01T00:00:00Z");
+  EXPECT_EQ(j["last"], "2013-04-30T23:59:00Z");
+  EXPECT_EQ(j["interval_s"], 60.0);
+  EXPECT_EQ(j["missing"]["X"], gaps);
+  // A bad value deep in a part: the reader's located error, for info and dump alike.
+  std::string damaged = year;
+  std::size_t pos = damaged.size() * 7 / 8;
+  pos = damaged.find('\n', pos) + 1;
+  const std::size_t line_no =
+      static_cast<std::size_t>(std::count(damaged.begin(), damaged.begin() + pos, '\n')) + 1;
+  damaged[pos + 35] = 'x';
+  write_all(big, damaged);
+  for (const char* what : {"info", "dump"}) {
+    const RunResult r = run_moura(std::string("iaga ") + what + " '" + big + "'", dir);
+    EXPECT_EQ(r.exit_code, 2);
+    EXPECT_EQ(r.out, "");
+    EXPECT_NE(r.err.find(big + ":" + std::to_string(line_no) + ":"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("is not a number"), std::string::npos) << r.err;
+  }
 }
 
 }  // namespace
