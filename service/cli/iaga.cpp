@@ -321,9 +321,14 @@ bool scan_in_parts(const std::string& path, std::size_t part_bytes, Scan& s) {
   return true;
 }
 
-Scan scan_file(const std::string& path, bool skip_bad, std::size_t part_bytes = kPartBytes) {
+// `head`: dump's second reading needs where the records start, which only a reading in parts says; info
+// reads a file of less than two parts as one stream (as fast, and no second copy of its header).
+Scan scan_file(const std::string& path, bool skip_bad, bool head, std::size_t part_bytes = kPartBytes) {
   Scan s;
-  if (scan_in_parts(path, part_bytes, s)) return s;
+  struct stat st {};
+  const bool one_part = !head && ::stat(path.c_str(), &st) == 0 &&
+                        static_cast<std::uint64_t>(st.st_size) < 2 * static_cast<std::uint64_t>(part_bytes);
+  if (!one_part && scan_in_parts(path, part_bytes, s)) return s;
   s = Scan{};
   iaga::Sink sink;
   sink.on_header = [&s](const iaga::Header& h) { s.header = h; };
@@ -462,7 +467,7 @@ constexpr std::size_t kUnitBytes = 256 << 10;  // input bytes of a unit: about 1
 // Record by DumpFormat. The same output as run_dump's general path, which takes every other case (nullopt).
 std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool json, bool skip_bad) {
   std::vector<Scan> scans(paths.size());
-  on_every_core(paths.size(), [&](std::size_t i) { scans[i] = scan_file(paths[i], skip_bad); });
+  on_every_core(paths.size(), [&](std::size_t i) { scans[i] = scan_file(paths[i], skip_bad, true); });
   for (const Scan& sc : scans)
     if (!sc.parted || sc.sum.records == 0) return std::nullopt;
   std::vector<std::size_t> order(paths.size());
@@ -735,7 +740,7 @@ struct InfoResult {
 
 InfoResult info_of(const std::string& path, bool skip_bad) {
   InfoResult out;
-  Scan scan = scan_file(path, skip_bad);  // a large file in parts, on every core
+  Scan scan = scan_file(path, skip_bad, false);  // a large file in parts, on every core
   const iaga::ReadResult& r = scan.result;
   for (const Error& e : r.skipped)
     out.skipped.push_back(e.to_string());
