@@ -1,10 +1,12 @@
 // IAGA-2002 reader: the streaming parser (header block, column line, data records) and its
 // entry points read_stream, parse_text and read_file.
+#include <emmintrin.h>
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <bit>
 #include <charconv>
 #include <cmath>
 #include <cstring>
@@ -124,7 +126,7 @@ std::vector<std::string> split_reported(std::string_view reported) {
 constexpr std::size_t kChunk = 128 << 10;  // a read(2) of this size: the buffer stays in the core's cache
 
 struct Scratch {
-  std::vector<Record> batch;
+  std::vector<Record> batch;  // kBatch records once lent (filled once per thread, then reused)
   std::unique_ptr<char[]> buf;
   bool lent = false;
 };
@@ -133,8 +135,7 @@ class ScratchLease {
  public:
   ScratchLease() : s_(thread_scratch().lent ? own_ : thread_scratch()) {
     s_.lent = true;
-    s_.batch.clear();
-    s_.batch.reserve(kBatch);  // reserved, not filled
+    if (s_.batch.size() != kBatch) s_.batch.resize(kBatch);
     if (!s_.buf) s_.buf = std::make_unique_for_overwrite<char[]>(kChunk + 4096);
   }
   ~ScratchLease() { s_.lent = false; }
@@ -151,10 +152,46 @@ class ScratchLease {
   Scratch& s_;
 };
 
+}  // namespace
+
+// What a part of a text needs of its head (parse_head): the header and how its records are laid out.
+struct detail::HeadState {
+  std::string name;
+  Header header;
+  int element_count = 4;
+  bool standard_layout = false;
+  std::size_t lines = 0;
+};
+
+namespace {
+
 class Parser {
  public:
   Parser(const std::string& name, const Sink& sink, const ReadOptions& options, std::vector<Record>& batch)
-      : name_(name), sink_(sink), options_(options), batch_(batch) {}
+      : name_(name), sink_(sink), options_(options), batch_(batch.data()) {}
+
+  // A parser for a part of a text after its head: in the data records, any time after the first.
+  Parser(const detail::HeadState& head, const Sink& sink, const ReadOptions& options,
+         std::vector<Record>& batch)
+      : name_(head.name),
+        sink_(sink),
+        options_(options),
+        header_(head.header),
+        in_header_(false),
+        element_count_(head.element_count),
+        lines_(head.lines),
+        batch_(batch.data()),
+        have_last_(true),
+        standard_layout_(head.standard_layout),
+        last_time_(std::numeric_limits<TimeNs>::min()) {}
+
+  detail::HeadState head_state() const { return {name_, header_, element_count_, standard_layout_, lines_}; }
+  bool have_record() const { return have_last_; }
+  bool clean() const { return !result_.error && result_.skipped.empty(); }
+  std::size_t records() const { return records_; }
+  TimeNs first_time() const { return first_time_; }
+  TimeNs last_time() const { return last_time_; }
+  void flush_records() { flush(); }
 
   // Returns false to stop (a fatal error).
   bool line(std::string_view raw, std::size_t lineno) {
@@ -345,65 +382,117 @@ class Parser {
   }
 
   void flush() {
-    if (!batch_.empty() && sink_.on_records)
-      sink_.on_records(std::span<const Record>(batch_.data(), batch_.size()));
-    batch_.clear();
+    if (batched_ != 0 && sink_.on_records) sink_.on_records(std::span<const Record>(batch_, batched_));
+    batched_ = 0;
   }
 
   [[gnu::always_inline]] void push(const Record& r) {
-    batch_.push_back(r);
-    if (batch_.size() == kBatch) flush();
+    if (records_++ == 0) first_time_ = r.time;
+    batch_[batched_++] = r;
+    if (batched_ == kBatch) flush();
   }
 
   // The conformant record, 70 characters at fixed columns, each value "%10.2f": parsed without
   // scanning. Anything else (and every error) goes to `record`, which gives the same values for
   // the lines this accepts; this only makes the common case fast.
-  static bool fixed_value(const char* f, double& value, Gap& gap) {
-    // f: 10 characters, right-aligned, two decimals.
+  // Eight bytes as a little-endian word, and the test that every byte of `w` is a decimal digit: its high
+  // nibble 3, and still 3 with 6 added (no carry leaves a byte whose high nibble is 3).
+  static_assert(std::endian::native == std::endian::little, "the words below are little-endian");
+  static std::uint64_t word(const char* p) {
+    std::uint64_t w;
+    std::memcpy(&w, p, 8);
+    return w;
+  }
+  static bool all_digits(std::uint64_t w) {
+    return (w & 0xF0F0F0F0F0F0F0F0u) == 0x3030303030303030u &&
+           ((w + 0x0606060606060606u) & 0xF0F0F0F0F0F0F0F0u) == 0x3030303030303030u;
+  }
+  // The number of eight digit characters, the first the most significant (SWAR: pairs, fours, eight).
+  static std::uint64_t eight_digits(std::uint64_t w) {
+    w -= 0x3030303030303030u;
+    w = (w * 10 + (w >> 8)) & 0x00FF00FF00FF00FFu;
+    w = (w * 100 + (w >> 16)) & 0x0000FFFF0000FFFFu;
+    return (w * 10000 + (w >> 32)) & 0xFFFFFFFFu;
+  }
+
+  // What a word of eight characters must be: `layout` says, per character, 'd' a digit, '?' anything, else
+  // that character.
+  struct WordLayout {
+    std::uint64_t exact = 0, value = 0, digits = 0;
+    bool matches(std::uint64_t w) const {
+      return (w & exact) == value && all_digits((w & digits) | (0x3030303030303030u & ~digits));
+    }
+  };
+  static constexpr WordLayout word_layout(std::string_view layout) {
+    WordLayout l;
+    for (std::size_t j = 0; j < 8; ++j) {
+      const std::uint64_t byte = std::uint64_t{0xFF} << (8 * j);
+      if (layout[j] == 'd') {
+        l.digits |= byte;
+      } else if (layout[j] != '?') {
+        l.exact |= byte;
+        l.value |= std::uint64_t{static_cast<unsigned char>(layout[j])} << (8 * j);
+      }
+    }
+    return l;
+  }
+
+  static bool fixed_mantissa(const char* f, std::int64_t& mantissa, bool& negative) {
+    // f: 10 characters, right-aligned, two decimals: blanks, an optional '-', at least one digit, '.', two
+    // digits. Bytes 0..7 as one word: the blanks and the sign become '0's, the point is shifted out.
     if (f[7] != '.') return false;
     const unsigned d8 = static_cast<unsigned>(f[8] - '0'), d9 = static_cast<unsigned>(f[9] - '0');
     if (d8 > 9 || d9 > 9) return false;
-    std::int64_t whole = 0;
-    int k = 0;
-    while (k < 7 && f[k] == ' ')
-      ++k;
-    bool neg = false;
-    if (k < 7 && f[k] == '-') {
-      neg = true;
-      ++k;
-    }
-    if (k == 7) return false;  // no digit before the point
-    for (; k < 7; ++k) {
-      const unsigned d = static_cast<unsigned>(f[k] - '0');
-      if (d > 9) return false;
-      whole = whole * 10 + d;
-    }
-    const std::int64_t m = whole * 100 + d8 * 10 + d9;
-    const double v = static_cast<double>(m) / 100.0;  // exact division: correctly rounded
+    const std::uint64_t w = word(f);
+    const std::uint64_t nonblank = (w ^ 0x2020202020202020u) & 0x00FFFFFFFFFFFFFFu;  // bytes 0..6
+    if (nonblank == 0) return false;                                                 // no digit
+    unsigned k = static_cast<unsigned>(std::countr_zero(nonblank)) / 8;
+    const bool neg = f[k] == '-';
+    k += neg;
+    if (k == 7) return false;                                       // no digit before the point
+    const std::uint64_t below = (std::uint64_t{1} << (8 * k)) - 1;  // the bytes before the first digit
+    // The whole part's seven characters in bytes 1..7 and a '0' in byte 0 (the point is shifted out).
+    const std::uint64_t digits = ((w & ~below) | (0x3030303030303030u & below)) << 8 | 0x30u;
+    if (!all_digits(digits)) return false;
+    mantissa = static_cast<std::int64_t>(eight_digits(digits) * 100 + d8 * 10 + d9);
+    negative = neg;
+    return true;
+  }
+
+  // The value of a mantissa of hundredths: m / 100 correctly rounded (an exact division), NaN for a gap.
+  static void fixed_value(std::int64_t m, bool neg, double v, double& value, Gap& gap) {
     gap = m >= 8888800 ? classify_sentinel(neg ? -v : v) : Gap::present;
     value = gap == Gap::present ? (neg ? -v : v) : kNaN;
-    return true;
   }
 
   bool record_fixed(std::string_view line) {
     if (line.size() != 70) return false;
     const char* p = line.data();
     if (std::memcmp(p, cached_date_, 10) != 0) return false;  // a new day: the general path caches it
-    if (p[10] != ' ' || p[13] != ':' || p[16] != ':' || p[19] != '.' || p[23] != ' ' || p[27] != ' ' ||
-        p[28] != ' ' || p[29] != ' ')
-      return false;
-    int hh, mm, ss, ms1, ms2;
-    if (!two_digits(p + 11, hh) || !two_digits(p + 14, mm) || !two_digits(p + 17, ss) ||
-        !two_digits(p + 20, ms1) || !is_digit(p[22]) || !two_digits(p + 24, ms2) || !is_digit(p[26]))
-      return false;
-    const int doy = ms2 * 10 + (p[26] - '0');
-    const int ms = ms1 * 10 + (p[22] - '0');
+    // " HH:MM:SS.mmm DDD   " in bytes 10..29, as three words: the punctuation, then the digits.
+    static constexpr WordLayout kA = word_layout("?? dd:dd"), kB = word_layout(":dd.ddd "),
+                                kC = word_layout("??ddd   ");
+    if (!kA.matches(word(p + 8)) || !kB.matches(word(p + 16)) || !kC.matches(word(p + 22))) return false;
+    const int hh = (p[11] - '0') * 10 + (p[12] - '0'), mm = (p[14] - '0') * 10 + (p[15] - '0'),
+              ss = (p[17] - '0') * 10 + (p[18] - '0');
+    const int ms = (p[20] - '0') * 100 + (p[21] - '0') * 10 + (p[22] - '0');
+    const int doy = (p[24] - '0') * 100 + (p[25] - '0') * 10 + (p[26] - '0');
     if (hh > 23 || mm > 59 || ss > 59 || doy != cached_doy_) return false;
+    std::array<std::int64_t, 4> m;
+    std::array<bool, 4> neg;
+    for (std::size_t i = 0; i < 4; ++i)
+      if (!fixed_mantissa(p + 30 + 10 * i, m[i], neg[i])) return false;
+    // The four divisions by 100 two at a time (SSE2: each lane an IEEE division, correctly rounded as one
+    // divsd): the division was the parse's largest cost.
+    const __m128d hundred = _mm_set1_pd(100.0);
+    alignas(16) std::array<double, 4> v;
+    _mm_store_pd(v.data(),
+                 _mm_div_pd(_mm_set_pd(static_cast<double>(m[1]), static_cast<double>(m[0])), hundred));
+    _mm_store_pd(v.data() + 2,
+                 _mm_div_pd(_mm_set_pd(static_cast<double>(m[3]), static_cast<double>(m[2])), hundred));
     Record r;
-    for (int i = 0; i < 4; ++i)
-      if (!fixed_value(p + 30 + 10 * i, r.value[static_cast<std::size_t>(i)],
-                       r.gap[static_cast<std::size_t>(i)]))
-        return false;
+    for (std::size_t i = 0; i < 4; ++i)
+      fixed_value(m[i], neg[i], v[i], r.value[i], r.gap[i]);
     r.time = cached_days_ * kNsPerDay + (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond +
              static_cast<TimeNs>(ms) * 1'000'000;
     if (r.time <= last_time_) return false;  // the general path says why
@@ -576,7 +665,10 @@ class Parser {
   bool in_header_ = true;
   int element_count_ = 4;
   std::size_t lines_ = 0;
-  std::vector<Record>& batch_;  // up to kBatch records, handed over when full (the lent Scratch's)
+  Record* batch_;  // kBatch records, handed over when full (the lent Scratch's)
+  std::size_t batched_ = 0;
+  std::size_t records_ = 0;
+  TimeNs first_time_ = 0;
   bool have_last_ = false;
   bool standard_layout_ = false;  // the first record was laid out as IAGA-2002 says: use record_fixed
   TimeNs last_time_ = 0;
@@ -627,6 +719,64 @@ ReadResult parse_text(std::string_view text, const std::string& name, const Sink
   if (ok && pos < text.size()) parser.line(text.substr(pos), ++lineno);
   parser.announce_header_if_needed();
   return parser.finish(final_newline);
+}
+
+TextHead parse_head(std::string_view text, const std::string& name, const Sink& sink,
+                    const ReadOptions& options) {
+  ScratchLease scratch;
+  Parser parser(name, sink, options, (*scratch).batch);
+  TextHead head;
+  std::size_t pos = 0, lineno = 0;
+  while (pos < text.size() && !parser.have_record()) {
+    const void* nl = std::memchr(text.data() + pos, '\n', text.size() - pos);
+    const std::size_t end =
+        nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - text.data()) : text.size();
+    if (!parser.line(text.substr(pos, end - pos), ++lineno) || !parser.clean()) return head;
+    pos = end + 1;
+  }
+  if (!parser.have_record() || pos > text.size()) return head;  // no record, or the text ended with it
+  parser.flush_records();
+  head.clean = true;
+  head.end = pos;
+  head.first_time = parser.first_time();
+  head.state = std::make_shared<const detail::HeadState>(parser.head_state());
+  return head;
+}
+
+struct PartParser::Impl {
+  Impl(const detail::HeadState& head, const Sink& sink)
+      : parser(head, sink, strict, (*scratch).batch), lineno(head.lines) {}
+  ScratchLease scratch;      // this thread's
+  const ReadOptions strict;  // a line --skip-bad would pass over makes the part unclean
+  Parser parser;
+  std::size_t lineno;
+  bool ok = true;
+};
+
+PartParser::PartParser(const TextHead& head, const Sink& sink) {
+  if (head.clean && head.state) impl_ = std::make_unique<Impl>(*head.state, sink);
+}
+
+PartParser::~PartParser() = default;
+
+void PartParser::feed(std::string_view lines) {
+  if (!impl_ || !impl_->ok) return;
+  Impl& m = *impl_;
+  const std::size_t pos = feed_lines(m.parser, lines.data(), 0, lines.size(), m.lineno, m.ok);
+  if (m.ok && pos < lines.size()) m.ok = m.parser.line(lines.substr(pos), ++m.lineno);
+  m.ok = m.ok && m.parser.clean();
+}
+
+PartResult PartParser::finish() {
+  PartResult out;
+  if (!impl_ || !impl_->ok) return out;
+  Parser& p = impl_->parser;
+  p.flush_records();
+  out.clean = true;
+  out.records = p.records();
+  out.first = p.first_time();
+  out.last = out.records ? p.last_time() : 0;
+  return out;
 }
 
 ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOptions& options) {
