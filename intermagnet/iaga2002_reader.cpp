@@ -1,6 +1,8 @@
 // IAGA-2002 reader: the streaming parser (header block, column line, data records) and its
 // entry points read_stream, parse_text and read_file.
+#if defined(__SSE2__)
 #include <emmintrin.h>
+#endif
 #include <fcntl.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -482,14 +484,20 @@ class Parser {
     std::array<bool, 4> neg;
     for (std::size_t i = 0; i < 4; ++i)
       if (!fixed_mantissa(p + 30 + 10 * i, m[i], neg[i])) return false;
-    // The four divisions by 100 two at a time (SSE2: each lane an IEEE division, correctly rounded as one
-    // divsd): the division was the parse's largest cost.
+        // The four divisions by 100 two at a time (SSE2: each lane an IEEE division, correctly rounded as one
+        // divsd): the division was the parse's largest cost.
+#if defined(__SSE2__)
     const __m128d hundred = _mm_set1_pd(100.0);
     alignas(16) std::array<double, 4> v;
     _mm_store_pd(v.data(),
                  _mm_div_pd(_mm_set_pd(static_cast<double>(m[1]), static_cast<double>(m[0])), hundred));
     _mm_store_pd(v.data() + 2,
                  _mm_div_pd(_mm_set_pd(static_cast<double>(m[3]), static_cast<double>(m[2])), hundred));
+#else  // the same IEEE divisions one at a time
+    std::array<double, 4> v;
+    for (std::size_t i = 0; i < 4; ++i)
+      v[i] = static_cast<double>(m[i]) / 100.0;
+#endif
     Record r;
     for (std::size_t i = 0; i < 4; ++i)
       fixed_value(m[i], neg[i], v[i], r.value[i], r.gap[i]);
