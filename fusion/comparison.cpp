@@ -567,7 +567,7 @@ void Comparison::push_joint_estimate(TimeNs block_start) {
   const std::int64_t hour = floor_div(block_start, 3600 * kNsPerSecond);
   if (hour == joint_fit_hour_) return;
   joint_fit_hour_ = hour;
-  const JointFitResult r = joint_->result();
+  const JointFitResult r = joint_->result(fit_progress_);
   JointFitEstimate e;
   e.time = block_start;
   e.clock_s = r.clock_s;
@@ -906,7 +906,7 @@ ComparisonResult Comparison::result() const {
 
   if (seconds_clock_) out.seconds_clock = seconds_clock_->result();
   if (joint_) {
-    out.joint_fit = joint_->result();
+    out.joint_fit = joint_->result(fit_progress_);
     out.joint_fit_storm_minutes = joint_storm_minutes_;
     out.joint_fit_disturbed_minutes = joint_disturbed_minutes_;
   }

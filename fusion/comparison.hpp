@@ -33,6 +33,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <limits>
 #include <optional>
 #include <string>
@@ -340,6 +341,10 @@ class Comparison {
 
   ComparisonResult result() const;
 
+  // Called after every Gauss–Newton step of a joint fit (JointFit::result), on the thread that pushes:
+  // the service beats its watchdog through a long fit. Not part of the state; changes no output.
+  void set_fit_progress(std::function<void()> progress) { fit_progress_ = std::move(progress); }
+
   // The whole dynamic state (estimators, detectors, filter, held minutes, the joint fit's window,
   // pending pop_*() queues) as a binary blob with a magic and a format version; O(state): for a 14-day
   // state ≈ 330 KB without the joint fit, a few MB with it (docs/comparison.md, "Checkpoints").
@@ -465,6 +470,7 @@ class Comparison {
   // The joint fit (outputs_.joint_fit; not in checkpoints, see ComparisonOutputs). Minutes wait in
   // joint_pending_ for kJointFitHold so that a storm confirmed after its onset still gates them.
   std::optional<JointFit> joint_;
+  std::function<void()> fit_progress_;
   std::deque<JointFitMinute> joint_pending_;
   std::deque<std::pair<TimeNs, std::array<double, kAxisCount>>> coil_;  // commanded coil per minute
   std::deque<std::int64_t> disturbed_hours_;  // hours with |ΔH_ref| over the threshold

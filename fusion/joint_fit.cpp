@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <numbers>
 #include <utility>
@@ -332,6 +333,7 @@ struct SensorWork {
   const std::vector<Eigen::Vector3d>& bdot;
   SensorFit& fit;
   JointFitSensorResult& out;
+  const std::function<void()>* progress = nullptr;  // called after each Gauss–Newton step (JointFit::result)
 
   // The temperature series and the rows.
   Series ser;
@@ -355,6 +357,10 @@ struct SensorWork {
   std::vector<double> ts, tsp, tsm;
   std::array<std::vector<double>, 3> resid;
   std::array<double, 3> scale{1, 1, 1};
+  // Damping of the steps within a pass (gauss_newton_step): the last full step in σ units, and the factor,
+  // halved whenever a step turns back on the one before.
+  Eigen::VectorXd last_step_sd;
+  double damping = 1;
   // The long-run variance factor of each axis's residuals (1 + 2·Σ Bartlett-weighted autocorrelations):
   // minute residuals are correlated for hours, so the data carry fewer independent samples than rows,
   // and the priors must compete with that effective information, not with the row count.
@@ -926,8 +932,27 @@ void pin_inactive(SensorWork& w, Eigen::VectorXd* rhs, Eigen::MatrixXd* lam) {
     }
 }
 
-// One Gauss–Newton step with new scales; true when converged (it ≥ 3, small step and scale change).
-bool gauss_newton_step(SensorWork& w, int it) {
+// Convergence of a pass: every parameter's step under this fraction of its σ, and no axis's scale changing
+// by a larger fraction. The first pass only gives the residuals of the long-run inflation and the second
+// pass's start: to a twentieth of a σ it is done. On long windows it converges slowly (a rate of 0.9 and
+// more per step on the nuisance biases, where the data alone weigh against the priors; the second pass,
+// with the inflation, converges at about half that rate), and to 10⁻³ σ it used up max_iterations.
+// Nor does it need more than kFirstPassIterations steps: after them the biases are within a fraction of
+// their σ, whose effect on the residuals' autocorrelation is far below its own sampling error.
+constexpr double kTolerance = 1e-3, kFirstPassTolerance = 0.05;
+constexpr int kFirstPassIterations = 20;
+
+// One Gauss–Newton step with new scales; true when converged (it ≥ 3, step and scale change under
+// `tolerance`).
+//
+// The IRLS map (Huber weights and MAD scales from the residuals, the lag's series at the new τ) is not
+// smooth: a row crossing the Huber corner or the median moving to its neighbour makes it jump, and on a
+// long window it can settle into a cycle of two points a few 10⁻³ σ apart, each step undoing the last,
+// that never meets the 10⁻³ σ test (seen in the month's soak, docs/joint_fit.md). So a step that turns back
+// on the one before (negative inner product of the two in σ units) halves the damping of this and every later
+// step of the pass: a cycle's steps then shrink geometrically, and a plain contraction (steps of one sign) is
+// never damped. Convergence is judged on the step taken.
+bool gauss_newton_step(SensorWork& w, int it, double tolerance) {
   Eigen::VectorXd& theta = w.theta;
   const Eigen::MatrixXd& agrav = w.agrav;
   const double sigma_g = w.sigma_g;
@@ -946,7 +971,16 @@ bool gauss_newton_step(SensorWork& w, int it) {
   const Eigen::LDLT<Eigen::MatrixXd> ldlt(hs);
   Eigen::VectorXd step = d.asDiagonal() * ldlt.solve(d.asDiagonal() * rhs);
   step(kTau) = std::clamp(step(kTau), -1800.0, 1800.0);
-  theta += step;
+  const Eigen::VectorXd sd = (d.asDiagonal() * ldlt.solve(Eigen::MatrixXd::Identity(kK, kK)) * d.asDiagonal())
+                                 .diagonal()
+                                 .cwiseMax(0)
+                                 .cwiseSqrt();
+  Eigen::VectorXd step_sd = Eigen::VectorXd::Zero(kK);
+  for (int k = 0; k < kK; ++k)
+    if (w.active[static_cast<std::size_t>(k)] && sd(k) > 0) step_sd(k) = step(k) / sd(k);
+  if (it >= 3 && w.last_step_sd.size() == kK && step_sd.dot(w.last_step_sd) < 0) w.damping *= 0.5;
+  w.last_step_sd = step_sd;
+  theta += w.damping * step;
   // New scales from the new residuals.
   evaluate(w, false);
   double scale_change = 0;
@@ -956,14 +990,8 @@ bool gauss_newton_step(SensorWork& w, int it) {
     scale_change = std::max(scale_change, std::abs(ns / scale[c] - 1));
     scale[c] = ns;
   }
-  const Eigen::VectorXd sd = (d.asDiagonal() * ldlt.solve(Eigen::MatrixXd::Identity(kK, kK)) * d.asDiagonal())
-                                 .diagonal()
-                                 .cwiseMax(0)
-                                 .cwiseSqrt();
-  double rel = 0;
-  for (int k = 0; k < kK; ++k)
-    if (w.active[static_cast<std::size_t>(k)] && sd(k) > 0) rel = std::max(rel, std::abs(step(k)) / sd(k));
-  return it >= 3 && rel < 1e-3 && scale_change < 1e-3;
+  const double rel = w.damping * step_sd.cwiseAbs().maxCoeff();
+  return it >= 3 && rel < tolerance && scale_change < tolerance;
 }
 
 // Long-run variance of the standardised, Huber-limited residuals of each axis (Bartlett, 6 h) into inflation.
@@ -995,7 +1023,8 @@ void long_run_inflation(SensorWork& w) {
   }
 }
 
-// Gauss–Newton IRLS: initial scales, a pass to convergence, the long-run inflation, a second pass.
+// Gauss–Newton IRLS: initial scales, a first pass (to kFirstPassTolerance), the long-run inflation, the
+// second pass to kTolerance; `converged` is the second pass's.
 void gauss_newton(SensorWork& w) {
   w.theta = Eigen::VectorXd::Zero(kK);
   w.h.resize(kK, kK);
@@ -1012,9 +1041,14 @@ void gauss_newton(SensorWork& w) {
   int total_it = 0;
   for (int pass = 0; pass < 2; ++pass) {
     converged = false;
-    for (it = 1; it <= w.o.max_iterations; ++it) {
+    w.damping = 1;
+    w.last_step_sd.resize(0);
+    const int cap = pass == 0 ? std::min(w.o.max_iterations, kFirstPassIterations) : w.o.max_iterations;
+    for (it = 1; it <= cap; ++it) {
       ++total_it;
-      if (gauss_newton_step(w, it)) {
+      const bool done = gauss_newton_step(w, it, pass == 0 ? kFirstPassTolerance : kTolerance);
+      if (w.progress && *w.progress) (*w.progress)();
+      if (done) {
         converged = true;
         break;
       }
@@ -1557,7 +1591,7 @@ void combine_clock(const std::array<SensorFit, 2>& fits, JointFitResult& res) {
 
 }  // namespace
 
-JointFitResult JointFit::result() const {
+JointFitResult JointFit::result(const std::function<void()>& progress) const {
   JointFitResult res;
   const std::size_t n_all = minutes_.size() - head_;
   const JointFitMinute* mins = minutes_.data() + head_;
@@ -1575,6 +1609,7 @@ JointFitResult JointFit::result() const {
     std::vector<bool> unresolved;
     {
       SensorWork w(s, mins, n_all, model_, lab_, o_, lmap, gated, gravity_ok, bdot, fit);
+      w.progress = &progress;
       fit_sensor(w, gravity_spikes);
       unresolved = lag_unresolved(w);
     }
@@ -1589,6 +1624,7 @@ JointFitResult JointFit::result() const {
     if (4 * removed > fit.out.n) continue;
     fit = SensorFit{};
     SensorWork w(s, mins, n_all, model_, lab_, o_, lmap, gated_s, gravity_ok, bdot, fit);
+    w.progress = &progress;
     fit_sensor(w, gravity_spikes);
     fit.out.lag_unresolved_minutes = removed;
   }

@@ -65,6 +65,7 @@
 
 #include <array>
 #include <cstddef>
+#include <functional>
 #include <span>
 #include <string>
 #include <vector>
@@ -217,7 +218,10 @@ class JointFit {
   explicit JointFit(JointFitModel model, LabUncertainty lab = {}, JointFitOptions options = {});
   // In time order (one per minute; a repeated minute replaces nothing, it is ignored).
   void push(const JointFitMinute& m);
-  JointFitResult result() const;
+  // `progress`, when given, is called after every Gauss–Newton step of every sensor's fit: a long fit
+  // (a 14-day window, a fit slow to converge) lets its caller show that it is alive (the service's
+  // watchdog beat). It sees nothing of the fit and changes nothing of its result.
+  JointFitResult result(const std::function<void()>& progress = {}) const;
   std::size_t stored() const { return minutes_.size(); }
   // The minutes in the window, oldest first. Checkpoints (fusion/comparison.hpp): pushed again, in order,
   // into a JointFit made from the same model and options, they give one whose result() is the same.

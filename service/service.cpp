@@ -250,6 +250,9 @@ struct Service::Impl {
                                           kindex_settings(config.station.activity));
     });
     comparison = std::move(r.comparison);
+    // The hourly joint fit runs on this (the fusion) thread: a long one (a 14-day window slow to
+    // converge) beats the watchdog at every Gauss–Newton step instead of going silent past WatchdogSec.
+    comparison->set_fit_progress([this] { beat(); });
     const ComparisonKIndex& k = comparison->kindex_config();
     if (k.enabled)
       spdlog::info("K index: live, K9 {:g} nT (reference {:g} nT), longitude {:g}°", k.k9_nt,

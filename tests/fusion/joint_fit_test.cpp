@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <memory>
 #include <numbers>
 #include <random>
 #include <string>
@@ -347,6 +348,36 @@ struct Tally {
     return z.empty() ? 0 : std::sqrt(s / static_cast<double>(z.size()));
   }
 };
+
+// The caller's progress hook (the service's watchdog beat through a long fit): called after every
+// Gauss–Newton step of each sensor's fit, so at least as often as the steps the result reports, and it
+// changes nothing of the result.
+TEST(JointFitProgress, CalledAtEveryStepAndChangesNothing) {
+  Campaign cp;
+  cp.seed = 7;
+  cp.confounders = kGain | kLag | kClouds | kSpikes;
+  JointFit* fit = nullptr;
+  run_campaign(cp, fit);
+  const std::unique_ptr<JointFit> owned(fit);
+  const JointFitResult plain = fit->result();
+  std::size_t calls = 0;
+  const JointFitResult hooked = fit->result([&] { ++calls; });
+  std::size_t steps = 0;
+  for (std::size_t s = 0; s < 2; ++s) {
+    ASSERT_TRUE(plain.sensor[s].valid) << plain.sensor[s].reason;
+    steps += static_cast<std::size_t>(hooked.sensor[s].iterations);
+    EXPECT_EQ(plain.sensor[s].iterations, hooked.sensor[s].iterations);
+    for (std::size_t c = 0; c < 3; ++c) {
+      EXPECT_EQ(plain.sensor[s].axes[c].offset_drift_per_c.value,
+                hooked.sensor[s].axes[c].offset_drift_per_c.value);
+      EXPECT_EQ(plain.sensor[s].axes[c].offset_drift_per_c.sigma,
+                hooked.sensor[s].axes[c].offset_drift_per_c.sigma);
+    }
+    EXPECT_EQ(plain.sensor[s].tau_s.value, hooked.sensor[s].tau_s.value);
+  }
+  EXPECT_GT(steps, 0u);
+  EXPECT_GE(calls, steps);
+}
 
 TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
   const std::vector<std::pair<std::string, unsigned>> groups{
