@@ -28,6 +28,13 @@ std::string esk_files() {
   return s;
 }
 
+// `moura storms --json` of the three Halloween days with `extra` options: its "storms" array.
+nlohmann::json storm_events(const std::string& extra, const test::TempDir& dir) {
+  const auto r = test::run_moura("storms --json" + extra + " --reference" + esk_files(), dir);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  return nlohmann::json::parse(r.out).at("storms");
+}
+
 // ESK's official K, 29–31 October 2003 (../shared/data/activity/esk-k-20031029-31.txt).
 const int kOfficial[24] = {4, 3, 9, 7, 8, 8, 9, 9, 8, 5, 4, 4, 5, 5, 9, 9, 9, 6, 5, 6, 7, 5, 4, 4};
 
@@ -192,11 +199,7 @@ TEST(KIndexCommand, ActivityKeysAreCheckedWithTheirPlace) {
 TEST(StormsCommand, RecoveryHoldReachesTheDetector) {
   MOURA_REQUIRE_SHARED();
   test::TempDir dir;
-  const auto events = [&](const std::string& extra) {
-    const auto r = test::run_moura("storms --json" + extra + " --reference" + esk_files(), dir);
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-    return nlohmann::json::parse(r.out).at("storms");
-  };
+  const auto events = [&](const std::string& extra) { return storm_events(extra, dir); };
   const auto by_default = events("");
   ASSERT_EQ(by_default.size(), 3u);
   for (const auto& e : by_default)
@@ -217,11 +220,7 @@ TEST(StormsCommand, RecoveryHoldReachesTheDetector) {
 TEST(StormsCommand, BaselineExpectileReachesTheDetector) {
   MOURA_REQUIRE_SHARED();
   test::TempDir dir;
-  const auto events = [&](const std::string& extra) {
-    const auto r = test::run_moura("storms --json" + extra + " --reference" + esk_files(), dir);
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-    return nlohmann::json::parse(r.out).at("storms");
-  };
+  const auto events = [&](const std::string& extra) { return storm_events(extra, dir); };
   const auto by_default = events("");
   const auto same = events(" --baseline-expectile 0.5");
   const auto upper = events(" --baseline-expectile 0.9");
