@@ -103,11 +103,62 @@ struct ReadResult {
   explicit operator bool() const { return !error.has_value(); }
 };
 
+// What a file's records come to, gathered as they pass, none of them kept (`moura iaga info`): their
+// number, first and last time, smallest step, and the gaps of each element.
+struct RecordSummary {
+  std::size_t records = 0;
+  TimeNs first = 0, last = 0;
+  TimeNs smallest_step = 0;  // the smallest positive step between consecutive records (File::interval_s)
+  std::array<std::size_t, 4> missing{}, not_recorded{};
+
+  // The next record, after those summed so far.
+  void add(TimeNs time, const std::array<Gap, 4>& gap) {
+    if (records == 0) {
+      first = time;
+    } else {
+      const TimeNs d = time - last;
+      if (d > 0 && (smallest_step == 0 || d < smallest_step)) smallest_step = d;
+    }
+    last = time;
+    ++records;
+    for (std::size_t k = 0; k < 4; ++k) {
+      if (gap[k] == Gap::present) continue;
+      ++missing[k];
+      if (gap[k] == Gap::not_recorded || gap[k] == Gap::not_recorded_tenths) ++not_recorded[k];
+    }
+  }
+  void add(std::span<const Record> batch) {
+    for (const Record& r : batch)
+      add(r.time, r.gap);
+  }
+  // The summary of these records followed by b's (a later part of the same series).
+  void merge(const RecordSummary& b) {
+    if (b.records == 0) return;
+    if (records == 0) {
+      *this = b;
+      return;
+    }
+    for (const TimeNs d : {b.first - last, b.smallest_step})
+      if (d > 0 && (smallest_step == 0 || d < smallest_step)) smallest_step = d;
+    last = b.last;
+    records += b.records;
+    for (std::size_t k = 0; k < 4; ++k) {
+      missing[k] += b.missing[k];
+      not_recorded[k] += b.not_recorded[k];
+    }
+  }
+  bool operator==(const RecordSummary&) const = default;
+};
+
 // Streaming reader: constant memory in the file's length. `on_header` is called once the column
-// line is reached; `on_records` with consecutive batches of records in file order.
+// line is reached; `on_records` with consecutive batches of records in file order. With `summary` set the
+// records are summed into it instead, and `on_records` is not called: the conformant ones (70 characters,
+// each value "%10.2f") are then never made into Records, their values never converted (only their gaps
+// found), which is what `moura iaga info` needs and at about half the cost. The messages are the same.
 struct Sink {
   std::function<void(const Header&)> on_header;
   std::function<void(std::span<const Record>)> on_records;
+  RecordSummary* summary = nullptr;
 };
 ReadResult read_stream(const std::string& path, const Sink& sink, const ReadOptions& options = {});
 

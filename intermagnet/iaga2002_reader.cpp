@@ -384,7 +384,12 @@ class Parser {
   }
 
   void flush() {
-    if (batched_ != 0 && sink_.on_records) sink_.on_records(std::span<const Record>(batch_, batched_));
+    if (batched_ != 0) {
+      if (sink_.summary)
+        sink_.summary->add(std::span<const Record>(batch_, batched_));
+      else if (sink_.on_records)
+        sink_.on_records(std::span<const Record>(batch_, batched_));
+    }
     batched_ = 0;
   }
 
@@ -439,9 +444,10 @@ class Parser {
     return l;
   }
 
-  static bool fixed_mantissa(const char* f, std::int64_t& mantissa, bool& negative) {
-    // f: 10 characters, right-aligned, two decimals: blanks, an optional '-', at least one digit, '.', two
-    // digits. Bytes 0..7 as one word: the blanks and the sign become '0's, the point is shifted out.
+  // Whether f is a "%10.2f" field: 10 characters, right-aligned, two decimals: blanks, an optional '-', at
+  // least one digit, '.', two digits. `digits`: bytes 0..7 as one word, the blanks and the sign made '0's and
+  // the point shifted out (the whole part's seven characters in bytes 1..7, a '0' in byte 0).
+  static bool fixed_field(const char* f, std::uint64_t& digits, bool& negative) {
     if (f[7] != '.') return false;
     const unsigned d8 = static_cast<unsigned>(f[8] - '0'), d9 = static_cast<unsigned>(f[9] - '0');
     if (d8 > 9 || d9 > 9) return false;
@@ -453,11 +459,22 @@ class Parser {
     k += neg;
     if (k == 7) return false;                                       // no digit before the point
     const std::uint64_t below = (std::uint64_t{1} << (8 * k)) - 1;  // the bytes before the first digit
-    // The whole part's seven characters in bytes 1..7 and a '0' in byte 0 (the point is shifted out).
-    const std::uint64_t digits = ((w & ~below) | (0x3030303030303030u & below)) << 8 | 0x30u;
+    digits = ((w & ~below) | (0x3030303030303030u & below)) << 8 | 0x30u;
     if (!all_digits(digits)) return false;
-    mantissa = static_cast<std::int64_t>(eight_digits(digits) * 100 + d8 * 10 + d9);
     negative = neg;
+    return true;
+  }
+
+  // The field's value in hundredths, from fixed_field's `digits`.
+  static std::int64_t fixed_hundredths(const char* f, std::uint64_t digits) {
+    return static_cast<std::int64_t>(eight_digits(digits) * 100 + static_cast<unsigned>(f[8] - '0') * 10 +
+                                     static_cast<unsigned>(f[9] - '0'));
+  }
+
+  static bool fixed_mantissa(const char* f, std::int64_t& mantissa, bool& negative) {
+    std::uint64_t digits;
+    if (!fixed_field(f, digits, negative)) return false;
+    mantissa = fixed_hundredths(f, digits);
     return true;
   }
 
@@ -467,10 +484,10 @@ class Parser {
     value = gap == Gap::present ? (neg ? -v : v) : kNaN;
   }
 
-  bool record_fixed(std::string_view line) {
-    if (line.size() != 70) return false;
-    const char* p = line.data();
-    if (std::memcmp(p, cached_date_, 10) != 0) return false;  // a new day: the general path caches it
+  // The date, time and DOY of a conformant record (bytes 0..29), its time; false when they are not at
+  // their columns, or a new day (the general path caches it), or not a time of the day.
+  bool fixed_time(const char* p, TimeNs& time) const {
+    if (std::memcmp(p, cached_date_, 10) != 0) return false;
     // " HH:MM:SS.mmm DDD   " in bytes 10..29, as three words: the punctuation, then the digits.
     static constexpr WordLayout kA = word_layout("?? dd:dd"), kB = word_layout(":dd.ddd "),
                                 kC = word_layout("??ddd   ");
@@ -480,6 +497,16 @@ class Parser {
     const int ms = (p[20] - '0') * 100 + (p[21] - '0') * 10 + (p[22] - '0');
     const int doy = (p[24] - '0') * 100 + (p[25] - '0') * 10 + (p[26] - '0');
     if (hh > 23 || mm > 59 || ss > 59 || doy != cached_doy_) return false;
+    time = cached_days_ * kNsPerDay + (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond +
+           static_cast<TimeNs>(ms) * 1'000'000;
+    return true;
+  }
+
+  bool record_fixed(std::string_view line) {
+    if (line.size() != 70) return false;
+    const char* p = line.data();
+    TimeNs time;
+    if (!fixed_time(p, time)) return false;
     std::array<std::int64_t, 4> m;
     std::array<bool, 4> neg;
     for (std::size_t i = 0; i < 4; ++i)
@@ -501,11 +528,106 @@ class Parser {
     Record r;
     for (std::size_t i = 0; i < 4; ++i)
       fixed_value(m[i], neg[i], v[i], r.value[i], r.gap[i]);
-    r.time = cached_days_ * kNsPerDay + (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond +
-             static_cast<TimeNs>(ms) * 1'000'000;
+    r.time = time;
     if (r.time <= last_time_) return false;  // the general path says why
     last_time_ = r.time;
     push(r);
+    return true;
+  }
+
+  // Which gap a mantissa of hundredths is: the one fixed_value finds from m / 100 (a sentinel is a
+  // non-negative m of exactly 9999900, 8888800, 9999990 or 8888880: m / 100 is then the sentinel's double,
+  // and no other m of hundredths is, the doubles near 1e5 lying 1.5e-11 apart).
+  static Gap fixed_gap(std::int64_t m, bool neg) {
+    if (neg || m < 8888800) return Gap::present;  // the common case first
+    switch (m) {
+      case 9999900:
+        return Gap::missing;
+      case 8888800:
+        return Gap::not_recorded;
+      case 9999990:
+        return Gap::missing_tenths;
+      case 8888880:
+        return Gap::not_recorded_tenths;
+      default:
+        return Gap::present;
+    }
+  }
+
+  // A sentinel's whole part ends in 99999 or 88888 (bytes 2..6 of its field, leading zeros or not): only
+  // then is a value worked out, to see which gap it is.
+  static bool maybe_sentinel(const char* f) {
+    const std::uint64_t last5 = (word(f) >> 16) & 0xFFFFFFFFFFu;
+    return last5 == 0x3939393939u || last5 == 0x3838383838u;
+  }
+
+#if defined(__SSE2__)
+  // fixed_field's test of the four value fields at once (v: bytes 30..69 of the record), and their gaps.
+  // Each byte's class (blank, '-', digit, '.', '9', '8') as a bit of a 40-bit mask, bit j for byte j of v,
+  // field i in bits 10i..10i+9; a field is "%10.2f" when its bytes 0..6 are blanks, then at most one '-',
+  // then at least one digit up to byte 6 (no digit followed by another class, no blank after another class,
+  // no two '-'), byte 7 is '.' and bytes 8, 9 digits: what fixed_field accepts.
+  static bool fixed_fields_sse2(const char* v, std::array<Gap, 4>& gap) {
+    const __m128i a = _mm_loadu_si128(reinterpret_cast<const __m128i*>(v)),
+                  b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(v + 16)),
+                  c = _mm_loadu_si128(reinterpret_cast<const __m128i*>(v + 24));  // bytes 24..39
+    const auto bits = [&](auto cls) {
+      return static_cast<std::uint64_t>(static_cast<unsigned>(_mm_movemask_epi8(cls(a)))) |
+             static_cast<std::uint64_t>(static_cast<unsigned>(_mm_movemask_epi8(cls(b)))) << 16 |
+             static_cast<std::uint64_t>(static_cast<unsigned>(_mm_movemask_epi8(cls(c))) >> 8) << 32;
+    };
+    const auto is = [](char ch) { return [ch](__m128i x) { return _mm_cmpeq_epi8(x, _mm_set1_epi8(ch)); }; };
+    const std::uint64_t blank = bits(is(' ')), minus = bits(is('-')), point = bits(is('.'));
+    const std::uint64_t digit = bits([](__m128i x) {  // '0'..'9' moved to -128..-119, all else above
+      return _mm_cmplt_epi8(_mm_add_epi8(x, _mm_set1_epi8(static_cast<char>(128 - '0'))),
+                            _mm_set1_epi8(static_cast<char>(-128 + 10)));
+    });
+    constexpr auto each = [](std::uint64_t f) { return f | f << 10 | f << 20 | f << 30; };
+    constexpr std::uint64_t whole = each(0x7F), within = each(0x3F), need_digit = each(0x340),
+                            need_point = each(0x80);
+    if ((digit & need_digit) != need_digit || (point & need_point) != need_point ||
+        ((blank | minus | digit) & whole) != whole || (digit & ~(digit >> 1) & within) != 0 ||
+        (~blank & (blank >> 1) & within) != 0 || (minus & (minus >> 1) & within) != 0)
+      return false;
+    const std::uint64_t nine = bits(is('9')), eight = bits(is('8'));
+    constexpr std::uint64_t byte2 = each(0x4);  // a sentinel's five 9s or 8s start at byte 2 of its field
+    const auto five = [](std::uint64_t m) { return m & m >> 1 & m >> 2 & m >> 3 & m >> 4 & byte2; };
+    if ((five(nine) | five(eight)) == 0) return true;  // no sentinel: all present (gap's default)
+    for (std::size_t i = 0; i < 4; ++i) {
+      const char* f = v + 10 * i;
+      std::uint64_t digits;
+      bool neg;
+      if (maybe_sentinel(f) && fixed_field(f, digits, neg) && !neg)
+        gap[i] = fixed_gap(fixed_hundredths(f, digits), false);
+    }
+    return true;
+  }
+#endif
+
+  // record_fixed for a sink that sums (Sink::summary): the same lines taken, no Record made, no value
+  // converted. The records batched before it (from the general path) are summed first, to keep the order.
+  bool record_fixed_summary(std::string_view line) {
+    if (line.size() != 70) return false;
+    const char* p = line.data();
+    TimeNs time;
+    if (!fixed_time(p, time)) return false;
+    std::array<Gap, 4> gap{};
+#if defined(__SSE2__)
+    if (!fixed_fields_sse2(p + 30, gap)) return false;
+#else
+    for (std::size_t i = 0; i < 4; ++i) {
+      const char* f = p + 30 + 10 * i;
+      std::uint64_t digits;
+      bool neg;
+      if (!fixed_field(f, digits, neg)) return false;
+      gap[i] = maybe_sentinel(f) && !neg ? fixed_gap(fixed_hundredths(f, digits), false) : Gap::present;
+    }
+#endif
+    if (time <= last_time_) return false;  // the general path says why
+    last_time_ = time;
+    if (batched_ != 0) flush();
+    if (records_++ == 0) first_time_ = time;
+    sink_.summary->add(time, gap);
     return true;
   }
 
@@ -654,7 +776,8 @@ class Parser {
  public:
   // A line of exactly 70 characters, taken only when it is a conformant record (see feed_lines).
   bool fast_line(std::string_view line) {
-    if (in_header_ || !standard_layout_ || !record_fixed(line)) return false;
+    if (in_header_ || !standard_layout_ || !(sink_.summary ? record_fixed_summary(line) : record_fixed(line)))
+      return false;
     ++lines_;
     return true;
   }

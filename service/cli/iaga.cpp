@@ -92,50 +92,10 @@ Loaded load_on_every_core(const std::vector<std::string>& paths, bool skip_bad) 
   return l;
 }
 
-// What `info` says of a file's records, gathered as they stream by: nothing is kept of them, so that a
-// file costs its parse alone (a year as one file or as 365 day files alike).
-struct RecordSummary {
-  std::size_t records = 0;
-  TimeNs first = 0, last = 0;
-  TimeNs smallest_step = 0;  // the smallest positive step between consecutive records (File::interval_s)
-  std::array<std::size_t, 4> missing{}, not_recorded{};
-
-  void add(std::span<const iaga::Record> batch) {
-    for (const iaga::Record& rec : batch) {
-      if (records == 0) {
-        first = rec.time;
-      } else {
-        const TimeNs d = rec.time - last;
-        if (d > 0 && (smallest_step == 0 || d < smallest_step)) smallest_step = d;
-      }
-      last = rec.time;
-      ++records;
-      for (std::size_t k = 0; k < 4; ++k) {
-        if (rec.gap[k] == iaga::Gap::present) continue;
-        ++missing[k];
-        if (rec.gap[k] == iaga::Gap::not_recorded || rec.gap[k] == iaga::Gap::not_recorded_tenths)
-          ++not_recorded[k];
-      }
-    }
-  }
-
-  // The summary of these records followed by b's (a later part of the same series).
-  void merge(const RecordSummary& b) {
-    if (b.records == 0) return;
-    if (records == 0) {
-      *this = b;
-      return;
-    }
-    for (const TimeNs d : {b.first - last, b.smallest_step})
-      if (d > 0 && (smallest_step == 0 || d < smallest_step)) smallest_step = d;
-    last = b.last;
-    records += b.records;
-    for (std::size_t k = 0; k < 4; ++k) {
-      missing[k] += b.missing[k];
-      not_recorded[k] += b.not_recorded[k];
-    }
-  }
-};
+// What `info` says of a file's records, gathered as they stream by (iaga::RecordSummary, the reader's
+// Sink::summary): nothing is kept of them, so that a file costs its parse alone (a year as one file or as 365
+// day files alike), and the conformant records are not even made into Records.
+using iaga::RecordSummary;
 
 // ---- Reading files in parts on every core (issue 17: a year in one file is one parse otherwise) ----
 
@@ -285,7 +245,7 @@ bool scan_in_parts(const std::string& path, std::size_t part_bytes, Scan& s) {
   if (static_cast<std::size_t>(n) == s.size && nparts == 1) {  // the whole file is in the first piece
     RecordSummary part;
     iaga::Sink ps;
-    ps.on_records = [&part](std::span<const iaga::Record> b) { part.add(b); };
+    ps.summary = &part;
     iaga::PartParser pp(s.head, ps);
     pp.feed(first.substr(s.head.end));
     const iaga::PartResult r = pp.finish();
@@ -300,7 +260,7 @@ bool scan_in_parts(const std::string& path, std::size_t part_bytes, Scan& s) {
     std::vector<char> read_ok(m, 0);
     on_every_core(m, [&](std::size_t i) {
       iaga::Sink ps;
-      ps.on_records = [&sums, i](std::span<const iaga::Record> b) { sums[i].add(b); };
+      ps.summary = &sums[i];
       iaga::PartParser pp(s.head, ps);
       read_ok[i] = for_each_piece(fd.fd, cuts[i], cuts[i + 1], [&pp](std::string_view l) { pp.feed(l); });
       results[i] = pp.finish();
@@ -332,7 +292,7 @@ Scan scan_file(const std::string& path, bool skip_bad, bool head, std::size_t pa
   s = Scan{};
   iaga::Sink sink;
   sink.on_header = [&s](const iaga::Header& h) { s.header = h; };
-  sink.on_records = [&s](std::span<const iaga::Record> b) { s.sum.add(b); };
+  sink.summary = &s.sum;
   s.result = iaga::read_stream(path, sink, {.skip_bad = skip_bad});
   s.header.final_newline = s.result.final_newline;
   return s;

@@ -771,6 +771,151 @@ TEST(Iaga2002Reader, FixedColumnFastPathAgreesWithTheGeneralReaderOnSeededValues
   }
 }
 
+// What Sink::summary gathers, against the records the general sink is given, summed.
+RecordSummary summed(const std::vector<Record>& records) {
+  RecordSummary s;
+  s.add(records);
+  return s;
+}
+
+std::vector<std::string> messages(const ReadResult& r) {
+  std::vector<std::string> out;
+  for (const Error& e : r.skipped)
+    out.push_back("skipped " + e.to_string());
+  if (r.error) out.push_back(r.error->to_string());
+  return out;
+}
+
+TEST(Iaga2002Reader, ASummarySinkAgreesWithTheRecordsOnSeededValues) {
+  // The summing sink takes the conformant records without making them (record_fixed_summary): on records of
+  // every kind of value field (the sentinels in both accuracies, written with leading zeros too, signs,
+  // damaged fields), other layouts among them, gaps, repeated and backward times, it must give the summary of
+  // the records the general sink is given, and the same messages, with and without --skip-bad.
+  std::mt19937_64 rng(20261223);
+  const auto field = [&rng]() -> std::string {
+    switch (rng() % 12) {
+      case 0:
+        return std::array<const char*, 4>{"  99999.00", "  88888.00", "  99999.90", "  88888.80"}[rng() % 4];
+      case 1:
+        return std::array<const char*, 6>{"0099999.00", " 099999.90", " -99999.00",
+                                          "  99999.01", "  88888.81", "  99999.99"}[rng() % 6];
+      case 2:
+        return "     -0.00";
+      case 3:
+        return fmt::format("{:>10}", fmt::format("{}{:0{}}.{:02}", rng() % 2 ? "-" : "", rng() % 1000,
+                                                 1 + rng() % 5, rng() % 100));
+      case 4: {
+        std::string f = fmt::format("{:>10.2f}", static_cast<double>(rng() % 10000000) / 100.0);
+        if (rng() % 4 == 0) f[1 + rng() % 9] = " -.+x0|9"[rng() % 8];  // damaged, now and then
+        return f;
+      }
+      default:
+        return fmt::format("{:>10.2f}",
+                           static_cast<double>(static_cast<std::int64_t>(rng() % 2000000000) - 1000000000) /
+                               std::pow(10.0, static_cast<double>(5 + rng() % 4)));
+    }
+  };
+  int with_gaps = 0, failed = 0;
+  for (int round = 0; round < 60; ++round) {
+    std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
+    const bool damaged = round % 3 != 0;  // a third of the rounds only good lines
+    for (int i = 0; i < 1500; ++i) {
+      const int minute = i + 1380;  // over midnight: a new day on the general path
+      const int day = 21 + minute / 1440;
+      std::string line = fmt::format("2013-02-{:02d} {:02d}:{:02d}:{:02d}.000 {:03d}   ", day,
+                                     minute / 60 % 24, minute % 60, round % 60, 31 + day);
+      for (int k = 0; k < 4; ++k) {
+        std::string f = field();
+        if (!damaged) f = fmt::format("{:>10.2f}", static_cast<double>(rng() % 5000000) / 100.0);
+        if (!damaged && rng() % 50 == 0) f = "  99999.00";
+        line += f;
+      }
+      if (damaged && rng() % 97 == 0) line = line.substr(0, 30) + " 1.5 2.25 -3 4";  // another layout
+      if (damaged && rng() % 211 == 0) line.replace(14, 2, "00");                    // a time back
+      text += line + "\n";
+      if (damaged && rng() % 301 == 0) text += line + "\n";  // a time repeated
+    }
+    for (const bool skip : {false, true}) {
+      const Parsed general = parse(text, {.skip_bad = skip});
+      RecordSummary sum;
+      Header header;
+      Sink sink;
+      sink.on_header = [&](const Header& h) { header = h; };
+      sink.on_records = [](std::span<const Record>) { FAIL() << "on_records called beside a summary"; };
+      sink.summary = &sum;
+      const ReadResult r = parse_text(text, "test.min", sink, {.skip_bad = skip});
+      ASSERT_EQ(messages(r), messages(general.result)) << round;
+      EXPECT_EQ(sum, summed(general.file.records)) << round << " " << skip;
+      EXPECT_EQ(header.column_line, general.file.header.column_line);
+      EXPECT_EQ(header.layout.width, general.file.header.layout.width);
+      if (!general.result) ++failed;
+      for (std::size_t k = 0; k < 4; ++k)
+        with_gaps += sum.missing[k] > 0;
+    }
+  }
+  EXPECT_GT(failed, 10);  // the damaged rounds without --skip-bad stop, as the general reader does
+  EXPECT_GT(with_gaps, 100);
+}
+
+TEST(Iaga2002Parts, PartsSummedAgreeWithTheRecordsOfTheWholeText) {
+  // Head and parts with summing sinks (as `moura iaga info` reads a large file), cut anywhere: merged, the
+  // summary of the whole text's records.
+  std::mt19937_64 rng(20261224);
+  std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
+  for (int i = 0; i < 4000; ++i) {
+    const TimeNs t = at("2013-12-31T20:00:00Z") + static_cast<TimeNs>(i) * 60 * kNsPerSecond;
+    const std::string iso = format_iso8601(t);
+    const int doy = static_cast<int>(day_of_year(civil_from_days(floor_div(t, kNsPerDay))));
+    if (i % 701 == 3) {
+      text += fmt::format("{} {}.000 {:03d}      {}\n", iso.substr(0, 10), iso.substr(11, 8), doy,
+                          "1.5 2.25 -3 4");
+      continue;
+    }
+    const auto v = [&rng]() {
+      const std::uint64_t k = rng() % 40;
+      return k == 0   ? 99999.0
+             : k == 1 ? 88888.0
+             : k == 2 ? 99999.9
+             : k == 3 ? 88888.8
+                      : static_cast<double>(rng() % 9000000) / 100.0 - 20000;
+    };
+    text += rec(iso.substr(0, 10), iso.substr(11, 8) + ".000", doy, v(), v(), v(), v());
+  }
+  const Parsed whole = parse(text);
+  ASSERT_TRUE(whole.result);
+  const RecordSummary expected = summed(whole.file.records);
+  EXPECT_GT(expected.missing[0], 50u);
+  for (int round = 0; round < 40; ++round) {
+    RecordSummary sum;
+    Sink hs;
+    hs.summary = &sum;
+    const TextHead head = parse_head(text, "test.min", hs);
+    ASSERT_TRUE(head.clean);
+    std::vector<std::size_t> cuts{head.end};
+    for (std::size_t k = 0, n = rng() % 6; k < n; ++k) {
+      std::size_t c = head.end + rng() % (text.size() - head.end);
+      while (c < text.size() && text[c - 1] != '\n')
+        ++c;
+      cuts.push_back(c);
+    }
+    cuts.push_back(text.size());
+    std::sort(cuts.begin(), cuts.end());
+    cuts.erase(std::unique(cuts.begin(), cuts.end()), cuts.end());
+    for (std::size_t i = 0; i + 1 < cuts.size(); ++i) {
+      RecordSummary part;
+      Sink ps;
+      ps.summary = &part;
+      PartParser pp(head, ps);
+      pp.feed(std::string_view(text).substr(cuts[i], cuts[i + 1] - cuts[i]));
+      const PartResult r = pp.finish();
+      ASSERT_TRUE(r.clean) << round;
+      EXPECT_EQ(r.records, part.records);
+      sum.merge(part);
+    }
+    EXPECT_EQ(sum, expected) << round;
+  }
+}
+
 TEST(Iaga2002Parts, HeadAndPartsCutAnywhereGiveTheRecordsOfTheWholeText) {
   std::mt19937_64 rng(20261222);
   std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
