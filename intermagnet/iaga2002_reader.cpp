@@ -487,6 +487,29 @@ class Parser {
   // The date, time and DOY of a conformant record (bytes 0..29), its time; false when they are not at
   // their columns, or a new day (the general path caches it), or not a time of the day.
   bool fixed_time(const char* p, TimeNs& time) const {
+#if defined(__SSE2__)
+    // Bytes 0..15 and 14..29 against the cached day's record (date, punctuation and DOY, day_template) and
+    // the digits of the time of day, a bit a byte: the same test as the words below.
+    const __m128i a = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p)),
+                  b = _mm_loadu_si128(reinterpret_cast<const __m128i*>(p + 14));
+    const auto mask = [](__m128i x) { return static_cast<std::uint32_t>(_mm_movemask_epi8(x)); };
+    const auto digits = [](__m128i x) {
+      return _mm_cmplt_epi8(_mm_add_epi8(x, _mm_set1_epi8(static_cast<char>(128 - '0'))),
+                            _mm_set1_epi8(static_cast<char>(-128 + 10)));
+    };
+    const std::uint32_t same =
+        mask(_mm_cmpeq_epi8(a, _mm_load_si128(reinterpret_cast<const __m128i*>(day_template_.data())))) |
+        mask(_mm_cmpeq_epi8(b, _mm_load_si128(reinterpret_cast<const __m128i*>(day_template_.data() + 16))))
+            << 14;
+    const std::uint32_t digit = mask(digits(a)) | mask(digits(b)) << 14;
+    constexpr std::uint32_t kExact = 0x3F8927FFu,
+                            kDigits = 0x76D800u;  // bytes 0..10, 13, 16, 19, 23..29; the rest
+    if ((same & kExact) != kExact || (digit & kDigits) != kDigits) return false;
+    const int hh = (p[11] - '0') * 10 + (p[12] - '0'), mm = (p[14] - '0') * 10 + (p[15] - '0'),
+              ss = (p[17] - '0') * 10 + (p[18] - '0');
+    const int ms = (p[20] - '0') * 100 + (p[21] - '0') * 10 + (p[22] - '0');
+    if (hh > 23 || mm > 59 || ss > 59) return false;
+#else
     if (std::memcmp(p, cached_date_, 10) != 0) return false;
     // " HH:MM:SS.mmm DDD   " in bytes 10..29, as three words: the punctuation, then the digits.
     static constexpr WordLayout kA = word_layout("?? dd:dd"), kB = word_layout(":dd.ddd "),
@@ -497,9 +520,21 @@ class Parser {
     const int ms = (p[20] - '0') * 100 + (p[21] - '0') * 10 + (p[22] - '0');
     const int doy = (p[24] - '0') * 100 + (p[25] - '0') * 10 + (p[26] - '0');
     if (hh > 23 || mm > 59 || ss > 59 || doy != cached_doy_) return false;
+#endif
     time = cached_days_ * kNsPerDay + (static_cast<TimeNs>(hh) * 3600 + mm * 60 + ss) * kNsPerSecond +
            static_cast<TimeNs>(ms) * 1'000'000;
     return true;
+  }
+
+  // What bytes 0..29 of the cached day's conformant records are, "YYYY-MM-DD ??:??:??.??? DDD   " ('?' the
+  // time of day, not compared), as bytes 0..15 and 14..29: fixed_time's template.
+  void make_day_template() {
+    std::array<char, 30> r{};
+    std::memcpy(r.data(), cached_date_, 10);
+    const std::string rest = fmt::format(" ??:??:??.??? {:03d}   ", cached_doy_);
+    std::memcpy(r.data() + 10, rest.data(), std::min<std::size_t>(rest.size(), 20));
+    std::memcpy(day_template_.data(), r.data(), 16);
+    std::memcpy(day_template_.data() + 16, r.data() + 14, 16);
   }
 
   bool record_fixed(std::string_view line) {
@@ -659,6 +694,7 @@ class Parser {
       std::memcpy(cached_date_, p, 10);
       cached_days_ = *days;
       cached_doy_ = static_cast<int>(day_of_year({y, static_cast<unsigned>(mo), static_cast<unsigned>(d)}));
+      make_day_template();
     }
     p += 10;
     if (p == e || !is_blank(*p)) return bad_record(lineno, col(p), "TIME", "expected a blank after the date");
@@ -806,6 +842,7 @@ class Parser {
   char cached_date_[10] = {};
   std::int64_t cached_days_ = 0;
   int cached_doy_ = 0;
+  alignas(16) std::array<char, 32> day_template_{};  // make_day_template (zeros: matches no record)
 };
 
 }  // namespace

@@ -786,19 +786,31 @@ std::vector<std::string> messages(const ReadResult& r) {
   return out;
 }
 
+// The same without the columns (a trailing blank moves a column at the end of a line).
+std::vector<std::string> places(const ReadResult& r) {
+  std::vector<std::string> out;
+  for (const Error& e : r.skipped)
+    out.push_back(fmt::format("skipped {} {} {}", e.line, e.field, e.reason));
+  if (r.error) out.push_back(fmt::format("{} {} {}", r.error->line, r.error->field, r.error->reason));
+  return out;
+}
+
 TEST(Iaga2002Reader, ASummarySinkAgreesWithTheRecordsOnSeededValues) {
   // The summing sink takes the conformant records without making them (record_fixed_summary): on records of
   // every kind of value field (the sentinels in both accuracies, written with leading zeros too, signs,
-  // damaged fields), other layouts among them, gaps, repeated and backward times, it must give the summary of
-  // the records the general sink is given, and the same messages, with and without --skip-bad.
+  // damaged fields, each keeping a leading blank as in the test above), other layouts among them, damaged
+  // times and DOYs, repeated and backward times, it must give the summary of the records the general sink is
+  // given and the same messages, with and without --skip-bad; and the same again against the general path
+  // alone (every record with a trailing blank), since the records sink's fast path shares the time's test.
   std::mt19937_64 rng(20261223);
   const auto field = [&rng]() -> std::string {
     switch (rng() % 12) {
       case 0:
         return std::array<const char*, 4>{"  99999.00", "  88888.00", "  99999.90", "  88888.80"}[rng() % 4];
       case 1:
-        return std::array<const char*, 6>{"0099999.00", " 099999.90", " -99999.00",
-                                          "  99999.01", "  88888.81", "  99999.99"}[rng() % 6];
+        return std::array<const char*, 10>{" 099999.00", " 099999.90", " -99999.00", "  99999.01",
+                                           "  88888.81", "  99999.99", "    --1.00", "  - 12.00",
+                                           "   -1-2.00", "   1 2.00"}[rng() % 10];  // the last four bad
       case 2:
         return "     -0.00";
       case 3:
@@ -818,6 +830,7 @@ TEST(Iaga2002Reader, ASummarySinkAgreesWithTheRecordsOnSeededValues) {
   int with_gaps = 0, failed = 0;
   for (int round = 0; round < 60; ++round) {
     std::string text = standard_header("SPT", "XYZF", "Definitive") + column_line("SPT", "XYZF");
+    std::string padded = text;  // each record with a trailing blank: the general path alone reads them
     const bool damaged = round % 3 != 0;  // a third of the rounds only good lines
     for (int i = 0; i < 1500; ++i) {
       const int minute = i + 1380;  // over midnight: a new day on the general path
@@ -830,10 +843,15 @@ TEST(Iaga2002Reader, ASummarySinkAgreesWithTheRecordsOnSeededValues) {
         if (!damaged && rng() % 50 == 0) f = "  99999.00";
         line += f;
       }
-      if (damaged && rng() % 97 == 0) line = line.substr(0, 30) + " 1.5 2.25 -3 4";  // another layout
-      if (damaged && rng() % 211 == 0) line.replace(14, 2, "00");                    // a time back
+      if (damaged && rng() % 97 == 0) line = line.substr(0, 30) + " 1.5 2.25 -3 4";    // another layout
+      if (damaged && rng() % 211 == 0) line.replace(14, 2, "00");                      // a time back
+      if (damaged && rng() % 53 == 0) line[10 + rng() % 20] = " :.0x9-\t"[rng() % 8];  // the time or DOY
       text += line + "\n";
-      if (damaged && rng() % 301 == 0) text += line + "\n";  // a time repeated
+      padded += line + " \n";
+      if (damaged && rng() % 301 == 0) {  // a time repeated
+        text += line + "\n";
+        padded += line + " \n";
+      }
     }
     for (const bool skip : {false, true}) {
       const Parsed general = parse(text, {.skip_bad = skip});
@@ -846,6 +864,10 @@ TEST(Iaga2002Reader, ASummarySinkAgreesWithTheRecordsOnSeededValues) {
       const ReadResult r = parse_text(text, "test.min", sink, {.skip_bad = skip});
       ASSERT_EQ(messages(r), messages(general.result)) << round;
       EXPECT_EQ(sum, summed(general.file.records)) << round << " " << skip;
+      // and against the general path alone (the records sink's fast path shares the time's test)
+      const Parsed slow = parse(padded, {.skip_bad = skip});
+      ASSERT_EQ(places(r), places(slow.result)) << round;
+      EXPECT_EQ(sum, summed(slow.file.records)) << round << " " << skip;
       EXPECT_EQ(header.column_line, general.file.header.column_line);
       EXPECT_EQ(header.layout.width, general.file.header.layout.width);
       if (!general.result) ++failed;
