@@ -220,10 +220,11 @@ struct Series {
 
 struct SensorFit {
   JointFitSensorResult out;
-  std::vector<std::pair<std::int64_t, Eigen::VectorXd>> scores;  // per day
-  Eigen::MatrixXd hinv;
-  double cr = 1;           // the clusters' small-sample factor (with the t factor)
-  double quantum_var = 0;  // the clock quantum's variance (in the systematic covariance of the clock)
+  // Per cluster (a day; an hour in a short campaign): the clock's component of the cluster's shift u_d
+  // (leverage undone), whose kernel-weighted products, × cr, are the clock's statistical variance.
+  std::vector<std::pair<std::int64_t, double>> clock_shift;
+  std::int64_t bandwidth = 0;  // the kernel's reach in clusters (0: daily clusters, each on its own)
+  double cr = 1;               // the clusters' small-sample factor (with the t factor)
 };
 
 // The median of a few values (a Hampel window), by insertion sort: the same value as median_of.
@@ -1089,7 +1090,7 @@ Eigen::MatrixXd jackknife_meat(const SensorWork& w, std::vector<Eigen::VectorXd>
 
 // The statistical meat of a short campaign: the hourly blocks' scores g_h, Σ_h Σ_l k(l)·g_h·g_{h+l}ᵀ with the
 // Bartlett kernel k(l) = 1 − |l|/(L + 1) over the hours' distance l (gaps count), L = short_bandwidth_h.
-Eigen::MatrixXd hac_meat(const SensorWork& w) {
+Eigen::MatrixXd hac_meat(const SensorWork& w, std::vector<std::pair<std::int64_t, double>>& clock_shift) {
   Eigen::MatrixXd meat = Eigen::MatrixXd::Zero(kK, kK);
   const auto bw = static_cast<std::int64_t>(w.o.short_bandwidth_h);
   // Each block's score with its leverage undone as in the jackknife (u_h = (H − H_h)⁻¹·g_h, carried back by
@@ -1110,6 +1111,7 @@ Eigen::MatrixXd hac_meat(const SensorWork& w) {
     const Eigen::VectorXd ud =
         dh.asDiagonal() * (dh.asDiagonal() * hd * dh.asDiagonal()).ldlt().solve(dh.asDiagonal() * gd);
     g[d] = w.hfull * ud;
+    clock_shift.emplace_back(w.scores[d].first, ud(kClock));
   }
   for (std::size_t a = 0; a < g.size(); ++a) {
     meat += g[a] * g[a].transpose();
@@ -1145,16 +1147,21 @@ void covariance(SensorWork& w) {
   // V = (G−1)/G·Σ u_d·u_dᵀ: with a handful of days the plain sandwich (CR1) is biased low.
   Eigen::MatrixXd meat;
   double cr = 1;
+  w.fit.clock_shift.clear();
+  w.fit.bandwidth = 0;
   if (w.out.short_campaign) {
     // A short campaign: the hourly blocks' scores with a Bartlett kernel over bandwidth hours (HAC), the
     // t factor with hours/bandwidth degrees of freedom (the count of independent stretches).
-    meat = hac_meat(w);
+    meat = hac_meat(w, w.fit.clock_shift);
+    w.fit.bandwidth = static_cast<std::int64_t>(w.o.short_bandwidth_h);
     const double hours = static_cast<double>(w.scores.size());
     const double bw = static_cast<double>(std::max<std::size_t>(w.o.short_bandwidth_h, 1));
     if (w.o.t_quantile) cr = std::pow(t_quantile_975(std::max(1.0, hours / bw)) / 1.959964, 2);
   } else {
     w.uds.clear();
     meat = jackknife_meat(w, w.uds);
+    for (std::size_t d = 0; d < w.uds.size(); ++d)
+      w.fit.clock_shift.emplace_back(w.scores[d].first, w.uds[d](kClock));
     const double ncl = static_cast<double>(w.scores.size());
     cr = (ncl - 1) / ncl;
     if (w.o.t_quantile) {
@@ -1169,10 +1176,7 @@ void covariance(SensorWork& w) {
   w.out.covariance = v;
   w.out.covariance_statistical = vstat;
   w.out.covariance_systematic = vsys;
-  w.fit.scores = w.scores;
-  w.fit.hinv = hinv;
   w.fit.cr = cr;
-  w.fit.quantum_var = w.o.clock_quantum_s * w.o.clock_quantum_s / 12;
   w.hinv = hinv;
   w.vstat = vstat;
   w.vsys = vsys;
@@ -1561,31 +1565,50 @@ void fit_sensor(SensorWork& w, std::size_t gravity_spikes) {
   out.valid = true;
 }
 
-// The clock, combined over the sensors (GLS with their cross-covariance from the shared days).
+// Σ_i Σ_j k(t_i − t_j)·a_i·b_j over two sensors' cluster shifts, k the Bartlett kernel over `bandwidth`
+// clusters (0: the same cluster only), as the statistical covariance of each sensor is made: with both
+// the same function of the same clusters the 2×2 covariance is a Gram matrix (never indefinite).
+double kernel_cross(const std::vector<std::pair<std::int64_t, double>>& a,
+                    const std::vector<std::pair<std::int64_t, double>>& b, std::int64_t bandwidth) {
+  double sum = 0;
+  std::size_t j0 = 0;
+  for (const auto& [ta, ua] : a) {
+    while (j0 < b.size() && b[j0].first < ta - bandwidth)
+      ++j0;
+    for (std::size_t j = j0; j < b.size() && b[j].first <= ta + bandwidth; ++j) {
+      const auto lag = static_cast<double>(std::abs(b[j].first - ta));
+      sum += (1 - lag / static_cast<double>(bandwidth + 1)) * ua * b[j].second;
+    }
+  }
+  return sum;
+}
+
+// The clock, combined over the sensors (combine_clocks with their statistical cross-covariance from the
+// shared clusters).
 void combine_clock(const std::array<SensorFit, 2>& fits, JointFitResult& res) {
   std::vector<int> ok;
   for (int s = 0; s < 2; ++s)
     if (fits[static_cast<std::size_t>(s)].out.valid) ok.push_back(s);
   if (ok.size() == 1) {
     res.clock_s = fits[static_cast<std::size_t>(ok[0])].out.clock_s;
+    res.clock_combination.note =
+        fmt::format("the clock is sensor {}'s alone (the other sensor's fit is not valid)", ok[0] + 1);
   } else if (ok.size() == 2) {
     const SensorFit &a = fits[0], &b = fits[1];
-    double cross = 0;
-    for (const auto& [day, ga] : a.scores)
-      for (const auto& [dayb, gb] : b.scores)
-        if (day == dayb) cross += a.hinv.row(kClock).dot(ga) * b.hinv.row(kClock).dot(gb);
-    cross *= std::sqrt(a.cr * b.cr);
-    Eigen::Matrix2d vs, vy;
-    vs << a.out.covariance_statistical(kClock, kClock), cross, cross,
-        b.out.covariance_statistical(kClock, kClock);
-    const double quantum = a.quantum_var;  // the same clock, the same rounding: common to both
-    vy << a.out.covariance_systematic(kClock, kClock), quantum, quantum,
-        b.out.covariance_systematic(kClock, kClock);
-    const Eigen::Matrix2d vt = vs + vy;
-    const Eigen::Vector2d one(1, 1);
-    const Eigen::Vector2d wts = vt.ldlt().solve(one) / one.dot(vt.ldlt().solve(one));
-    const Eigen::Vector2d vals(a.out.clock_s.value, b.out.clock_s.value);
-    res.clock_s = make(wts.dot(vals), wts.dot(vs * wts), wts.dot(vy * wts));
+    // Both sensors' clusters are of one kind (days, or hours of a short campaign) unless their fits
+    // took different paths; then no cross term can be formed and the clock is not assessed.
+    const bool same_kind = a.out.short_campaign == b.out.short_campaign;
+    const double caa = kernel_cross(a.clock_shift, a.clock_shift, a.bandwidth) * a.cr;
+    const double cbb = kernel_cross(b.clock_shift, b.clock_shift, b.bandwidth) * b.cr;
+    const double cab =
+        same_kind ? kernel_cross(a.clock_shift, b.clock_shift, a.bandwidth) * std::sqrt(a.cr * b.cr) : 0.0;
+    Eigen::Matrix2d vs;
+    vs << caa, cab, cab, cbb;
+    const bool assessed = same_kind && !a.out.short_campaign;
+    res.clock_s = combine_clocks({a.out.clock_s.value, b.out.clock_s.value}, vs,
+                                 {std::sqrt(a.out.covariance_systematic(kClock, kClock)),
+                                  std::sqrt(b.out.covariance_systematic(kClock, kClock))},
+                                 assessed, res.clock_combination);
   }
 }
 
@@ -1632,6 +1655,71 @@ JointFitResult JointFit::result(const std::function<void()>& progress) const {
   res.sensor[0] = std::move(fits[0].out);
   res.sensor[1] = std::move(fits[1].out);
   return res;
+}
+
+Uncertain combine_clocks(const std::array<double, 2>& x, const Eigen::Matrix2d& statistical,
+                         const std::array<double, 2>& systematic_sigma, bool assessed,
+                         ClockCombination& how) {
+  how = ClockCombination{};
+  how.combined = true;
+  const Eigen::Matrix2d vs = 0.5 * (statistical + statistical.transpose());
+  const double sa = systematic_sigma[0], sb = systematic_sigma[1];
+  Eigen::Matrix2d vy;  // fully correlated: for weights in [0, 1] the largest it can be
+  vy << sa * sa, sa * sb, sa * sb, sb * sb;
+  const Eigen::Matrix2d v = vs + vy;
+  how.correlation = v(0, 1) / std::sqrt(v(0, 0) * v(1, 1));
+  // The consistency of the two: their difference against its σ.
+  const double d = x[0] - x[1];
+  const double var_d_stat = vs(0, 0) + vs(1, 1) - 2 * vs(0, 1), var_d_sys = (sa - sb) * (sa - sb);
+  const double var_d = std::max(0.0, var_d_stat + var_d_sys);
+  how.difference_s = make(d, var_d_stat, var_d_sys);
+  const double z = var_d > 0 ? std::abs(d) / std::sqrt(var_d) : (d == 0 ? 0.0 : kInf);
+  // Beyond its σ: an error of each sensor that the fit does not have (the common ones cancel in d), each
+  // sensor's taken as independent and of one size s, 2s² = d² − σ_d² (the method of moments).
+  const double excess = std::max(0.0, (d * d - var_d) / 2);
+  how.between_sensor_s = std::sqrt(excess);
+  const Eigen::Matrix2d vt = v + excess * Eigen::Matrix2d::Identity();
+  const double den = vt(0, 0) + vt(1, 1) - 2 * vt(0, 1);
+  how.gls_weight_2 = den > 0 ? (vt(0, 0) - vt(0, 1)) / den : 0.5;
+  // Within [0, 1]: the variance is convex in the weight, so the constrained optimum is the clipped one.
+  const double w2 = std::clamp(how.gls_weight_2, 0.0, 1.0);
+  how.weights = {1 - w2, w2};
+  const Eigen::Vector2d wv(1 - w2, w2);
+  const Eigen::Matrix2d vsys = vy + excess * Eigen::Matrix2d::Identity();
+  Uncertain u = make(wv.dot(Eigen::Vector2d(x[0], x[1])), wv.dot(vs * wv), wv.dot(vsys * wv));
+  std::string note =
+      fmt::format("the clock of both sensors: sensor 1 {:+.2f} s, sensor 2 {:+.2f} s", x[0], x[1]);
+  if (!assessed) {
+    note += fmt::format(
+        ": not assessed over so short a span (σ none); the value is their combination with weights {:.2f}, "
+        "{:.2f}, within [0, 1]",
+        1 - w2, w2);
+    u.sigma = u.statistical = u.systematic = kNaN;
+    how.difference_s.sigma = how.difference_s.statistical = how.difference_s.systematic = kNaN;
+    how.note = note;
+    return u;
+  }
+  note +=
+      fmt::format(", their difference {:+.2f} ± {:.2f} s ({:.1f}σ; the correlation of their errors {:.3f})",
+                  d, std::sqrt(var_d), z, how.correlation);
+  if (z > 2)
+    note += fmt::format(
+        "; they disagree beyond the σ of their difference: at least one sensor has a clock error its σ does "
+        "not hold, so each is given an extra ±{:.2f} s (the spread the difference shows) before they are "
+        "combined",
+        how.between_sensor_s);
+  else if (excess > 0)
+    note += fmt::format("; each is given an extra ±{:.2f} s for the spread of the difference beyond its σ",
+                        how.between_sensor_s);
+  if (how.gls_weight_2 < 0 || how.gls_weight_2 > 1)
+    note += fmt::format(
+        "; their least-variance weights ({:+.2f}, {:+.2f}) fall outside [0, 1] and would put the clock "
+        "outside both values: sensor {}'s clock is taken alone, with its own σ",
+        1 - how.gls_weight_2, how.gls_weight_2, w2 > 0.5 ? 2 : 1);
+  else
+    note += fmt::format("; weights {:.2f}, {:.2f}", 1 - w2, w2);
+  how.note = note;
+  return u;
 }
 
 }  // namespace moura

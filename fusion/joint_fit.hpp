@@ -207,9 +207,32 @@ struct JointFitSensorResult {
   Eigen::MatrixXd covariance_statistical, covariance_systematic;
 };
 
+// How the two sensors' clocks were combined (combine_clocks; docs/joint_fit.md, "The clock").
+struct ClockCombination {
+  bool combined = false;   // both sensors valid (else the one valid sensor's clock is taken as it is)
+  Uncertain difference_s;  // sensor 1 − sensor 2, σ of the difference (their common errors cancel in it)
+  std::array<double, 2> weights{1, 0};  // the weights used: each in [0, 1], summing to 1
+  double gls_weight_2 = 0;  // sensor 2's least-variance (GLS) weight before it is kept within [0, 1]
+  double correlation = 0;   // of the two clocks' errors (total covariance, before any between-sensor term)
+  double between_sensor_s = 0;  // the per-sensor σ added where the difference exceeds its σ (0: none)
+  std::string note;             // in words and numbers: the difference, the weights, what was done
+};
+
+// Combines two clock estimates x (sensor 1, sensor 2) with their statistical covariance (2×2, from the
+// shared clusters) and each one's systematic σ (taken as fully correlated between the sensors: for
+// weights in [0, 1] that is the largest variance it can give). The difference x₁ − x₂ is tested against
+// its σ; where it exceeds it, each sensor gets an extra independent σ s with 2s² = d² − σ_d² (the spread
+// the difference shows beyond its σ, in the systematic part). The least-variance weights are then kept
+// within [0, 1]: the combination never lies outside both values (where the optimum is outside, the
+// sensor with the smaller variance is taken alone, with its own σ). `assessed` false: the value as above,
+// every σ NaN. The weights are continuous in the inputs.
+Uncertain combine_clocks(const std::array<double, 2>& x, const Eigen::Matrix2d& statistical,
+                         const std::array<double, 2>& systematic_sigma, bool assessed, ClockCombination& how);
+
 struct JointFitResult {
   std::array<JointFitSensorResult, 2> sensor{};
-  Uncertain clock_s;  // both sensors combined (their cross-covariance from the shared days)
+  Uncertain clock_s;                   // both sensors combined (combine_clocks, the shared clusters)
+  ClockCombination clock_combination;  // how
   std::size_t minutes = 0, disturbed_minutes = 0;
 };
 

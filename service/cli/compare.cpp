@@ -615,6 +615,10 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
                           {"storm_minutes", r.joint_fit_storm_minutes},
                           {"disturbed_minutes", r.joint_fit_disturbed_minutes},
                           {"clock_s", uncertain_json(jf->clock_s, 3)},
+                          {"clock_difference_s", jf->clock_combination.combined
+                                                     ? uncertain_json(jf->clock_combination.difference_s, 3)
+                                                     : Json(nullptr)},
+                          {"clock_note", jf->clock_combination.note},
                           {"sensors", sensors}};
   } else {
     j["joint_fit"] = nullptr;

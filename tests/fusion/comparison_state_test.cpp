@@ -253,6 +253,11 @@ class Fields {
   void add(const char*, const JointFitResult& r) {
     add("joint_fit.sensor", r.sensor), add("joint_fit.clock", r.clock_s), add("joint_fit.minutes", r.minutes);
     add("joint_fit.disturbed", r.disturbed_minutes);
+    const ClockCombination& c = r.clock_combination;
+    add("clock.combined", c.combined), add("clock.difference", c.difference_s),
+        add("clock.weights", c.weights);
+    add("clock.gls_weight", c.gls_weight_2), add("clock.correlation", c.correlation);
+    add("clock.between", c.between_sensor_s), add("clock.note", c.note);
   }
   void add(const char*, const FrameCheckStats& s) {
     add("check.lines", s.lines), add("check.malformed", s.malformed), add("check.crc", s.crc);

@@ -198,8 +198,12 @@ Outcome run_campaign(std::uint64_t seed, int days, bool lag, const Knobs& knobs)
                   js.gated_minutes, js.lag_unresolved_minutes, sim.thermal_lag_s[s]);
   }
   out.clock_error_s = jf.clock_s.value - clock_s;
-  std::printf("  clock: truth %+.3f s, joint fit %+.3f ± %.3f s, correlation %+.3f s (valid %d)\n", clock_s,
-              jf.clock_s.value, jf.clock_s.sigma, r.clock_offset.offset_s, r.clock_offset.valid ? 1 : 0);
+  std::printf(
+      "  clock: truth %+.3f s, joint fit %+.3f ± %.3f s (sensors %+.3f ± %.3f, %+.3f ± %.3f), correlation "
+      "%+.3f s (valid %d)\n",
+      clock_s, jf.clock_s.value, jf.clock_s.sigma, jf.sensor[0].clock_s.value, jf.sensor[0].clock_s.sigma,
+      jf.sensor[1].clock_s.value, jf.sensor[1].clock_s.sigma, r.clock_offset.offset_s,
+      r.clock_offset.valid ? 1 : 0);
   out.clock_sigma_s = jf.clock_s.sigma;
   return out;
 }

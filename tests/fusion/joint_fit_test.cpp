@@ -379,6 +379,109 @@ TEST(JointFitProgress, CalledAtEveryStepAndChangesNothing) {
   EXPECT_GE(calls, steps);
 }
 
+// combine_clocks (docs/joint_fit.md, "The clock"): two clocks whose errors are so correlated that the
+// least-variance (GLS) weight of the worse one is negative. GLS would put the clock at
+// 2.0 − 0.571·(3.0 − 2.0) = 1.43 s, outside both values, with σ 0.74 s (1/1ᵀV⁻¹1 = 0.54 s²): a precise
+// number no sensor says. Kept within [0, 1], the better sensor is taken alone, with its own σ.
+TEST(JointFitClock, NegativeGlsWeightGivesAClockBetweenTheSensors) {
+  const double sa = 1.0, sb = 2.0, rho = 0.9;
+  Eigen::Matrix2d v;
+  v << sa * sa, rho * sa * sb, rho * sa * sb, sb * sb;
+  ClockCombination how;
+  const Uncertain c = combine_clocks({2.0, 3.0}, v, {0.0, 0.0}, true, how);
+  EXPECT_LT(how.gls_weight_2, 0);  // the premise: (1 − 1.8)/(1 + 4 − 3.6) = −0.571
+  EXPECT_NEAR(how.gls_weight_2, -0.8 / 1.4, 1e-12);
+  EXPECT_GE(c.value, 2.0);
+  EXPECT_LE(c.value, 3.0);
+  EXPECT_DOUBLE_EQ(c.value, 2.0);  // the clipped optimum: sensor 1 alone
+  // The variance of the combination actually made (w = 1, 0): sensor 1's, not GLS's 0.54 s².
+  const Eigen::Vector2d w(how.weights[0], how.weights[1]);
+  EXPECT_GE(c.sigma * c.sigma, w.dot(v * w) * (1 - 1e-12));
+  EXPECT_NEAR(c.sigma, 1.0, 1e-12);
+  EXPECT_NEAR(how.difference_s.sigma, std::sqrt(1 + 4 - 3.6), 1e-12);  // z 0.85: they agree
+  EXPECT_EQ(how.between_sensor_s, 0);
+  EXPECT_NE(how.note.find("outside [0, 1]"), std::string::npos) << how.note;
+  EXPECT_NE(how.note.find("sensor 1's clock is taken alone"), std::string::npos) << how.note;
+  // The same with the sensors swapped: sensor 2 taken alone.
+  Eigen::Matrix2d vs;
+  vs << sb * sb, rho * sa * sb, rho * sa * sb, sa * sa;
+  const Uncertain c2 = combine_clocks({3.0, 2.0}, vs, {0.0, 0.0}, true, how);
+  EXPECT_DOUBLE_EQ(c2.value, 2.0);
+  EXPECT_NEAR(c2.sigma, 1.0, 1e-12);
+  EXPECT_GT(how.gls_weight_2, 1);
+}
+
+// The BOU one-day case in numbers (docs/joint_fit.md): sensors at +1.7 and +10.3 s whose errors are 0.98
+// correlated, so their difference has a σ of 0.64 s and they differ by 13σ. GLS weights −1.57 on sensor 2
+// and says −11.8 ± 2.5 s. Now: each sensor gets the between-sensor σ that the difference shows, the
+// weights stay within [0, 1], the note says that they disagree, and the combined ±2σ holds both values.
+TEST(JointFitClock, SensorsThatDisagreeAreSaidSoAndWidened) {
+  const double sa = 2.7, sb = 3.0, rho = 0.98;
+  Eigen::Matrix2d v;
+  v << sa * sa, rho * sa * sb, rho * sa * sb, sb * sb;
+  ClockCombination how;
+  const Uncertain c = combine_clocks({1.7, 10.3}, v, {0.0, 0.0}, true, how);
+  EXPECT_LT(how.gls_weight_2, 1);
+  EXPECT_GT(how.gls_weight_2, 0);
+  EXPECT_GT(c.value, 1.7);
+  EXPECT_LT(c.value, 10.3);
+  EXPECT_NEAR(how.difference_s.value, -8.6, 1e-12);
+  const double var_d = sa * sa + sb * sb - 2 * rho * sa * sb;
+  EXPECT_NEAR(how.difference_s.sigma, std::sqrt(var_d), 1e-12);
+  EXPECT_NEAR(how.between_sensor_s, std::sqrt((8.6 * 8.6 - var_d) / 2), 1e-12);
+  EXPECT_LE(std::abs(c.value - 1.7), 2 * c.sigma);
+  EXPECT_LE(std::abs(c.value - 10.3), 2 * c.sigma);
+  EXPECT_NEAR(c.sigma, std::hypot(c.statistical, c.systematic), 1e-12);
+  EXPECT_GT(c.systematic, how.between_sensor_s * 0.5);  // the between-sensor term is systematic
+  EXPECT_NE(how.note.find("disagree"), std::string::npos) << how.note;
+}
+
+// Two independent clocks that agree: the plain inverse-variance mean, σ² = 1/(1/σa² + 1/σb²), nothing
+// added; a systematic σ common to both is not averaged down.
+TEST(JointFitClock, IndependentAgreeingClocksAreTheWeightedMean) {
+  Eigen::Matrix2d v;
+  v << 1.0, 0.0, 0.0, 4.0;
+  ClockCombination how;
+  const Uncertain c = combine_clocks({1.0, 1.5}, v, {0.0, 0.0}, true, how);
+  EXPECT_NEAR(how.weights[1], 0.2, 1e-12);
+  EXPECT_NEAR(c.value, 1.1, 1e-12);
+  EXPECT_NEAR(c.sigma, std::sqrt(0.8), 1e-12);
+  EXPECT_EQ(how.between_sensor_s, 0);
+  EXPECT_EQ(how.note.find("disagree"), std::string::npos) << how.note;
+  const Uncertain s = combine_clocks({1.0, 1.5}, v, {0.3, 0.3}, true, how);
+  EXPECT_NEAR(s.systematic, 0.3, 1e-12);  // the same rounding in both: it stays whole
+  // Not assessed (a short campaign): the value as always, every σ NaN, said in the note.
+  const Uncertain n = combine_clocks({1.0, 1.5}, v, {0.0, 0.0}, false, how);
+  EXPECT_NEAR(n.value, 1.1, 1e-12);
+  EXPECT_TRUE(std::isnan(n.sigma) && std::isnan(how.difference_s.sigma));
+  EXPECT_NE(how.note.find("not assessed"), std::string::npos) << how.note;
+}
+
+// Two sensor fits of one campaign (seed 105: no confounder, summer, quiet, 5 days) whose clocks' errors are
+// 0.86 correlated, sensor 2's σ 1.9× sensor 1's: the least-variance weight of sensor 2 is negative
+// (−0.49). Main's combination (GLS, a cross term from the plain day scores) put the clock at −1.947 s,
+// outside both sensors' −1.936 and −1.808 s. Now it lies between them, with at least the σ of the sensor
+// it takes, and the note says why.
+TEST(JointFitClock, TwoSensorFitsWithANegativeGlsWeight) {
+  Campaign cp;
+  cp.seed = 105;
+  cp.days = 5;
+  cp.summer = true;
+  JointFit* fit = nullptr;
+  const Truth truth = run_campaign(cp, fit);
+  const std::unique_ptr<JointFit> owned(fit);
+  const JointFitResult r = fit->result();
+  ASSERT_TRUE(r.sensor[0].valid && r.sensor[1].valid);
+  const ClockCombination& how = r.clock_combination;
+  const Uncertain &a = r.sensor[0].clock_s, &b = r.sensor[1].clock_s;
+  EXPECT_LT(how.gls_weight_2, 0);  // the premise
+  EXPECT_GE(r.clock_s.value, std::min(a.value, b.value));
+  EXPECT_LE(r.clock_s.value, std::max(a.value, b.value));
+  EXPECT_GE(r.clock_s.sigma, std::min(a.sigma, b.sigma) * (1 - 1e-12));
+  EXPECT_LT(std::abs(r.clock_s.value - truth.clock_s), 3 * r.clock_s.sigma);
+  EXPECT_NE(how.note.find("outside [0, 1]"), std::string::npos) << how.note;
+}
+
 TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
   const std::vector<std::pair<std::string, unsigned>> groups{
       {"ideal", 0},
@@ -390,8 +493,12 @@ TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
       {"acc drift", kAccDrift},
       {"all", kGain | kLag | kClouds | kSite | kScale | kAccDrift | kSpikes}};
   std::map<std::string, Tally> offset, angle, tau, clock;
-  Tally all_offset, all_angle;
-  double max_rot = 0;
+  Tally all_offset, all_angle, all_clock, sensor_clock;
+  double max_rot = 0, max_clock_err = 0;
+  int outside = 0;      // combined clocks outside both sensors' values
+  int gls_outside = 0;  // least-variance weights outside [0, 1]
+  int widened = 0;      // a between-sensor σ added
+  Tally diff;           // the sensors' clock difference against its σ
   std::uint64_t seed = 100;
   int campaigns = 0;
   for (const auto& [name, conf] : groups)
@@ -438,19 +545,53 @@ TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
             angle[name].max_rot_deg = std::max(angle[name].max_rot_deg, err);
             max_rot = std::max(max_rot, err);
             tau[name].add((sr.tau_s.value - truth.tau[s]) / sr.tau_s.sigma);
+            sensor_clock.add((sr.clock_s.value - truth.clock_s) / sr.clock_s.sigma);
           }
-          clock[name].add((r.clock_s.value - truth.clock_s) / r.clock_s.sigma);
+          const double zc = (r.clock_s.value - truth.clock_s) / r.clock_s.sigma;
+          clock[name].add(zc);
+          all_clock.add(zc);
+          max_clock_err = std::max(max_clock_err, std::abs(r.clock_s.value - truth.clock_s));
+          const double ca = r.sensor[0].clock_s.value, cb = r.sensor[1].clock_s.value;
+          const bool out =
+              r.clock_s.value < std::min(ca, cb) - 1e-9 || r.clock_s.value > std::max(ca, cb) + 1e-9;
+          outside += out ? 1 : 0;
+          const ClockCombination& cc = r.clock_combination;
+          const double zd = cc.difference_s.value / cc.difference_s.sigma;
+          diff.add(zd);
+          gls_outside += cc.gls_weight_2 < 0 || cc.gls_weight_2 > 1 ? 1 : 0;
+          widened += cc.between_sensor_s > 0 ? 1 : 0;
+          if (std::getenv("JF_CLOCK"))
+            std::printf(
+                "clock %s seed %llu: truth %+.3f s1 %+.3f ± %.3f s2 %+.3f ± %.3f comb %+.3f ± %.3f (z %+.2f) "
+                "gls w2 %+.2f ρ %.3f d %+.3f ± %.3f (z %+.2f) extra %.3f%s\n",
+                name.c_str(), (unsigned long long)cp.seed, truth.clock_s, ca, r.sensor[0].clock_s.sigma, cb,
+                r.sensor[1].clock_s.sigma, r.clock_s.value, r.clock_s.sigma, zc, cc.gls_weight_2,
+                cc.correlation, cc.difference_s.value, cc.difference_s.sigma, zd, cc.between_sensor_s,
+                out ? " OUTSIDE" : "");
         }
-  std::printf("%-10s | ΔOFFSET 2σ 3σ rms z | angles 2σ 3σ rms z max err° | τ 2σ rms z | clock 2σ rms z\n",
+  std::printf("%-10s | ΔOFFSET 2σ 3σ rms z | angles 2σ 3σ rms z max err° | τ 2σ rms z | clock 2σ 3σ rms z\n",
               "group");
   for (const auto& [name, conf] : groups)
-    std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f | %5.3f %5.2f | %5.3f %5.2f\n",
+    std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f | %5.3f %5.2f | %5.3f %5.3f %5.2f\n",
                 name.c_str(), offset[name].within(2), offset[name].within(3), offset[name].rms(),
                 angle[name].within(2), angle[name].within(3), angle[name].rms(), angle[name].max_rot_deg,
-                tau[name].within(2), tau[name].rms(), clock[name].within(2), clock[name].rms());
-  std::printf("%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f   (%d campaigns)\n", "total",
-              all_offset.within(2), all_offset.within(3), all_offset.rms(), all_angle.within(2),
-              all_angle.within(3), all_angle.rms(), max_rot, campaigns);
+                tau[name].within(2), tau[name].rms(), clock[name].within(2), clock[name].within(3),
+                clock[name].rms());
+  std::printf(
+      "%-10s | %5.3f %5.3f %5.2f | %5.3f %5.3f %5.2f %6.3f |              | %5.3f %5.3f %5.2f   (%d "
+      "campaigns)\n",
+      "total", all_offset.within(2), all_offset.within(3), all_offset.rms(), all_angle.within(2),
+      all_angle.within(3), all_angle.rms(), max_rot, all_clock.within(2), all_clock.within(3),
+      all_clock.rms(), campaigns);
+  std::printf(
+      "clock: combined 2σ %.3f 3σ %.3f rms z %.2f, max error %.2f s, outside both sensors in %d of %d; "
+      "each sensor's 2σ %.3f 3σ %.3f rms z %.2f\n",
+      all_clock.within(2), all_clock.within(3), all_clock.rms(), max_clock_err, outside, campaigns,
+      sensor_clock.within(2), sensor_clock.within(3), sensor_clock.rms());
+  std::printf(
+      "clock: GLS weights outside [0, 1] in %d of %d; the difference within 2σ %.3f, 3σ %.3f, rms z %.2f; "
+      "a between-sensor σ added in %d\n",
+      gls_outside, campaigns, diff.within(2), diff.within(3), diff.rms(), widened);
   EXPECT_GE(campaigns, 50);
   EXPECT_GE(all_offset.within(2), 0.90);
   EXPECT_GE(all_offset.within(3), 0.99);
@@ -479,7 +620,8 @@ TEST(JointFitCoverage, ShortCampaignsAcrossTheConfounders) {
   std::map<std::string, Tally> offset, angle;
   Tally all_offset, all_angle, all_clock;
   std::uint64_t seed = 300;
-  int campaigns = 0;
+  int campaigns = 0, outside = 0;
+  double max_clock_err = 0, max_sensor_clock_err = 0;
   for (const auto& [name, conf] : groups)
     for (int season = 0; season < 2; ++season)
       for (int storm = 0; storm < 2; ++storm)
@@ -520,7 +662,11 @@ TEST(JointFitCoverage, ShortCampaignsAcrossTheConfounders) {
             EXPECT_TRUE(std::isnan(sr.clock_s.sigma));
             const double sc = std::sqrt(sr.covariance(21, 21));  // the clock's
             all_clock.add((sr.clock_s.value - truth.clock_s) / sc);
+            max_sensor_clock_err = std::max(max_sensor_clock_err, std::abs(sr.clock_s.value - truth.clock_s));
           }
+          const double ca = r.sensor[0].clock_s.value, cb = r.sensor[1].clock_s.value;
+          outside += r.clock_s.value < std::min(ca, cb) - 1e-9 || r.clock_s.value > std::max(ca, cb) + 1e-9;
+          max_clock_err = std::max(max_clock_err, std::abs(r.clock_s.value - truth.clock_s));
         }
   std::printf("%-10s | ΔOFFSET 2σ 3σ rms z | angles (not assessed) 2σ 3σ rms z\n", "group");
   for (const auto& [name, conf] : groups)
@@ -532,6 +678,10 @@ TEST(JointFitCoverage, ShortCampaignsAcrossTheConfounders) {
       "campaigns)\n",
       "total", all_offset.within(2), all_offset.within(3), all_offset.rms(), all_angle.within(2),
       all_angle.within(3), all_angle.rms(), all_clock.within(2), all_clock.rms(), campaigns);
+  std::printf(
+      "clock (not assessed): max error of a sensor's %.2f s, of the combined %.2f s; the combined "
+      "outside both sensors in %d of %d\n",
+      max_sensor_clock_err, max_clock_err, outside, campaigns);
   EXPECT_GE(campaigns, 32);
   EXPECT_GE(all_offset.within(2), 0.90);
   EXPECT_GE(all_offset.within(3), 0.99);
