@@ -610,16 +610,19 @@ Json result_json(const ComparisonResult& r, const RunStats& stats, const std::ve
     Json sensors = Json::object();
     for (std::size_t s = 0; s < 2; ++s)
       sensors[fmt::format("sensor{}", s + 1)] = joint_sensor_json(jf->sensor[s]);
-    j["joint_fit"] = Json{{"valid", jf->sensor[0].valid || jf->sensor[1].valid},
-                          {"minutes", jf->minutes},
-                          {"storm_minutes", r.joint_fit_storm_minutes},
-                          {"disturbed_minutes", r.joint_fit_disturbed_minutes},
-                          {"clock_s", uncertain_json(jf->clock_s, 3)},
-                          {"clock_difference_s", jf->clock_combination.combined
-                                                     ? uncertain_json(jf->clock_combination.difference_s, 3)
-                                                     : Json(nullptr)},
-                          {"clock_note", jf->clock_combination.note},
-                          {"sensors", sensors}};
+    j["joint_fit"] =
+        Json{{"valid", jf->sensor[0].valid || jf->sensor[1].valid},
+             {"minutes", jf->minutes},
+             {"storm_minutes", r.joint_fit_storm_minutes},
+             {"disturbed_minutes", r.joint_fit_disturbed_minutes},
+             // No valid sensor fit: no clock (not 0 ± 0).
+             {"clock_s",
+              jf->sensor[0].valid || jf->sensor[1].valid ? uncertain_json(jf->clock_s, 3) : Json(nullptr)},
+             {"clock_difference_s", jf->clock_combination.combined
+                                        ? uncertain_json(jf->clock_combination.difference_s, 3)
+                                        : Json(nullptr)},
+             {"clock_note", jf->clock_combination.note},
+             {"sensors", sensors}};
   } else {
     j["joint_fit"] = nullptr;
   }

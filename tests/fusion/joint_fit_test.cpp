@@ -599,6 +599,15 @@ TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
   EXPECT_GE(all_angle.within(2), 0.90);
   EXPECT_GE(all_angle.rms(), 0.5);
   EXPECT_GE(all_angle.within(3), 0.99);
+  // The combined clock: never outside both sensors' values (main's GLS: 2 of 64), and its coverage not
+  // below what is reached (main: 2σ 0.875, 3σ 0.922, rms z 1.75; now 0.891 / 0.938 / 1.69; what is left
+  // is each sensor's own, docs/joint_fit.md "The clock"); the sensors' difference against its σ is
+  // calibrated (2σ 0.938, 3σ 1.000, rms z 1.01).
+  EXPECT_EQ(outside, 0);
+  EXPECT_GE(all_clock.within(2), 0.89);
+  EXPECT_GE(all_clock.within(3), 0.93);
+  EXPECT_GE(all_clock.rms(), 0.5);
+  EXPECT_GE(diff.within(3), 0.95);
   // Not yet the goal (every rotation within 0.1°): measured 0.52° on these campaigns
   // (docs/joint_fit.md, the site noise's limit); this bar keeps what is reached from regressing.
   EXPECT_LT(max_rot, 0.8);
@@ -682,6 +691,7 @@ TEST(JointFitCoverage, ShortCampaignsAcrossTheConfounders) {
       "clock (not assessed): max error of a sensor's %.2f s, of the combined %.2f s; the combined "
       "outside both sensors in %d of %d\n",
       max_sensor_clock_err, max_clock_err, outside, campaigns);
+  EXPECT_EQ(outside, 0);  // main's GLS: 3 of 64, the combined clock up to 7.40 s off
   EXPECT_GE(campaigns, 32);
   EXPECT_GE(all_offset.within(2), 0.90);
   EXPECT_GE(all_offset.within(3), 0.99);
