@@ -751,6 +751,14 @@ void evaluate_axis(SensorWork& w, const Row& row, int c, double tk, double temp,
                            a.coil_constant_per_c * row.coil[uc]) /
                           gw;
   const Eigen::Vector3d vc = row.v.row(c).transpose();
+  // The station sees (I + G)·B_ref(t − Δt): about B̄, to first order, vᵀ·G·(δB − Δt·Ḃ) − Δt·vᵀ·Ḃ, so the
+  // clock's regressor is −vᵀ·(I + G)·Ḃ (with −vᵀ·Ḃ alone a site factor s gave the clock × s) and G's
+  // is v ⊗ (δB − Δt·Ḃ).
+  const Eigen::Vector3d dbe = row.db - theta(kClock) * row.bdot;
+  Eigen::Vector3d gbdot = row.bdot;
+  for (int j = 0; j < 3; ++j)
+    for (int k = 0; k < 3; ++k)
+      gbdot(j) += theta(kM + 3 * j + k) * row.bdot(k);
   double f = theta(kB + c) + theta(kO + c) * xo + theta(kG + c) * xg + theta(kC + c) * xc +
              lab_sens * (tk - temp) - theta(kClock) * vc.dot(row.bdot);
   int n = 0;
@@ -760,11 +768,11 @@ void evaluate_axis(SensorWork& w, const Row& row, int c, double tk, double temp,
   if (active[kC + c]) idx[static_cast<std::size_t>(n)] = kC + c, x[static_cast<std::size_t>(n++)] = xc;
   for (int j = 0; j < 3; ++j)
     for (int k = 0; k < 3; ++k) {
-      const double xv = vc(j) * row.db(k);
+      const double xv = vc(j) * dbe(k);
       f += theta(kM + 3 * j + k) * xv;
       idx[static_cast<std::size_t>(n)] = kM + 3 * j + k, x[static_cast<std::size_t>(n++)] = xv;
     }
-  idx[static_cast<std::size_t>(n)] = kClock, x[static_cast<std::size_t>(n++)] = -vc.dot(row.bdot);
+  idx[static_cast<std::size_t>(n)] = kClock, x[static_cast<std::size_t>(n++)] = -vc.dot(gbdot);
   const double e = row.r[uc] - f;
   w.resid[uc].push_back(e);
   if (!accumulate) return;
@@ -800,7 +808,7 @@ void evaluate_axis(SensorWork& w, const Row& row, int c, double tk, double temp,
   for (int a = 0; a < na; ++a)
     y[static_cast<std::size_t>(a)] = x[static_cast<std::size_t>(rs.pos[static_cast<std::size_t>(a)])];
   for (int k = 0; k < 3; ++k)
-    y[static_cast<std::size_t>(na + k)] = row.db(k);
+    y[static_cast<std::size_t>(na + k)] = dbe(k);
   for (int p = 0; p < ny; ++p) {
     const auto up = static_cast<std::size_t>(p);
     const double wy = wt * y[up];

@@ -17,7 +17,8 @@
 // general 3×3 (rotation error, scale per direction, non-orthogonality; exactly linear), and
 // B_site = B_ref(t − Δt) + d: the observatory's field, the clock offset Δt, a constant site difference d
 // (crust, baselines). So, with v_i = M0·u_i the axis in the station frame,
-//   r_i = p_i − u_i·M0ᵀ·B_ref = b_i + v_iᵀ·G·(B_ref − B̄) − Δt·v_i·Ḃ_ref + thermal_i + noise.
+//   r_i = p_i − u_i·M0ᵀ·B_ref = b_i + v_iᵀ·G·(B_ref − B̄ − Δt·Ḃ_ref) − Δt·v_i·Ḃ_ref + thermal_i + noise
+//   (to first order in Δt: the clock's regressor is −v_iᵀ·(I + G)·Ḃ_ref).
 // • d, the constant part of G·B̄ and of the thermal terms, and the reference's baseline are one number
 //   per axis: the bias b_i. The rotation (and scale) is therefore seen ONLY through the field's
 //   VARIATIONS (Sq, storms, pulsations: tens of nT against ≈ 45 000 nT) and through gravity.
@@ -41,7 +42,7 @@
 // • τ (per sensor): T_s is a first-order lag of T (τ > 0: the sensor lags its TMP; τ < 0: the TMP lags
 //   the sensor, T_s = T + |τ|·dT/dt). Seen through dT/dt (the daily cycle, cloud steps) times the
 //   axis' whole thermal sensitivity; nonlinear: Gauss–Newton on the exact lag filter.
-// • The clock offset Δt: through −v_i·Ḃ_ref, nearly orthogonal to the rest; quiet data tell little.
+// • The clock offset Δt: through −v_iᵀ·(I + G)·Ḃ_ref, nearly orthogonal to the rest; quiet data tell little.
 // • Scalar check: |U⁻¹·p| − F_ref does not depend on the attitude. Reported, before and after the
 //   thermal correction. It is not added to the system: when F is computed from the same X Y Z it is
 //   the same data counted twice (an independent scalar instrument would earn its own rows: phase 2).

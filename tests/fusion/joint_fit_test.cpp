@@ -482,6 +482,29 @@ TEST(JointFitClock, TwoSensorFitsWithANegativeGlsWeight) {
   EXPECT_NE(how.note.find("outside [0, 1]"), std::string::npos) << how.note;
 }
 
+// A site whose variation is the observatory's × 1.12 (seed 136: winter, a storm, 6 days, a clock of
+// +14.2 s): the station sees (I + G)·B_ref(t − Δt), so the clock's regressor is vᵀ·(I + G)·Ḃ_ref. With
+// vᵀ·Ḃ_ref alone (main) each sensor's clock came out × the site factor: sensor 1 +15.94 ± 0.18 s (z 9.8),
+// the combined the same. Now +14.39 ± 0.18 s.
+TEST(JointFitClock, ASiteFactorDoesNotScaleTheClock) {
+  Campaign cp;
+  cp.seed = 136;
+  cp.days = 6;
+  cp.stormy = true;
+  cp.confounders = kSite;
+  JointFit* fit = nullptr;
+  const Truth truth = run_campaign(cp, fit);
+  const std::unique_ptr<JointFit> owned(fit);
+  const JointFitResult r = fit->result();
+  for (std::size_t s = 0; s < 2; ++s) {
+    ASSERT_TRUE(r.sensor[s].valid) << r.sensor[s].reason;
+    const Uncertain& c = r.sensor[s].clock_s;
+    EXPECT_LT(std::abs(c.value - truth.clock_s), 2 * c.sigma) << "sensor " << s + 1 << ": " << c.value;
+  }
+  EXPECT_LT(std::abs(r.clock_s.value - truth.clock_s), 2 * r.clock_s.sigma) << r.clock_s.value;
+  EXPECT_LT(std::abs(r.clock_s.value - truth.clock_s), 0.5);
+}
+
 TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
   const std::vector<std::pair<std::string, unsigned>> groups{
       {"ideal", 0},
@@ -600,12 +623,14 @@ TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
   EXPECT_GE(all_angle.rms(), 0.5);
   EXPECT_GE(all_angle.within(3), 0.99);
   // The combined clock: never outside both sensors' values (main's GLS: 2 of 64), and its coverage not
-  // below what is reached (main: 2σ 0.875, 3σ 0.922, rms z 1.75; now 0.891 / 0.938 / 1.69; what is left
-  // is each sensor's own, docs/joint_fit.md "The clock"); the sensors' difference against its σ is
-  // calibrated (2σ 0.938, 3σ 1.000, rms z 1.01).
+  // below what is reached (main: 2σ 0.875, 3σ 0.922, rms z 1.75, max error 1.74 s; with the combination
+  // kept within [0, 1] 0.891 / 0.938 / 1.69; with the clock's regressor vᵀ·(I + G)·Ḃ 0.922 / 0.953 / 1.10,
+  // max error 0.94 s: docs/joint_fit.md "The clock"); the sensors' difference against its σ is calibrated
+  // (2σ 0.938, 3σ 1.000, rms z 1.02).
   EXPECT_EQ(outside, 0);
-  EXPECT_GE(all_clock.within(2), 0.89);
-  EXPECT_GE(all_clock.within(3), 0.93);
+  EXPECT_GE(all_clock.within(2), 0.92);
+  EXPECT_GE(all_clock.within(3), 0.95);
+  EXPECT_LT(max_clock_err, 1.0);
   EXPECT_GE(all_clock.rms(), 0.5);
   EXPECT_GE(diff.within(3), 0.95);
   // Not yet the goal (every rotation within 0.1°): measured 0.52° on these campaigns
