@@ -418,6 +418,24 @@ struct DumpUnit {
 
 constexpr std::size_t kUnitBytes = 256 << 10;  // input bytes of a unit: about 190 kB of CSV
 
+// What a thread formats at a time and this one writes in one write(2): units [first, last), of about
+// kUnitBytes together (a year's day file, 103 kB, is one unit: several day files go together).
+struct DumpBatch {
+  std::size_t first = 0, last = 0;
+};
+
+// All of `text` to fd 1 (stdout, flushed before): false on an error.
+bool write_all(const char* text, std::size_t n) {
+  while (n > 0) {
+    const ssize_t w = ::write(STDOUT_FILENO, text, n);
+    if (w < 0 && errno == EINTR) continue;
+    if (w <= 0) return false;
+    text += w;
+    n -= static_cast<std::size_t>(w);
+  }
+  return true;
+}
+
 // `moura iaga dump` in native elements of files that read cleanly and follow each other in time (no
 // overlap, the same elements): each file is read twice and kept in memory never (a year's records or its
 // text, tens of MB, cost more in fresh pages than their making: docs/benchmarks.md). First every file is
@@ -460,7 +478,7 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
       head += "," + h.elements[static_cast<std::size_t>(i)];
     head += '\n';
   }
-  if (!write_out(head)) return kFailure;
+  if (!write_out(head) || std::fflush(stdout) != 0) return kFailure;  // then write(2) alone
 
   std::vector<DumpUnit> units;
   for (std::size_t k = 0; k < order.size(); ++k) {
@@ -475,24 +493,32 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
     for (std::size_t c = 0; c + 1 < cuts.size(); ++c)
       units.push_back({k, cuts[c], cuts[c + 1], c == 0});
   }
+  std::vector<DumpBatch> batches;
+  for (std::size_t u = 0, bytes = 0; u < units.size(); ++u) {
+    if (bytes == 0) batches.push_back({u, u});
+    batches.back().last = u + 1;
+    bytes += units[u].end - units[u].begin;
+    if (bytes >= kUnitBytes) bytes = 0;
+  }
 
   struct Slot {
     TextBuffer text;
-    std::size_t unit = SIZE_MAX;  // the unit it holds, ready to write
-    std::size_t records = 0;
-    bool failed = false;
+    std::size_t batch = SIZE_MAX;            // the batch it holds, ready to write
+    std::vector<std::size_t> ends, records;  // of each unit formatted: where its text ends, its records
+    bool failed = false;                     // the unit after the last formatted could not be
   };
-  // Formats unit u into `slot`: false when the file could not be read as it was at first.
-  const auto format_unit = [&](const DumpUnit& u, Slot& slot, std::string& scratch) {
+  // Appends unit u to `text` and its records to `unit_records`: false when the file could not be read as
+  // it was at first.
+  const auto format_unit = [&](const DumpUnit& u, TextBuffer& text, std::size_t& unit_records,
+                               std::string& scratch) {
     const Scan& sc = scans[order[u.file]];
-    slot.text.size = 0;
-    slot.records = 0;
-    slot.failed = false;
+    const std::size_t base = text.size;
+    unit_records = 0;
     scratch.clear();
     if (u.first_of_file) {
       f.append(scratch, std::span<const iaga::Record>(&sc.first_record, 1));
-      slot.text.append(scratch);
-      slot.records = 1;
+      text.append(scratch);
+      unit_records = 1;
     }
     const Fd fd(paths[order[u.file]]);
     if (fd.fd < 0) return false;
@@ -501,7 +527,7 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
     if (text_ok) {
       const bool read = for_each_piece(fd.fd, u.begin, u.end, [&](std::string_view lines) {
         if (!text_ok) return;
-        char* o = slot.text.room((lines.size() / 64 + 1) * rt.room());
+        char* o = text.room((lines.size() / 64 + 1) * rt.room());
         char* const o0 = o;
         for (std::size_t pos = 0; pos < lines.size();) {
           // The guess that the line ends at column 70 (71 with CR), taken when the 70 characters are a
@@ -535,36 +561,51 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
           text_ok = false;  // not a conformant record: this unit from the reader's records
           return;
         }
-        slot.text.size += static_cast<std::size_t>(o - o0);
+        text.size += static_cast<std::size_t>(o - o0);
       });
       if (!read) return false;
     }
     if (!text_ok) {
-      slot.text.size = 0;
-      slot.records = 0;
+      text.size = base;
+      unit_records = 0;
       if (u.first_of_file) {
-        slot.text.append(scratch);
-        slot.records = 1;
+        text.append(scratch);
+        unit_records = 1;
       }
       records = 0;
       iaga::Sink sink;
       sink.on_records = [&](std::span<const iaga::Record> b) {
         scratch.clear();
         f.append(scratch, b);
-        slot.text.append(scratch);
+        text.append(scratch);
         records += b.size();
       };
       iaga::PartParser pp(sc.head, sink);
       if (!for_each_piece(fd.fd, u.begin, u.end, [&pp](std::string_view l) { pp.feed(l); })) return false;
       if (!pp.finish().clean) return false;
     }
-    slot.records += records;
+    unit_records += records;
     return true;
   };
+  const auto format_batch = [&](const DumpBatch& b, Slot& slot, std::string& scratch) {
+    slot.text.size = 0;
+    slot.ends.clear();
+    slot.records.clear();
+    slot.failed = false;
+    for (std::size_t u = b.first; u < b.last; ++u) {
+      std::size_t records = 0;
+      if (!format_unit(units[u], slot.text, records, scratch)) {
+        slot.failed = true;
+        return;
+      }
+      slot.ends.push_back(slot.text.size);
+      slot.records.push_back(records);
+    }
+  };
 
-  // The units on every core, written in order by this thread: a slot is reused once written.
+  // The batches on every core, written in order by this thread: a slot is reused once written.
   const std::size_t workers =
-      std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, units.size()});
+      std::min<std::size_t>({std::max(1u, std::thread::hardware_concurrency()), 8, batches.size()});
   std::vector<Slot> slots(2 * workers);
   std::mutex m;
   std::condition_variable cv;
@@ -573,18 +614,17 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
   std::atomic<std::size_t> next{0};
   const auto work = [&] {
     std::string scratch;
-    for (std::size_t u; (u = next.fetch_add(1)) < units.size();) {
-      Slot& slot = slots[u % slots.size()];
+    for (std::size_t b; (b = next.fetch_add(1)) < batches.size();) {
+      Slot& slot = slots[b % slots.size()];
       {
         std::unique_lock lock(m);
-        cv.wait(lock, [&] { return stop || written + slots.size() > u; });
+        cv.wait(lock, [&] { return stop || written + slots.size() > b; });
         if (stop) return;
       }
-      const bool ok = format_unit(units[u], slot, scratch);
+      format_batch(batches[b], slot, scratch);
       {
         std::lock_guard lock(m);
-        slot.failed = !ok;
-        slot.unit = u;
+        slot.batch = b;
       }
       cv.notify_all();
     }
@@ -598,33 +638,44 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
   }
   int rc = kOk;
   std::size_t file_records = 0;
-  for (std::size_t u = 0; u < units.size(); ++u) {
-    Slot& slot = slots[u % slots.size()];
+  for (std::size_t b = 0; b < batches.size() && rc == kOk; ++b) {
+    Slot& slot = slots[b % slots.size()];
     if (pool.empty()) {
       std::string scratch;
-      slot.failed = !format_unit(units[u], slot, scratch);
-      slot.unit = u;
+      format_batch(batches[b], slot, scratch);
+      slot.batch = b;
     }
     {
       std::unique_lock lock(m);
-      cv.wait(lock, [&] { return slot.unit == u; });
+      cv.wait(lock, [&] { return slot.batch == b; });
     }
-    const Scan& sc = scans[order[units[u].file]];
-    file_records = units[u].first_of_file ? slot.records : file_records + slot.records;
-    const bool last_of_file = u + 1 == units.size() || units[u + 1].first_of_file;
-    if (slot.failed || (last_of_file && file_records != sc.sum.records)) {
-      fmt::print(stderr, "{}: changed while it was read\n", paths[order[units[u].file]]);
-      rc = kFailure;
-    } else if (std::fwrite(slot.text.data.get(), 1, slot.text.size, stdout) != slot.text.size) {
-      rc = kFailure;
+    // Unit by unit, as they were formatted: the text up to a unit that failed, or whose file's records
+    // are not as many as at first, is written, then what it was.
+    std::size_t good = 0;  // bytes of the slot's text to write
+    for (std::size_t u = batches[b].first; u < batches[b].last; ++u) {
+      const std::size_t i = u - batches[b].first;
+      const bool formatted = i < slot.ends.size();
+      if (formatted) file_records = units[u].first_of_file ? slot.records[i] : file_records + slot.records[i];
+      const bool last_of_file = u + 1 == units.size() || units[u + 1].first_of_file;
+      if (!formatted || (last_of_file && file_records != scans[order[units[u].file]].sum.records)) {
+        if (!write_all(slot.text.data.get(), good)) {
+          rc = kFailure;
+          break;
+        }
+        good = 0;
+        fmt::print(stderr, "{}: changed while it was read\n", paths[order[units[u].file]]);
+        rc = kFailure;
+        break;
+      }
+      good = slot.ends[i];
     }
+    if (rc == kOk && !write_all(slot.text.data.get(), good)) rc = kFailure;
     {
       std::lock_guard lock(m);
-      written = u + 1;
+      written = b + 1;
       if (rc != kOk) stop = true;
     }
     cv.notify_all();
-    if (rc != kOk) break;
   }
   pool.clear();
   if (rc != kOk) return rc;

@@ -105,6 +105,42 @@ TEST(IagaDumpText, ConformantLinesGiveTheTextOfTheirRecords) {
   EXPECT_GT(compared, 200000u);
 }
 
+#if defined(__SSE2__)
+// The SSE2 checks against the word-at-a-time ones on every line, whether the reader takes it or not: the
+// same lines taken, the same starts and gaps.
+TEST(IagaDumpText, TheSse2ChecksAgreeWithTheWordChecks) {
+  std::mt19937_64 rng(2017);
+  std::size_t taken = 0, refused = 0;
+  for (int i = 0; i < 300000; ++i) {
+    std::string line =
+        fmt::format("2013-{:02}-{:02} {:02}:{:02}:{:02}.{:03} {:03}   ", 1 + rng() % 12, 1 + rng() % 31,
+                    rng() % 26, rng() % 62, rng() % 62, rng() % 4 ? 0 : rng() % 1000, rng() % 400);
+    for (int k = 0; k < 4; ++k)
+      line += field(rng);
+    const int damage = static_cast<int>(rng() % 4);  // none, or up to three characters anywhere
+    for (int d = 0; d < damage; ++d)
+      line[rng() % line.size()] = " -.:+x0|98\t"[rng() % 11];
+    if (line.size() != 70) continue;
+    // A line at the end of a buffer: nothing past its 70 characters is read.
+    std::vector<char> at_end(line.begin(), line.end());
+    std::array<int, 4> s1{}, s2{};
+    std::array<bool, 4> g1{}, g2{};
+    const bool w = RecordText::check_words(at_end.data(), s1, g1);
+    const bool x = RecordText::check_sse2(at_end.data(), s2, g2);
+    ASSERT_EQ(w, x) << line;
+    if (!w) {
+      ++refused;
+      continue;
+    }
+    ++taken;
+    EXPECT_EQ(s1, s2) << line;
+    EXPECT_EQ(g1, g2) << line;
+  }
+  EXPECT_GT(taken, 50000u);
+  EXPECT_GT(refused, 50000u);
+}
+#endif
+
 TEST(IagaDumpText, LinesThatAreNotConformantAreLeftToTheReader) {
   RecordText rt;
   char out[256];
