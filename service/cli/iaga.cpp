@@ -418,8 +418,8 @@ struct DumpUnit {
 
 constexpr std::size_t kUnitBytes = 256 << 10;  // input bytes of a unit: about 190 kB of CSV
 
-// What a thread formats at a time and this one writes in one write(2): units [first, last), of about
-// kUnitBytes together (a year's day file, 103 kB, is one unit: several day files go together).
+// What a thread formats at a time and this one writes in one write(2): units [first, last), of 3/4 kUnitBytes
+// or more together (a year's day file, 103 kB, is one unit: two day files go together).
 struct DumpBatch {
   std::size_t first = 0, last = 0;
 };
@@ -498,14 +498,13 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
     if (bytes == 0) batches.push_back({u, u});
     batches.back().last = u + 1;
     bytes += units[u].end - units[u].begin;
-    if (bytes >= kUnitBytes) bytes = 0;
+    if (bytes >= kUnitBytes / 4 * 3) bytes = 0;  // a unit of a large file (just under kUnitBytes) alone
   }
 
   struct Slot {
     TextBuffer text;
     std::size_t batch = SIZE_MAX;            // the batch it holds, ready to write
     std::vector<std::size_t> ends, records;  // of each unit formatted: where its text ends, its records
-    bool failed = false;                     // the unit after the last formatted could not be
   };
   // Appends unit u to `text` and its records to `unit_records`: false when the file could not be read as
   // it was at first.
@@ -591,13 +590,15 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
     slot.text.size = 0;
     slot.ends.clear();
     slot.records.clear();
-    slot.failed = false;
+    // Room for the whole batch at once: growing the buffer would copy (and so touch) its pages; pages
+    // reserved and not written cost nothing.
+    std::size_t bytes = 0;
+    for (std::size_t u = b.first; u < b.last; ++u)
+      bytes += units[u].end - units[u].begin + 2 * kPiece;
+    slot.text.room((bytes / 64 + 1) * rt.room());
     for (std::size_t u = b.first; u < b.last; ++u) {
       std::size_t records = 0;
-      if (!format_unit(units[u], slot.text, records, scratch)) {
-        slot.failed = true;
-        return;
-      }
+      if (!format_unit(units[u], slot.text, records, scratch)) return;  // the units after it are not
       slot.ends.push_back(slot.text.size);
       slot.records.push_back(records);
     }
