@@ -215,14 +215,16 @@ struct Scan {
   iaga::TextHead head;
   iaga::Record first_record;
   std::size_t size = 0;
+  std::shared_ptr<const Fd> fd;  // when asked for, the file still open (for dump's second reading)
 };
 
 constexpr std::size_t kPartBytes = 4 << 20;  // a file of more is read in parts, on every core
 
 // The file read as its head and parts (on every core when it has several); false when that was not clean
 // (a message to give, or the head not in the first piece): the caller reads it as one stream instead.
-bool scan_in_parts(const std::string& path, std::size_t part_bytes, Scan& s) {
-  const Fd fd(path);
+bool scan_in_parts(const std::string& path, std::size_t part_bytes, bool keep_fd, Scan& s) {
+  auto owned = std::make_shared<const Fd>(path);
+  const Fd& fd = *owned;
   struct stat st {};
   if (fd.fd < 0 || ::fstat(fd.fd, &st) != 0 || st.st_size <= 0) return false;
   s.size = static_cast<std::size_t>(st.st_size);
@@ -278,17 +280,20 @@ bool scan_in_parts(const std::string& path, std::size_t part_bytes, Scan& s) {
   s.header.final_newline = final_newline;
   s.result.final_newline = final_newline;
   s.parted = true;
+  if (keep_fd) s.fd = std::move(owned);
   return true;
 }
 
 // `head`: dump's second reading needs where the records start, which only a reading in parts says; info
 // reads a file of less than two parts as one stream (as fast, and no second copy of its header).
-Scan scan_file(const std::string& path, bool skip_bad, bool head, std::size_t part_bytes = kPartBytes) {
+// keep_fd: the file left open in the Scan (a reading in parts only).
+Scan scan_file(const std::string& path, bool skip_bad, bool head, bool keep_fd = false,
+               std::size_t part_bytes = kPartBytes) {
   Scan s;
   struct stat st {};
   const bool one_part = !head && ::stat(path.c_str(), &st) == 0 &&
                         static_cast<std::uint64_t>(st.st_size) < 2 * static_cast<std::uint64_t>(part_bytes);
-  if (!one_part && scan_in_parts(path, part_bytes, s)) return s;
+  if (!one_part && scan_in_parts(path, part_bytes, keep_fd, s)) return s;
   s = Scan{};
   iaga::Sink sink;
   sink.on_header = [&s](const iaga::Header& h) { s.header = h; };
@@ -445,7 +450,11 @@ bool write_all(const char* text, std::size_t n) {
 // Record by DumpFormat. The same output as run_dump's general path, which takes every other case (nullopt).
 std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool json, bool skip_bad) {
   std::vector<Scan> scans(paths.size());
-  on_every_core(paths.size(), [&](std::size_t i) { scans[i] = scan_file(paths[i], skip_bad, true); });
+  // The first files stay open for the second reading (not opened again; a year of day files is 365), so
+  // that many files cannot use up this process's descriptors.
+  constexpr std::size_t kKeptOpen = 512;
+  on_every_core(paths.size(),
+                [&](std::size_t i) { scans[i] = scan_file(paths[i], skip_bad, true, i < kKeptOpen); });
   for (const Scan& sc : scans)
     if (!sc.parted || sc.sum.records == 0) return std::nullopt;
   std::vector<std::size_t> order(paths.size());
@@ -453,6 +462,11 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
     order[i] = i;
   std::stable_sort(order.begin(), order.end(),
                    [&](std::size_t a, std::size_t b) { return scans[a].sum.first < scans[b].sum.first; });
+  // The file of order[k], open: as the first reading left it, or again.
+  const auto open_file = [&](std::size_t k) {
+    const Scan& sc = scans[order[k]];
+    return sc.fd ? sc.fd : std::make_shared<const Fd>(paths[order[k]]);
+  };
   const iaga::Header& h = scans[order.front()].header;
   for (std::size_t k = 0; k < order.size(); ++k) {
     const Scan& sc = scans[order[k]];
@@ -486,7 +500,8 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
     const std::size_t rest = sc.size - sc.head.end;
     std::vector<std::size_t> cuts{sc.head.end, sc.size};
     if (rest > kUnitBytes) {
-      const Fd fd(paths[order[k]]);
+      const std::shared_ptr<const Fd> file = open_file(k);
+      const Fd& fd = *file;
       if (fd.fd < 0) return std::nullopt;
       cuts = line_cuts(fd.fd, sc.head.end, sc.size, (rest + kUnitBytes - 1) / kUnitBytes);
     }
@@ -519,7 +534,8 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
       text.append(scratch);
       unit_records = 1;
     }
-    const Fd fd(paths[order[u.file]]);
+    const std::shared_ptr<const Fd> file = open_file(u.file);
+    const Fd& fd = *file;
     if (fd.fd < 0) return false;
     bool text_ok = from_text;
     std::size_t records = 0;
