@@ -4,6 +4,7 @@
 //                                [--start-interval S] [--backfill-days D] [--dds-config XML] [--all-to-all]
 //                                [--monitor-nice N[,N...]] [--tap-log]
 //   build/bench/bench_serve_many --soak [--days D] [--speed X] [--rate HZ] [--sample-s S] [--warmup-days W]
+//                                [--joint-fit-days D] [--env NAME=VALUE]...
 //
 // Many (default 100 stations 0.3 s apart, 600 s, 2 monitors, 2 partitions, 10 Hz): N `moura serve` with
 // the simulator at speed 1, one DDS domain of the bench's own, loopback only (the stations' DDS peers are
@@ -19,16 +20,23 @@
 // Soak (default 30 simulated days at 100x, 10 Hz: 7.2 h of wall time): one `moura serve` (the simulator,
 // the reference server on the same sped-up clock, the bench's Health reader subscribed), its file
 // descriptors, threads and VmRSS from /proc every S wall seconds (default 5), the service's own time
-// from Health; prints the least-squares slope of each per simulated day (after the first tenth of the
-// run, or --warmup-days) with its standard error, and writes every sample to serve-soak/soak.csv.
+// from Health, and the heap (in use, held by the allocator) from the service's systemd STATUS (the bench
+// is its NOTIFY_SOCKET; every 10 s); prints the least-squares slope of each per simulated day (after the
+// first tenth of the run, or --warmup-days) with its standard error, and writes every sample to
+// serve-soak/soak.csv. --joint-fit-days sets [comparison] joint_fit_window_days (14; the estimators'
+// steady state comes after it); --env passes a variable to the service (e.g. GLIBC_TUNABLES=...).
 #include <fcntl.h>
 #include <signal.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -114,7 +122,8 @@ int run_many(int argc, char** argv) {
                  "usage: bench_serve_many [--stations N] [--seconds S] [--monitors M] [--partitions P] "
                  "[--rate HZ] [--start-interval S] [--backfill-days D] [--dds-config XML] [--all-to-all] "
                  "[--monitor-nice N[,N...]] [--tap-log] | "
-                 "--soak [--days D] [--speed X] [--rate HZ] [--sample-s S]\n");
+                 "--soak [--days D] [--speed X] [--rate HZ] [--sample-s S] [--warmup-days W] "
+                 "[--joint-fit-days D] [--env NAME=VALUE]...\n");
       return 2;
     }
   }
@@ -142,8 +151,53 @@ int run_many(int argc, char** argv) {
 }
 
 // ------------------------------------------------------------------ soak
+// systemd's side of the service's notifications: an abstract datagram socket, read without blocking;
+// the heap figures of the last STATUS (service/heap.hpp: "heap X MiB in use, Y MiB held").
+class StatusSocket {
+ public:
+  StatusSocket() {
+    name_ = fmt::format("moura-bench-soak-{}", ::getpid());
+    fd_ = ::socket(AF_UNIX, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
+    sockaddr_un a{};
+    a.sun_family = AF_UNIX;
+    std::memcpy(a.sun_path + 1, name_.data(), name_.size());
+    const auto len = static_cast<socklen_t>(offsetof(sockaddr_un, sun_path) + 1 + name_.size());
+    if (fd_ >= 0 && ::bind(fd_, reinterpret_cast<sockaddr*>(&a), len) != 0) {
+      ::close(fd_);
+      fd_ = -1;
+    }
+  }
+  ~StatusSocket() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  bool ok() const { return fd_ >= 0; }
+  std::string env() const { return "NOTIFY_SOCKET=@" + name_; }
+  // Reads what came; the heap figures (KiB) of the newest STATUS that had them.
+  void poll() {
+    char buf[4096];
+    for (;;) {
+      const ssize_t n = ::recv(fd_, buf, sizeof buf, 0);
+      if (n <= 0) return;
+      const std::string m(buf, static_cast<std::size_t>(n));
+      const auto at = m.find("heap ");
+      double in_use = 0, held = 0;
+      if (at != std::string::npos &&
+          std::sscanf(m.c_str() + at, "heap %lf MiB in use, %lf MiB held", &in_use, &held) == 2) {
+        in_use_kib = static_cast<long>(in_use * 1024);
+        held_kib = static_cast<long>(held * 1024);
+      }
+    }
+  }
+  long in_use_kib = -1, held_kib = -1;
+
+ private:
+  std::string name_;
+  int fd_ = -1;
+};
+
 int run_soak(int argc, char** argv) {
-  double days = 30, speed = 100, rate = 10, every = 5, warmup_days = -1;
+  double days = 30, speed = 100, rate = 10, every = 5, warmup_days = -1, joint_fit_days = -1;
+  std::vector<std::string> env;
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     const auto next = [&] { return i + 1 < argc ? std::atof(argv[++i]) : 0.0; };
@@ -157,10 +211,14 @@ int run_soak(int argc, char** argv) {
       every = next();
     else if (a == "--warmup-days")
       warmup_days = next();
+    else if (a == "--joint-fit-days")
+      joint_fit_days = next();
+    else if (a == "--env" && i + 1 < argc && std::strchr(argv[i + 1], '=') != nullptr)
+      env.emplace_back(argv[++i]);
     else {
       fmt::print(stderr,
                  "usage: bench_serve_many --soak [--days D] [--speed X] [--rate HZ] [--sample-s S] "
-                 "[--warmup-days W]\n");
+                 "[--warmup-days W] [--joint-fit-days D] [--env NAME=VALUE]...\n");
       return 2;
     }
   }
@@ -187,6 +245,7 @@ int run_soak(int argc, char** argv) {
   st.input.speed = speed;
   c.simulator.rate_hz = rate;
   st.health_interval_s = 1;
+  if (joint_fit_days > 0) c.comparison.joint_fit_window_days = joint_fit_days;
   ReferenceServer ref(c.simulator.field, speed, kStart);
   st.reference.base_url = ref.base_url();
   st.reference.backfill_days = 1;
@@ -210,19 +269,22 @@ int run_soak(int argc, char** argv) {
     return 1;
   }
   fmt::print(
-      "bench_serve_many --soak: {} simulated days at {}x, {} Hz ({:.0f} s of wall time), domain {}, load "
-      "average {}\n",
-      days, speed, rate, days * 86400 / speed, domain, many::loadavg());
+      "bench_serve_many --soak: {} simulated days at {}x, {} Hz ({:.0f} s of wall time), joint fit window {} "
+      "days, domain {}, load average {}{}{}\n",
+      days, speed, rate, days * 86400 / speed, c.comparison.joint_fit_window_days, domain, many::loadavg(),
+      env.empty() ? "" : ", service environment ", fmt::join(env, " "));
   std::fflush(stdout);
+  StatusSocket status;
+  if (status.ok()) env.push_back(status.env());
   Process serve(
-      {std::string(MOURA_BINARY_DIR) + "/moura", "serve", "--config", (dir / "station.toml").string()}, {},
+      {std::string(MOURA_BINARY_DIR) + "/moura", "serve", "--config", (dir / "station.toml").string()}, env,
       dir / "serve.out", dir / "serve.err");
   const double t0 = many::wall_now();
   const TimeNs end = kStart + static_cast<TimeNs>(days * 86400) * kNsPerSecond;
   const double limit_s = 1.5 * days * 86400 / speed + 60;
   struct Point {
     double wall_s, sim_days;
-    long fds, threads, rss_kib;
+    long fds, threads, rss_kib, heap_in_use_kib, heap_held_kib;  // heap: -1 before the first STATUS
   };
   std::vector<Point> pts;
   TimeNs service_time = 0;
@@ -238,6 +300,7 @@ int run_soak(int argc, char** argv) {
       if (info[i].valid_data)
         service_time = std::max(service_time, static_cast<const moura_Health*>(buf[i])->time_ns);
     if (n > 0) dds_return_loan(health.handle(), buf, n);
+    if (status.ok()) status.poll();
     const double now = many::wall_now();
     if (!serve.running()) {
       why = "moura serve ended early:\n" + many::tail_of(dir / "serve.err");
@@ -247,13 +310,16 @@ int run_soak(int argc, char** argv) {
       const many::ProcSample s = many::proc_sample(serve.pid());
       if (s.ok)
         pts.push_back({now - t0, static_cast<double>(service_time - kStart) / 1e9 / 86400, s.fds, s.threads,
-                       s.rss_kib});
+                       s.rss_kib, status.in_use_kib, status.held_kib});
       next += every;
     }
     if (now >= next_print && !pts.empty()) {
       const Point& q = pts.back();
-      fmt::print("soak: {:.0f} s wall, {:.2f} simulated days, fds {}, threads {}, VmRSS {:.1f} MiB\n",
-                 q.wall_s, q.sim_days, q.fds, q.threads, static_cast<double>(q.rss_kib) / 1024);
+      fmt::print(
+          "soak: {:.0f} s wall, {:.2f} simulated days, fds {}, threads {}, VmRSS {:.1f} MiB, heap {:.1f} MiB "
+          "in use, {:.1f} MiB held\n",
+          q.wall_s, q.sim_days, q.fds, q.threads, static_cast<double>(q.rss_kib) / 1024,
+          static_cast<double>(q.heap_in_use_kib) / 1024, static_cast<double>(q.heap_held_kib) / 1024);
       std::fflush(stdout);
       next_print += 60;
     }
@@ -272,13 +338,14 @@ int run_soak(int argc, char** argv) {
   // Every sample, for reading the curve (soak.csv beside the station's files).
   {
     std::ofstream csv(dir / "soak.csv", std::ios::trunc);
-    csv << "wall_s,simulated_days,fds,threads,vmrss_kib\n";
+    csv << "wall_s,simulated_days,fds,threads,vmrss_kib,heap_in_use_kib,heap_held_kib\n";
     for (const Point& q : pts)
-      csv << fmt::format("{:.1f},{:.4f},{},{},{}\n", q.wall_s, q.sim_days, q.fds, q.threads, q.rss_kib);
+      csv << fmt::format("{:.1f},{:.4f},{},{},{},{},{}\n", q.wall_s, q.sim_days, q.fds, q.threads, q.rss_kib,
+                         q.heap_in_use_kib, q.heap_held_kib);
   }
   // After the warm-up (default: the first tenth of the run; the writer's history and the store's
   // caches fill).
-  std::vector<double> x, fds, threads, rss;
+  std::vector<double> x, fds, threads, rss, hx, in_use, held;
   const double from = warmup_days >= 0 ? warmup_days : pts.empty() ? 0 : pts.back().sim_days / 10;
   for (const Point& q : pts)
     if (q.sim_days >= from) {
@@ -286,13 +353,19 @@ int run_soak(int argc, char** argv) {
       fds.push_back(static_cast<double>(q.fds));
       threads.push_back(static_cast<double>(q.threads));
       rss.push_back(static_cast<double>(q.rss_kib) / 1024);
+      if (q.heap_in_use_kib >= 0) {
+        hx.push_back(q.sim_days);
+        in_use.push_back(static_cast<double>(q.heap_in_use_kib) / 1024);
+        held.push_back(static_cast<double>(q.heap_held_kib) / 1024);
+      }
     }
   fmt::print(
       "soak: {} samples in {:.0f} s wall ({:.2f} simulated days; serve stopped with exit {}), load average "
       "{}\n",
       pts.size(), wall, pts.empty() ? 0 : pts.back().sim_days, code, many::loadavg());
-  const auto line = [&](const char* what, const std::vector<double>& y, const char* unit) {
-    const many::Slope s = many::slope(x, y);
+  const auto line = [&](const char* what, const std::vector<double>& y, const char* unit,
+                        const std::vector<double>* xs = nullptr) {
+    const many::Slope s = many::slope(xs ? *xs : x, y);
     double lo = INFINITY, hi = -INFINITY;
     for (double v : y) {
       lo = std::min(lo, v);
@@ -310,6 +383,8 @@ int run_soak(int argc, char** argv) {
   line("fds", fds, "");
   line("threads", threads, "");
   line("VmRSS", rss, "MiB");
+  line("heap use", in_use, "MiB", &hx);
+  line("heap held", held, "MiB", &hx);
   // The x axis is the service's clock (Health); the data are the simulator's frames, which fall behind
   // that clock when the fusion thread cannot keep up (a loaded machine, a high speed): the minutes
   // stored say how much of the month really went through.

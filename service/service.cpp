@@ -23,6 +23,7 @@
 #include "service/dds/dds.hpp"
 #include "service/dds/samples.hpp"
 #include "service/hapi_server.hpp"
+#include "service/heap.hpp"
 #include "service/input.hpp"
 #include "service/journal.hpp"
 #include "service/reference_files.hpp"
@@ -1029,6 +1030,9 @@ struct Service::Impl {
     const std::int64_t day = floor_div(t, kNsPerDay);
     if (day == pruned_day) return;
     pruned_day = day;
+    // Once a day of data, the heap (service/heap.hpp): "in use" growing is a leak, "held" alone
+    // fragmentation.
+    if (const HeapFigures h = heap_figures(); h.known) spdlog::info("memory: {}", heap_text(h));
     const TimeNs before = t - static_cast<TimeNs>(retention_days * 86400e9);
     writer->push(prune_work(before));
     if (!journal) return;
@@ -1264,8 +1268,9 @@ const ServiceClock& Service::clock() const {
 
 std::string Service::status_line() const {
   const ServiceCounters c = counters();
-  return fmt::format("{} frames, {} minutes, {} reference minutes, {} estimates", c.frames, c.minutes,
-                     c.reference_minutes, c.estimates);
+  const std::string heap = heap_text(heap_figures());
+  return fmt::format("{} frames, {} minutes, {} reference minutes, {} estimates{}{}", c.frames, c.minutes,
+                     c.reference_minutes, c.estimates, heap.empty() ? "" : ", ", heap);
 }
 
 }  // namespace moura

@@ -107,6 +107,7 @@ class Service {
   bool alive(std::chrono::milliseconds within) const;
   ServiceCounters counters() const;
   const ServiceClock& clock() const;
+  // systemd's STATUS (every 10 s): the counters and the heap (service/heap.hpp).
   std::string status_line() const;
 
  private:
