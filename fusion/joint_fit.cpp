@@ -202,7 +202,13 @@ void JointFit::push(const JointFitMinute& m) {
   const auto window = static_cast<TimeNs>(o_.window_days * 86400.0 * 1e9);
   while (head_ < minutes_.size() && minutes_[head_].time <= m.time - window)
     ++head_;
-  if (head_ > 4096 && head_ * 2 > minutes_.size()) {
+  // The minutes that left the window are dropped once they are an eighth of it (at least a day's): the
+  // vector holds at most 1.125 windows (and a day). Dropping them only once they were half of what is
+  // stored let it grow to twice the window before the first drop (28 days of minutes for a 14-day window,
+  // ≈ 10 MB at 256 bytes a minute, its capacity doubled to 16 MB at day 22.8): the soak's VmRSS growth over
+  // days 14–28 (docs/benchmarks.md, "Soak"). Each drop moves the window down once (≈ 5 MB for 14 days).
+  const auto drop_at = std::max<std::size_t>(1440, static_cast<std::size_t>(o_.window_days * 1440.0 / 8));
+  if (head_ >= drop_at) {
     minutes_.erase(minutes_.begin(), minutes_.begin() + static_cast<std::ptrdiff_t>(head_));
     head_ = 0;
   }

@@ -222,6 +222,8 @@ class JointFit {
   // (a 14-day window, a fit slow to converge) lets its caller show that it is alive (the service's
   // watchdog beat). It sees nothing of the fit and changes nothing of its result.
   JointFitResult result(const std::function<void()>& progress = {}) const;
+  // The minutes held: the window's, and those that left it until they are an eighth of it (at least a
+  // day's), dropped then at once.
   std::size_t stored() const { return minutes_.size(); }
   // The minutes in the window, oldest first. Checkpoints (fusion/comparison.hpp): pushed again, in order,
   // into a JointFit made from the same model and options, they give one whose result() is the same.

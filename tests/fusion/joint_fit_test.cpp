@@ -15,6 +15,7 @@
 #include <memory>
 #include <numbers>
 #include <random>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -377,6 +378,35 @@ TEST(JointFitProgress, CalledAtEveryStepAndChangesNothing) {
   }
   EXPECT_GT(steps, 0u);
   EXPECT_GE(calls, steps);
+}
+
+// The window's storage over a month of minutes (the live service's 14-day window): the minutes that
+// left it are dropped once they are an eighth of it, so what is stored stays within the window and an
+// eighth, and the window is the last 14 days. Before: they were dropped only once they were half of
+// what was stored, and a month stored up to twice the window (40 320 minutes, ≈ 10 MB; the soak's VmRSS
+// growth over days 14–28, docs/benchmarks.md "Soak").
+TEST(JointFitWindow, StoresAtMostTheWindowAndAnEighthOverAMonth) {
+  JointFitOptions options;
+  options.window_days = 14;
+  JointFit fit(lab_model({}), LabUncertainty{}, options);
+  const TimeNs start = 1'361'404'800LL * kNsPerSecond;  // 2013-02-21
+  const std::size_t window = 14 * 1440, bound = window + window / 8;
+  std::size_t most = 0;
+  for (std::size_t k = 0; k < 30 * 1440; ++k) {
+    JointFitMinute m;
+    m.time = start + static_cast<TimeNs>(k) * kNsPerMinute;
+    m.projection.fill(static_cast<double>(k));
+    fit.push(m);
+    most = std::max(most, fit.stored());
+    ASSERT_LE(fit.stored(), bound) << "minute " << k;
+  }
+  EXPECT_GT(most, window);  // it did drop some, not keep the window alone
+  const std::span<const JointFitMinute> w = fit.window();
+  ASSERT_EQ(w.size(), window);
+  EXPECT_EQ(w.front().time, start + static_cast<TimeNs>(30 * 1440 - window) * kNsPerMinute);
+  EXPECT_EQ(w.back().projection[0], 30 * 1440 - 1);
+  for (std::size_t i = 1; i < w.size(); ++i)
+    ASSERT_EQ(w[i].time - w[i - 1].time, kNsPerMinute) << i;
 }
 
 TEST(JointFitCoverage, FiftyCampaignsAcrossTheConfounders) {
