@@ -1,5 +1,8 @@
 #include "service/heap.hpp"
 
+#include <cstdlib>
+#include <cstring>
+
 #include <fmt/format.h>
 
 #if defined(__GLIBC__)
@@ -28,6 +31,19 @@ HeapFigures heap_figures() {
   h.mmapped = m.hblkhd;
 #endif
   return h;
+}
+
+bool heap_return_large_blocks(std::size_t bytes) {
+#if defined(__GLIBC__) && !defined(MOURA_HEAP_ASAN)
+  const char* tunables = std::getenv("GLIBC_TUNABLES");
+  if (std::getenv("MALLOC_MMAP_THRESHOLD_") != nullptr ||
+      (tunables != nullptr && std::strstr(tunables, "malloc.mmap_threshold") != nullptr))
+    return false;
+  return ::mallopt(M_MMAP_THRESHOLD, static_cast<int>(bytes)) == 1;
+#else
+  (void)bytes;
+  return false;
+#endif
 }
 
 std::string heap_text(const HeapFigures& h) {

@@ -18,6 +18,7 @@
 #include "service/cli/command.hpp"
 #include "service/cli/daemon/serve.hpp"
 #include "service/config.hpp"
+#include "service/heap.hpp"
 #include "service/service.hpp"
 #include "service/systemd.hpp"
 
@@ -94,6 +95,8 @@ int SignalSet::wait(double seconds) {
 
 namespace {
 
+constexpr std::size_t kLargeBlockBytes = 256 * 1024;
+
 struct ServeOptions {
   std::string config;
   std::string log_level = "info";
@@ -102,6 +105,9 @@ struct ServeOptions {
 int run_serve(const ServeOptions& o) {
   SignalSet signals;
   setup_logging(o.log_level);
+  // Large blocks (the checkpoints' states, the joint fit's matrices) go back to the system when freed
+  // (service/heap.hpp): VmRSS follows the heap in use, not the most it ever was.
+  heap_return_large_blocks(kLargeBlockBytes);
   Config config;
   if (const ConfigResult c = load_config(o.config, config); !c) {
     fmt::print(stderr, "{}\n", c.error->to_string());
