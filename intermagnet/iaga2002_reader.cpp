@@ -617,17 +617,9 @@ class Parser {
       return _mm_cmplt_epi8(_mm_add_epi8(x, _mm_set1_epi8(static_cast<char>(128 - '0'))),
                             _mm_set1_epi8(static_cast<char>(-128 + 10)));
     });
-    constexpr auto each = [](std::uint64_t f) { return f | f << 10 | f << 20 | f << 30; };
-    constexpr std::uint64_t whole = each(0x7F), within = each(0x3F), need_digit = each(0x340),
-                            need_point = each(0x80);
-    if ((digit & need_digit) != need_digit || (point & need_point) != need_point ||
-        ((blank | minus | digit) & whole) != whole || (digit & ~(digit >> 1) & within) != 0 ||
-        (~blank & (blank >> 1) & within) != 0 || (minus & (minus >> 1) & within) != 0)
-      return false;
-    const std::uint64_t nine = bits(is('9')), eight = bits(is('8'));
-    constexpr std::uint64_t byte2 = each(0x4);  // a sentinel's five 9s or 8s start at byte 2 of its field
-    const auto five = [](std::uint64_t m) { return m & m >> 1 & m >> 2 & m >> 3 & m >> 4 & byte2; };
-    if ((five(nine) | five(eight)) == 0) return true;  // no sentinel: all present (gap's default)
+    if (!value_fields_conformant(blank, minus, point, digit)) return false;
+    if (sentinel_value_fields(bits(is('9')), bits(is('8'))) == 0)
+      return true;  // no sentinel: all present (gap's default)
     for (std::size_t i = 0; i < 4; ++i) {
       const char* f = v + 10 * i;
       std::uint64_t digits;

@@ -2,6 +2,7 @@
 // and label normalisation. Inline in a header because the reader's hot loop uses them per character.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <string_view>
 
@@ -53,6 +54,31 @@ inline std::string normalise_label(std::string_view s) {
     out += ascii_upper(c);
   }
   return out;
+}
+
+// The four value fields of a conformant record ("%10.2f" each, bytes 30..69) from their bytes' classes:
+// bit j of each mask for byte j of the fields, field i in bits 10i..10i+9. A field is conformant when its
+// bytes 0..6 are blanks, then at most one '-', then at least one digit up to byte 6 (no digit followed by
+// another class, no blank after another class, no two '-'), byte 7 is '.' and bytes 8, 9 digits. Shared by
+// the reader's summing sink and `moura iaga dump`'s text (service/cli/iaga_dump_text.hpp), so that the
+// two accept the same fields.
+inline constexpr std::uint64_t each_value_field(std::uint64_t f) {
+  return f | f << 10 | f << 20 | f << 30;
+}
+inline constexpr bool value_fields_conformant(std::uint64_t blank, std::uint64_t minus, std::uint64_t point,
+                                              std::uint64_t digit) {
+  constexpr std::uint64_t whole = each_value_field(0x7F), within = each_value_field(0x3F),
+                          need_digit = each_value_field(0x340), need_point = each_value_field(0x80);
+  return (digit & need_digit) == need_digit && (point & need_point) == need_point &&
+         ((blank | minus | digit) & whole) == whole && (digit & ~(digit >> 1) & within) == 0 &&
+         (~blank & (blank >> 1) & within) == 0 && (minus & (minus >> 1) & within) == 0;
+}
+// The fields whose bytes 2..6 are five 9s or five 8s (a gap sentinel's whole part may be): bit 10i + 2.
+inline constexpr std::uint64_t sentinel_value_fields(std::uint64_t nine, std::uint64_t eight) {
+  const auto five = [](std::uint64_t m) {
+    return m & m >> 1 & m >> 2 & m >> 3 & m >> 4 & each_value_field(0x4);
+  };
+  return five(nine) | five(eight);
 }
 
 }  // namespace moura::iaga::detail

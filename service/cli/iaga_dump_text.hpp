@@ -16,6 +16,8 @@
 #include <emmintrin.h>
 #endif
 
+#include "intermagnet/iaga2002_text.hpp"
+
 namespace moura::cli {
 
 namespace detail {
@@ -168,18 +170,10 @@ struct RecordText {
     const __m128i a = load(v), b = load(v + 16), c = load(v + 24);
     const std::uint64_t blank = bits_of(' ', a, b, c), minus = bits_of('-', a, b, c),
                         point = bits_of('.', a, b, c), digit = bits(digits(a), digits(b), digits(c));
-    constexpr auto each = [](std::uint64_t f) { return f | f << 10 | f << 20 | f << 30; };
-    constexpr std::uint64_t whole = each(0x7F), within = each(0x3F), need_digit = each(0x340),
-                            need_point = each(0x80);
-    if ((digit & need_digit) != need_digit || (point & need_point) != need_point ||
-        ((blank | minus | digit) & whole) != whole || (digit & ~(digit >> 1) & within) != 0 ||
-        (~blank & (blank >> 1) & within) != 0 || (minus & (minus >> 1) & within) != 0)
-      return false;
+    if (!iaga::detail::value_fields_conformant(blank, minus, point, digit)) return false;
     const std::uint64_t nonzero_digit = digit & ~bits_of('0', a, b, c);
-    const std::uint64_t nine = bits_of('9', a, b, c), eight = bits_of('8', a, b, c);
-    constexpr std::uint64_t byte2 = each(0x4);  // a sentinel's five 9s or 8s start at byte 2 of its field
-    const auto five = [](std::uint64_t m) { return m & m >> 1 & m >> 2 & m >> 3 & m >> 4 & byte2; };
-    const std::uint64_t sentinel = five(nine) | five(eight);
+    const std::uint64_t sentinel =
+        iaga::detail::sentinel_value_fields(bits_of('9', a, b, c), bits_of('8', a, b, c));
     for (std::size_t i = 0; i < 4; ++i) {
       const unsigned at = static_cast<unsigned>(10 * i);
       const unsigned first = static_cast<unsigned>(std::countr_zero((~blank >> at) & 0x7F));
