@@ -1441,7 +1441,8 @@ void rotation_results(SensorWork& w) {
   out.clock_s = unc(w, kClock, theta(kClock));
   if (out.short_campaign) {
     // Not proven by coverage over short campaigns (JointFitCoverage.ShortCampaignsAcrossTheConfounders: the
-    // angles' 2σ coverage 0.83, the clock's rms z 4): values kept, σ not assessed (NaN), said in the notes.
+    // angles' 2σ coverage 0.83; the clock's 2σ 0.92 with a sensor's error up to 3.4 s): values kept, σ not
+    // assessed (NaN), said in the notes.
     for (Uncertain& a : out.angle_deg)
       a.sigma = a.statistical = a.systematic = kNaN;
     out.tau_s.sigma = out.tau_s.statistical = out.tau_s.systematic = kNaN;
