@@ -28,6 +28,16 @@ int sync_folder(const fs::path& dir) {
 
 }  // namespace
 
+bool write_fully(int fd, std::string_view text) {
+  while (!text.empty()) {
+    const ssize_t n = ::write(fd, text.data(), text.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    text.remove_prefix(static_cast<std::size_t>(n));
+  }
+  return true;
+}
+
 std::optional<std::string> write_file_atomically(const std::string& path, const std::string& text) {
   const std::string tmp = path + ".part";
   const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0666);
@@ -38,12 +48,7 @@ std::optional<std::string> write_file_atomically(const std::string& path, const 
     ::unlink(tmp.c_str());
     return e;
   };
-  for (std::size_t at = 0; at < text.size();) {
-    const ssize_t n = ::write(fd, text.data() + at, text.size() - at);
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) return fail("cannot write");
-    at += static_cast<std::size_t>(n);
-  }
+  if (!write_fully(fd, text)) return fail("cannot write");
   // The data reach the disk before the name does: a power cut leaves the old file or the new one,
   // never a new name over an empty file.
   if (::fsync(fd) != 0) return fail("fsync");

@@ -5,8 +5,12 @@
 
 #include <optional>
 #include <string>
+#include <string_view>
 
 namespace moura {
+
+// All of `text` to `fd`, again after EINTR and short writes: false on an error (errno says which).
+bool write_fully(int fd, std::string_view text);
 
 // nullopt on success; else why it failed (with the path).
 std::optional<std::string> write_file_atomically(const std::string& path, const std::string& text);

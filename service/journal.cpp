@@ -16,24 +16,13 @@
 #include <fmt/format.h>
 
 #include "fusion/raw_frame.hpp"
+#include "service/atomic_file.hpp"
 
 namespace moura {
 
 namespace fs = std::filesystem;
 
 namespace {
-
-bool write_all(int fd, std::string_view s) {
-  while (!s.empty()) {
-    const ssize_t n = ::write(fd, s.data(), s.size());
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      return false;
-    }
-    s.remove_prefix(static_cast<std::size_t>(n));
-  }
-  return true;
-}
 
 // Files of this journal, oldest first (the names sort by date).
 std::vector<std::string> journal_files(const std::string& dir, const std::string& prefix) {
@@ -204,7 +193,7 @@ bool RawJournal::switch_to(std::int64_t day) {
   std::int64_t size = st.st_size;
   if (size == 0) {
     const std::string header = std::string(kRawFrameHeader) + "\n";
-    if (!write_all(fd_, header)) {
+    if (!write_fully(fd_, header)) {
       error_ = fmt::format("{}: {}", path, std::strerror(errno));
       return false;
     }
@@ -223,7 +212,7 @@ bool RawJournal::write_line(std::string_view line, std::int64_t day) {
   buf.reserve(line.size() + 1);
   buf.append(line);
   buf += '\n';
-  if (!write_all(fd_, buf)) {
+  if (!write_fully(fd_, buf)) {
     error_ = fmt::format("{}: {}", (fs::path(dir_) / position_.file).string(), std::strerror(errno));
     // A partial line would be read back as a bad frame; cut it off so the file stays line-aligned.
     if (::ftruncate(fd_, position_.offset) != 0) {

@@ -429,18 +429,6 @@ struct DumpBatch {
   std::size_t first = 0, last = 0;
 };
 
-// All of `text` to fd 1 (stdout, flushed before): false on an error.
-bool write_all(const char* text, std::size_t n) {
-  while (n > 0) {
-    const ssize_t w = ::write(STDOUT_FILENO, text, n);
-    if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) return false;
-    text += w;
-    n -= static_cast<std::size_t>(w);
-  }
-  return true;
-}
-
 // `moura iaga dump` in native elements of files that read cleanly and follow each other in time (no
 // overlap, the same elements): each file is read twice and kept in memory never (a year's records or its
 // text, tens of MB, cost more in fresh pages than their making: docs/benchmarks.md). First every file is
@@ -675,7 +663,7 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
       if (formatted) file_records = units[u].first_of_file ? slot.records[i] : file_records + slot.records[i];
       const bool last_of_file = u + 1 == units.size() || units[u + 1].first_of_file;
       if (!formatted || (last_of_file && file_records != scans[order[units[u].file]].sum.records)) {
-        if (!write_all(slot.text.data.get(), good)) {
+        if (!write_fully(STDOUT_FILENO, {slot.text.data.get(), good})) {
           rc = kFailure;
           break;
         }
@@ -686,7 +674,7 @@ std::optional<int> dump_streamed(const std::vector<std::string>& paths, bool jso
       }
       good = slot.ends[i];
     }
-    if (rc == kOk && !write_all(slot.text.data.get(), good)) rc = kFailure;
+    if (rc == kOk && !write_fully(STDOUT_FILENO, {slot.text.data.get(), good})) rc = kFailure;
     {
       std::lock_guard lock(m);
       written = b + 1;
